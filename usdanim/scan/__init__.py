@@ -1,0 +1,1 @@
+"""Reading (and, for ``synth``, writing) ScanNet-layout RGB-D scan folders."""

@@ -1,0 +1,1 @@
+"""``usdanim synth``: procedural furnished rooms rendered into ScanNet-layout scan folders with ground truth."""
