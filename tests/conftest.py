@@ -26,3 +26,34 @@ def synth_scan(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("scan_seed3")
     synthesize(out, SynthOptions(seed=3, frames=40))
     return out
+
+
+@pytest.fixture(scope="session")
+def built_scene(synth_scan, tmp_path_factory) -> Path:
+    """``usdanim build`` of the 40-frame synthetic scan; returns the output folder."""
+    from usdanim.build import build
+
+    out = tmp_path_factory.mktemp("built_seed3")
+    build(synth_scan, out)
+    return out
+
+
+def copy_frames(src: Path, dst: Path, count: int, stride: int = 3) -> Path:
+    """A small scan folder with ``count`` finite-pose frames of ``src`` (every ``stride``-th, renumbered from 0)."""
+    import shutil
+
+    import numpy as np
+
+    for sub in ("color", "depth", "pose", "intrinsic"):
+        (dst / sub).mkdir(parents=True, exist_ok=True)
+    for f in (src / "intrinsic").iterdir():
+        shutil.copy(f, dst / "intrinsic" / f.name)
+    valid = [
+        p for p in sorted((src / "pose").glob("*.txt"), key=lambda p: int(p.stem)) if np.isfinite(np.loadtxt(p)).all()
+    ]
+    for k, pose in enumerate(valid[::stride][:count]):
+        i = pose.stem
+        shutil.copy(src / "color" / f"{i}.jpg", dst / "color" / f"{k}.jpg")
+        shutil.copy(src / "depth" / f"{i}.png", dst / "depth" / f"{k}.png")
+        shutil.copy(pose, dst / "pose" / f"{k}.txt")
+    return dst

@@ -34,6 +34,53 @@ def synth(out: Path, seed: int, frames: int) -> None:
     info(f"synth: objects: {labels}; invalid poses: {len(summary['invalid_frames'])} frames")
 
 
+@cli.command()
+@click.argument("scan", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Output folder: OUT/scene.usda and OUT/layers/*.",
+)
+@click.option("--voxel-size", type=float, default=0.02, show_default=True, help="TSDF voxel size in metres.")
+@click.option("--frame-step", type=int, default=1, show_default=True, help="Use every K-th frame.")
+@click.option("--depth-scale", type=float, default=1000.0, show_default=True, help="Depth units per metre.")
+@click.option("--depth-max", type=float, default=5.0, show_default=True, help="Ignore depth beyond this (m).")
+@click.option("--device", default="CPU:0", show_default=True, help="Open3D device for fusion, e.g. CUDA:0.")
+@click.option("--skip-corrupt", is_flag=True, help="Skip frames whose images are corrupt instead of failing.")
+def build(
+    scan: Path,
+    out: Path,
+    voxel_size: float,
+    frame_step: int,
+    depth_scale: float,
+    depth_max: float,
+    device: str,
+    skip_corrupt: bool,
+) -> None:
+    """Fuse the scan folder SCAN into OUT/scene.usda: mesh, gravity, floor and planes."""
+    from .build import BuildOptions
+    from .build import build as run_build
+
+    options = BuildOptions(voxel_size, frame_step, depth_scale, depth_max, device, skip_corrupt)
+    start = time.perf_counter()
+    run_build(scan, out, options)
+    info(f"build: done in {time.perf_counter() - start:.1f} s")
+
+
+@cli.command(name="eval")
+@click.argument("out", type=click.Path(path_type=Path))
+@click.argument("scan", type=click.Path(path_type=Path))
+def eval_command(out: Path, scan: Path) -> None:
+    """Metrics of the stage in OUT against SCAN/ground_truth (scans made by synth), as JSON on stdout."""
+    import json
+
+    from .evaluation import evaluate
+
+    click.echo(json.dumps(evaluate(out, scan), indent=2, sort_keys=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI; user errors become one line on stderr and exit status 1."""
     try:

@@ -17,5 +17,6 @@ class InputError(UsdanimError, ValueError):
 
     def __init__(self, path: str | Path | None, message: str) -> None:
         self.path = None if path is None else Path(path)
+        message = " ".join(part.strip() for part in message.splitlines() if part.strip())  # always one line
         self.message = message
         super().__init__(message if path is None else f"{path}: {message}")

@@ -67,15 +67,30 @@ def write_image(path: str | Path, pixels: np.ndarray, quality: int = 92) -> None
 
 
 def resize(pixels: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Resize (h, w[, c]) uint8 pixels to (height, width[, c]) with a good filter (OpenImageIO)."""
-    channels = 1 if pixels.ndim == 2 else pixels.shape[2]
-    with _OIIO_LOCK:
-        return _resize(pixels, channels, width, height)
+    """Resize (h, w[, c]) uint8 pixels to (height, width[, c]) by bilinear sampling at output pixel centres.
 
+    Pixel centres map as (u + 0.5) · w / width − 0.5, so the image edges stay aligned (OpenCV ``INTER_LINEAR``).
+    Fast enough to run per frame (~10 ms for 1296×968 → 640×480).
+    """
+    h, w = pixels.shape[:2]
+    if (w, h) == (width, height):
+        return pixels
 
-def _resize(pixels: np.ndarray, channels: int, width: int, height: int) -> np.ndarray:
-    src = oiio.ImageBuf(oiio.ImageSpec(pixels.shape[1], pixels.shape[0], channels, oiio.UINT8))
-    src.set_pixels(oiio.ROI(), np.ascontiguousarray(pixels.reshape(pixels.shape[0], pixels.shape[1], channels)))
-    dst = oiio.ImageBufAlgo.resize(src, roi=oiio.ROI(0, width, 0, height, 0, 1, 0, channels))
-    out = np.asarray(dst.get_pixels(oiio.UINT8))
+    def axis(n_out: int, n_in: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x = (np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5
+        x = np.clip(x, 0, n_in - 1)
+        i0 = np.floor(x).astype(np.intp)
+        i1 = np.minimum(i0 + 1, n_in - 1)
+        return i0, i1, (x - i0).astype(np.float32)
+
+    y0, y1, fy = axis(height, h)
+    x0, x1, fx = axis(width, w)
+    src = pixels.astype(np.float32)
+    if src.ndim == 2:
+        src = src[..., None]
+    fx = fx[None, :, None]
+    top = src[y0][:, x0] * (1 - fx) + src[y0][:, x1] * fx
+    bottom = src[y1][:, x0] * (1 - fx) + src[y1][:, x1] * fx
+    out = top * (1 - fy[:, None, None]) + bottom * fy[:, None, None]
+    out = np.clip(out + 0.5, 0, 255).astype(np.uint8)
     return out[..., 0] if pixels.ndim == 2 else out

@@ -1,0 +1,134 @@
+"""``usdanim build`` on a synthetic scan: measured against ground truth, and the stage contract of DESIGN.md."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import shared_data
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom
+
+from usdanim.build import BuildOptions, build
+from usdanim.evaluation import evaluate
+from usdanim.scene.mesh import TriMesh
+from usdanim.scene.plane_classes import classify_planes
+from usdanim.scene.planes import segment_planes
+from usdanim.usd.read import open_stage, scan_to_stage, subsets
+
+
+def test_reconstruction_and_floor_meet_the_goals(built_scene, synth_scan):
+    metrics = evaluate(built_scene, synth_scan)
+    assert metrics["mesh"]["fscore"] >= 0.90, metrics
+    assert metrics["mesh"]["accuracy_mean_m"] < 0.02
+    assert metrics["floor"]["floor_normal_error_deg"] < 1.0
+    assert metrics["floor"]["floor_height_error_m"] < 0.02
+
+
+def test_every_layer_carries_the_contract_metadata(built_scene):
+    for name in ("scene.usda", "layers/scan.usdc", "layers/planes.usda"):
+        layer = Sdf.Layer.FindOrOpen(str(built_scene / name))
+        assert layer.defaultPrim == "World", name
+        assert layer.timeCodesPerSecond == 30, name
+        assert layer.pseudoRoot.GetInfo("upAxis") == "Y", name
+        assert layer.pseudoRoot.GetInfo("metersPerUnit") == 1.0, name
+        assert layer.customLayerData["usdanim:version"]
+
+
+def test_stage_composes_world_mesh_and_floor(built_scene):
+    stage = open_stage(built_scene / "scene.usda")
+    assert stage.GetRootLayer().subLayerPaths == ["layers/planes.usda", "layers/scan.usdc"]
+    world = stage.GetDefaultPrim()
+    assert world.GetPath() == "/World" and world.IsA(UsdGeom.Xform)
+    assert Usd.ModelAPI(world).GetKind() == Kind.Tokens.assembly
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Scan/Mesh"))
+    points = np.asarray(mesh.GetPointsAttr().Get())
+    n_faces = len(mesh.GetFaceVertexCountsAttr().Get())
+    ok, why = UsdGeom.Mesh.ValidateTopology(mesh.GetFaceVertexIndicesAttr().Get(),
+                                            mesh.GetFaceVertexCountsAttr().Get(), len(points))  # fmt: skip
+    assert ok, why
+    assert len(mesh.GetDisplayColorPrimvar().Get()) == len(points)
+    assert mesh.GetDisplayColorPrimvar().GetInterpolation() == UsdGeom.Tokens.vertex
+    assert len(mesh.GetNormalsAttr().Get()) == len(points)
+    planes = subsets(stage, "plane")
+    assert "floor" in planes and any(k.startswith("wall_") for k in planes)
+    floor_faces = np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)[planes["floor"]]
+    floor_y = points[floor_faces.ravel(), 1]
+    assert abs(np.median(floor_y)) < 0.01 and np.percentile(np.abs(floor_y), 95) < 0.03
+    all_faces = np.concatenate(list(planes.values()))
+    assert len(np.unique(all_faces)) == len(all_faces)  # non-overlapping family
+    assert all_faces.max() < n_faces
+    assert UsdGeom.Subset.GetFamilyType(UsdGeom.Imageable(mesh.GetPrim()), "plane") == "nonOverlapping"
+
+
+def test_scan_to_stage_is_a_typed_matrix_that_maps_cameras_above_the_floor(built_scene, synth_scan):
+    layer = Sdf.Layer.FindOrOpen(str(built_scene / "scene.usda"))
+    assert isinstance(layer.customLayerData["usdanim:scanToStage"], Gf.Matrix4d)
+    assert layer.customLayerData["usdanim:options"]["voxel_size"] == 0.02
+    m = scan_to_stage(open_stage(built_scene / "scene.usda"))
+    assert np.allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-9)
+    pose = np.loadtxt(synth_scan / "pose" / "0.txt")
+    camera = m @ pose
+    assert 1.3 < camera[1, 3] < 1.9  # the synthetic camera walks at eye height
+
+
+def test_rebuild_gives_byte_identical_usda_layers(built_scene, synth_scan, tmp_path):
+    again = build(synth_scan, tmp_path / "again").parent
+    for name in ("scene.usda", "layers/planes.usda"):
+        assert (again / name).read_bytes() == (built_scene / name).read_bytes(), name
+
+
+def _noisy_room(rng) -> TriMesh:
+    """A closed 4 × 2.5 × 3 m box room seen from inside (normals inwards), finely triangulated, with 3 mm noise,
+    plus a 0.5 m high platform on the floor, tilted by 7° as a scan's pose frame would be."""
+    import trimesh
+
+    room = trimesh.creation.box(extents=(4.0, 2.5, 3.0))
+    room.invert()
+    room.apply_translation([0, 1.25, 0])
+    platform = trimesh.creation.box(extents=(0.8, 0.5, 0.8))
+    platform.apply_translation([1.0, 0.25, 0.5])
+    mesh = trimesh.util.concatenate([room, platform])
+    mesh = mesh.subdivide_to_size(0.04)
+    v = np.asarray(mesh.vertices) + rng.normal(0, 0.003, (len(mesh.vertices), 3))
+    tilt = trimesh.transformations.rotation_matrix(np.deg2rad(7), [1, 0, 0.3])
+    return TriMesh(v, np.asarray(mesh.faces, dtype=np.int64)).transformed(tilt), tilt
+
+
+def test_octree_segmentation_finds_floor_walls_ceiling_and_platform():
+    mesh, tilt = _noisy_room(np.random.default_rng(0))
+    seg = segment_planes(mesh)
+    big = [p for p in seg.planes if p.area > 0.3]
+    assert len(big) == 6 + 5  # 4 walls, floor, ceiling; the platform's top and 4 sides
+    assert np.mean(seg.face_plane >= 0) > 0.95
+    # back to the room frame: classes from normals and heights
+    from usdanim.scene.plane_classes import transform_plane
+
+    inv = np.linalg.inv(tilt)
+    planes = [transform_plane(p, inv) for p in seg.planes]
+    room = mesh.transformed(inv)
+    classify_planes(planes, seg.face_plane, room.vertices, room.faces, np.array([1.5]))
+    by_area = {p.label: 0.0 for p in planes}
+    for p in planes:
+        by_area[p.label] += p.area
+    assert by_area["floor"] == pytest.approx(4 * 3 - 0.64, rel=0.03)
+    assert by_area["ceiling"] == pytest.approx(12, rel=0.03)
+    assert by_area["wall"] == pytest.approx(2 * 2.5 * 7, rel=0.03)
+    assert by_area["horizontal"] == pytest.approx(0.64, rel=0.1)
+
+
+def test_plane_segmentation_handles_empty_and_tiny_meshes():
+    empty = TriMesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+    assert len(segment_planes(empty).planes) == 0
+    tri = TriMesh(np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1.0]]), np.array([[0, 1, 2]]))
+    seg = segment_planes(tri)
+    assert seg.face_plane.shape == (1,)
+
+
+@pytest.mark.slow
+def test_real_scan_up_axis_matches_gravity(tmp_path):
+    scan = shared_data("rgbd/7scenes_redkitchen_0-299")
+    build(scan, tmp_path / "kitchen", BuildOptions())
+    m = scan_to_stage(open_stage(tmp_path / "kitchen" / "scene.usda"))
+    gravity = np.loadtxt(scan / "gravity-direction.txt")
+    up = m[:3, :3].T @ np.array([0.0, 1.0, 0.0])
+    angle = np.degrees(np.arccos(np.clip(up @ (-gravity / np.linalg.norm(gravity)), -1, 1)))
+    assert angle < 3.0

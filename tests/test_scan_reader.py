@@ -1,0 +1,122 @@
+"""Reading scan folders: names, skipping, and bad input reported as one line with exit status 1."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import copy_frames
+
+from usdanim.cli import main
+from usdanim.scan.images import read_image, write_image
+from usdanim.scan.reader import ReadOptions, ScanFolder
+
+
+@pytest.fixture
+def small_scan(synth_scan, tmp_path):
+    return copy_frames(synth_scan, tmp_path / "scan", 4)
+
+
+def _fail(capsys, argv):
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1
+    assert len(err) == 1 and "Traceback" not in err[0]
+    return err[0]
+
+
+def test_reads_frames_resizes_colour_to_depth(small_scan):
+    scan = ScanFolder(small_scan)
+    assert len(scan) == 4
+    frame = next(scan.iter_frames())
+    assert frame.color.shape == (480, 640, 3) and frame.depth_raw.shape == (480, 640)
+    assert frame.depth.dtype == np.float32 and 0.3 < np.median(frame.depth[frame.depth > 0]) < 5.0
+
+
+def test_frame_dash_names_and_frame_step(small_scan):
+    for sub, ext in (("color", "jpg"), ("depth", "png"), ("pose", "txt")):
+        for p in sorted((small_scan / sub).iterdir()):
+            p.rename(p.with_name(f"frame-{int(p.stem):06d}.{ext}"))
+    assert len(ScanFolder(small_scan)) == 4
+    assert [f[0] for f in ScanFolder(small_scan, ReadOptions(frame_step=2)).frames] == [0, 2]
+
+
+def test_invalid_and_missing_frames_are_skipped_and_counted(small_scan):
+    (small_scan / "pose" / "1.txt").write_text("\n".join(["-inf -inf -inf -inf"] * 4))
+    (small_scan / "depth" / "2.png").unlink()
+    scan = ScanFolder(small_scan)
+    assert len(scan) == 2
+    summary = scan.skipped.summary()
+    assert summary.startswith("skipped 2 frames:")
+    assert "1 non-finite pose (pose/1.txt)" in summary and "1 missing depth (2)" in summary
+
+
+def test_missing_folder(capsys, tmp_path):
+    line = _fail(capsys, ["build", str(tmp_path / "nope"), "-o", str(tmp_path / "out")])
+    assert "nope" in line and "does not exist" in line
+
+
+def test_no_valid_frame(capsys, small_scan, tmp_path):
+    for p in (small_scan / "pose").iterdir():
+        p.write_text("\n".join(["-inf -inf -inf -inf"] * 4))
+    line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
+    assert "no valid frame" in line and "4 non-finite pose" in line
+
+
+def test_missing_intrinsics(capsys, small_scan, tmp_path):
+    (small_scan / "intrinsic" / "intrinsic_depth.txt").unlink()
+    line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
+    assert "intrinsic_depth.txt" in line and "missing" in line
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("1 0 0\n0 1 0\n", "4x4 or 3x3"),
+        ("a b c d\n", "not a matrix"),
+        ("0 0 320 0\n0 0 240 0\n0 0 1 0\n0 0 0 1", "pinhole"),
+    ],
+)
+def test_malformed_intrinsics(capsys, small_scan, tmp_path, text, words):
+    (small_scan / "intrinsic" / "intrinsic_depth.txt").write_text(text)
+    line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
+    assert "intrinsic_depth.txt" in line and words in line
+
+
+def test_corrupt_png(capsys, small_scan, tmp_path):
+    bad = small_scan / "depth" / "2.png"
+    bad.write_bytes(bad.read_bytes()[:300])
+    line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
+    assert "depth/2.png" in line and "corrupt" in line or "cannot read" in line
+
+
+def test_corrupt_png_can_be_skipped(small_scan):
+    bad = small_scan / "depth" / "2.png"
+    bad.write_bytes(bad.read_bytes()[:300])
+    scan = ScanFolder(small_scan, ReadOptions(skip_corrupt=True))
+    assert len(list(scan.iter_frames())) == 3
+    assert "corrupt depth (depth/2.png)" in scan.skipped.summary()
+
+
+def test_depth_in_metres_is_caught(capsys, small_scan, tmp_path):
+    for p in (small_scan / "depth").iterdir():
+        mm = read_image(p)
+        write_image(p, np.round(mm / 1000.0).astype(np.uint16))
+    line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
+    assert "wrong unit" in line and "--depth-scale" in line
+
+
+def test_pose_of_wrong_shape(capsys, small_scan, tmp_path):
+    (small_scan / "pose" / "1.txt").write_text("1 0 0 0\n0 1 0 0\n0 0 1 0\n")
+    line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
+    assert "pose/1.txt" in line and "4x4" in line
+
+
+def test_failed_build_leaves_existing_output_untouched(capsys, small_scan, tmp_path):
+    out = tmp_path / "out"
+    assert main(["build", str(small_scan), "-o", str(out), "--voxel-size", "0.05"]) == 0
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    (small_scan / "pose" / "1.txt").write_text("1 0 0\n")
+    assert main(["build", str(small_scan), "-o", str(out)]) == 1
+    after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert before == after
+    assert [p.name for p in tmp_path.iterdir() if "partial" in p.name] == []

@@ -1,0 +1,115 @@
+"""``usdanim build``: scan folder → fused, gravity-aligned, plane-segmented stage (and, with detections, objects).
+
+Each step is a plain-data function; this module only chains them and writes the layers atomically.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import staged_directory
+from .errors import InputError
+from .progress import info, track
+from .scan.reader import ReadOptions, ScanFolder
+from .scene.fusion import FusionOptions, TsdfFusion
+from .scene.gravity import Alignment, align
+from .scene.mesh import TriMesh
+from .scene.plane_classes import classify_planes, transform_plane
+from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """Everything ``usdanim build`` can be told; stored in ``scene.usda``'s customLayerData."""
+
+    voxel_size: float = 0.02
+    frame_step: int = 1
+    depth_scale: float = 1000.0
+    depth_max: float = 5.0
+    device: str = "CPU:0"
+    skip_corrupt: bool = False
+
+    def read_options(self) -> ReadOptions:
+        return ReadOptions(self.frame_step, self.depth_scale, self.depth_max, skip_corrupt=self.skip_corrupt)
+
+    def fusion_options(self) -> FusionOptions:
+        return FusionOptions(voxel_size=self.voxel_size, depth_max=self.depth_max, device=self.device)
+
+
+@dataclass
+class SceneModel:
+    """The build's result in plain data. mesh: stage frame. alignment: scan → stage. planes: stage frame."""
+
+    mesh: TriMesh
+    alignment: Alignment
+    segmentation: PlaneSegmentation
+    camera_poses_stage: np.ndarray
+    timings: dict[str, float] = field(default_factory=dict)
+    skipped: str = ""
+
+
+def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) -> SceneModel:
+    """Read, fuse, segment planes, align to gravity and classify planes."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    scan = ScanFolder(scan_dir, options.read_options())
+    scan.check_depth_units()
+    if options.voxel_size <= 0.003 or options.voxel_size > 0.2:
+        raise InputError(None, f"--voxel-size {options.voxel_size} m is outside 0.003..0.2")
+    fusion = TsdfFusion(scan.K_depth, options.fusion_options())
+    poses = []
+    for frame in track(scan.iter_frames(), "build: fusing frames", total=len(scan)):
+        fusion.integrate(frame)
+        poses.append(frame.pose)
+    if not poses:
+        raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")
+    info(f"build: {scan.skipped.summary()}")
+    mesh_scan = fusion.extract()
+    timings["fusion"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
+    timings["planes"] = time.perf_counter() - t
+    poses_scan = np.stack(poses)
+    alignment = align(mesh_scan, seg, poses_scan)
+    if not alignment.floor_found:
+        info("build: no floor plane found below the cameras; the floor height is the lowest 1% of the mesh")
+    m = alignment.scan_to_stage
+    mesh = mesh_scan.transformed(m)
+    poses_stage = np.einsum("ij,njk->nik", m, poses_scan)
+    seg.planes = [transform_plane(p, m) for p in seg.planes]
+    classify_planes(seg.planes, seg.face_plane, mesh.vertices, mesh.faces, poses_stage[:, 1, 3])
+    return SceneModel(mesh, alignment, seg, poses_stage, timings, scan.skipped.summary())
+
+
+def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str) -> Path:
+    """Write ``scene.usda`` and its layers into ``out`` atomically (a failure leaves ``out`` untouched)."""
+    from .usd.layout import PLANES_LAYER, SCAN_LAYER, SCENE
+    from .usd.scene_layers import write_planes_layer, write_root, write_scan_layer
+
+    out = Path(out)
+    with staged_directory(out) as stage_dir:
+        write_scan_layer(stage_dir / SCAN_LAYER, model.mesh)
+        write_planes_layer(stage_dir / PLANES_LAYER, model.segmentation.planes, model.segmentation.face_plane)
+        recorded = {k: v for k, v in asdict(options).items()}
+        recorded["scan"] = scan_name
+        write_root(stage_dir / SCENE, model.alignment.scan_to_stage, [SCAN_LAYER, PLANES_LAYER], recorded)
+    return out / SCENE
+
+
+def build(scan_dir: str | Path, out: str | Path, options: BuildOptions = BuildOptions()) -> Path:
+    """The whole ``usdanim build``; returns the path of ``scene.usda``."""
+    model = reconstruct(scan_dir, options)
+    path = write_scene(out, model, options, Path(scan_dir).resolve().name)
+    counts: dict[str, int] = {}
+    for p in model.segmentation.planes:
+        counts[p.label] = counts.get(p.label, 0) + 1
+    info(
+        f"build: {len(model.mesh.faces)} faces, {len(model.segmentation.planes)} planes "
+        f"({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}) -> {path}"
+    )
+    return path

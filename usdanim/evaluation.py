@@ -1,0 +1,80 @@
+"""``usdanim eval``: measure a built stage against a synthetic scan's ground truth (``SCAN/ground_truth``).
+
+Mesh accuracy / completeness follow the usual reconstruction benchmark: accuracy is the mean distance from the
+reconstruction to the true surface, completeness the mean distance from the observed true surface
+(``observed_points.ply``) to the reconstruction, and the F-score at τ combines the shares within τ.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .open3d_lib import open3d
+from .scene.mesh import TriMesh
+from .synth.ply import read_ply
+
+
+def load_ground_truth(scan: str | Path) -> tuple[dict, TriMesh, np.ndarray]:
+    """scene.json, the true mesh (pose frame) and the observed true points (pose frame)."""
+    gt_dir = Path(scan) / "ground_truth"
+    scene = gt_dir / "scene.json"
+    if not scene.exists():
+        raise InputError(gt_dir, "no ground truth here (only scans made by `usdanim synth` have it)")
+    summary = json.loads(scene.read_text())
+    mesh = read_ply(gt_dir / "mesh.ply")
+    observed = read_ply(gt_dir / "observed_points.ply")["vertices"]
+    return summary, TriMesh(mesh["vertices"], mesh["faces"]), observed
+
+
+def distances_to_mesh(points: np.ndarray, mesh: TriMesh) -> np.ndarray:
+    """(n,) unsigned distance (m) from each point to the surface of ``mesh`` (Open3D ray-casting scene)."""
+    o3d = open3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
+    )
+    return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy().astype(np.float64)
+
+
+def mesh_metrics(recon: TriMesh, truth: TriMesh, observed: np.ndarray, tau: float = 0.05) -> dict[str, float]:
+    """Accuracy, completeness (mean m), precision, recall and F-score at ``tau`` m; both meshes in one frame."""
+    acc = distances_to_mesh(recon.vertices, truth)
+    comp = distances_to_mesh(observed, recon)
+    precision = float(np.mean(acc < tau))
+    recall = float(np.mean(comp < tau))
+    f = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
+    return {
+        "accuracy_mean_m": float(acc.mean()),
+        "completeness_mean_m": float(comp.mean()),
+        "precision": precision,
+        "recall": recall,
+        "fscore": float(f),
+        "tau_m": tau,
+    }
+
+
+def floor_metrics(scan_to_stage: np.ndarray, summary: dict) -> dict[str, float]:
+    """Angle (degrees) between the stage's up axis and the true floor normal, and the true floor's height error."""
+    n_true = np.array(summary["floor"]["normal"])
+    p_true = np.array(summary["floor"]["point"])
+    r, t = scan_to_stage[:3, :3], scan_to_stage[:3, 3]
+    up_scan = r.T @ np.array([0.0, 1.0, 0.0])
+    angle = float(np.degrees(np.arccos(np.clip(up_scan @ n_true, -1.0, 1.0))))
+    height = float((r @ p_true + t)[1])
+    return {"floor_normal_error_deg": angle, "floor_height_error_m": abs(height)}
+
+
+def evaluate(out: str | Path, scan: str | Path) -> dict:
+    """All metrics of the stage in ``out`` against ``scan``'s ground truth."""
+    from .usd.read import open_stage, scan_mesh, scan_to_stage
+
+    stage_path = Path(out) / "scene.usda" if Path(out).is_dir() else Path(out)
+    stage = open_stage(stage_path)
+    m = scan_to_stage(stage)
+    summary, truth, observed = load_ground_truth(scan)
+    recon_scan = scan_mesh(stage).transformed(np.linalg.inv(m))
+    return {"mesh": mesh_metrics(recon_scan, truth, observed), "floor": floor_metrics(m, summary)}

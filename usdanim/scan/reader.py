@@ -1,0 +1,259 @@
+"""Read a ScanNet-layout scan folder: frame discovery, intrinsics, poses and decoded RGB-D frames.
+
+Camera axes are OpenCV (x right, y down, z forward); poses are camera-to-world 4×4 in the scan's pose frame,
+metres. Depth images are uint16 in units of 1/``depth_scale`` metres; 0 and 65535 mean no depth.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .images import read_image, resize
+
+_INDEX = re.compile(r"^(?:frame-)?(\d+)$")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
+@dataclass(frozen=True)
+class ReadOptions:
+    """How to read a scan: every ``frame_step``-th frame, depth units and range, strictness."""
+
+    frame_step: int = 1
+    depth_scale: float = 1000.0
+    depth_max: float = 5.0
+    depth_min: float = 0.1
+    skip_corrupt: bool = False
+
+
+@dataclass
+class Frame:
+    """One decoded RGB-D frame.
+
+    depth_raw: (h, w) uint16 in units of 1/depth_scale metres, 0 = none (also outside [depth_min, depth_max]).
+    color: (h, w, 3) uint8 RGB, resized to the depth image. pose: (4, 4) float64 camera-to-world.
+    """
+
+    index: int
+    stem: str
+    depth_raw: np.ndarray
+    depth_scale: float
+    color: np.ndarray
+    pose: np.ndarray
+
+    @property
+    def depth(self) -> np.ndarray:
+        """(h, w) float32 metres, 0 = none."""
+        return self.depth_raw.astype(np.float32) / np.float32(self.depth_scale)
+
+
+@dataclass
+class SkipLog:
+    """What was skipped and why, for the one summary line."""
+
+    reasons: dict[str, list[str]] = field(default_factory=dict)
+
+    def add(self, reason: str, item: str) -> None:
+        self.reasons.setdefault(reason, []).append(item)
+
+    @property
+    def count(self) -> int:
+        return sum(len(v) for v in self.reasons.values())
+
+    def summary(self, what: str = "frames") -> str:
+        """``"skipped 3 frames: 2 non-finite pose (pose/4.txt, pose/9.txt), 1 missing depth (17)"``."""
+        if not self.reasons:
+            return f"skipped 0 {what}"
+        parts = []
+        for reason, items in sorted(self.reasons.items()):
+            shown = ", ".join(items[:4]) + (", ..." if len(items) > 4 else "")
+            parts.append(f"{len(items)} {reason} ({shown})")
+        return f"skipped {self.count} {what}: " + "; ".join(parts)
+
+
+def _index_files(folder: Path, suffixes: tuple[str, ...]) -> dict[int, Path]:
+    out: dict[int, Path] = {}
+    if not folder.is_dir():
+        return out
+    for p in folder.iterdir():
+        if p.suffix.lower() in suffixes:
+            m = _INDEX.match(p.stem)
+            if m:
+                out.setdefault(int(m.group(1)), p)
+    return out
+
+
+def read_matrix(path: Path, what: str) -> np.ndarray:
+    """Parse a whitespace-separated matrix file; ``InputError`` naming the file when it is not numbers."""
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(path, f"{what} file is missing") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read {what} file ({exc.strerror})") from None
+    rows = [line.split() for line in text.splitlines() if line.strip()]
+    try:
+        values = np.array([[float(v) for v in row] for row in rows], dtype=np.float64)
+    except ValueError:
+        raise InputError(path, f"{what} file is not a matrix of numbers") from None
+    if values.ndim != 2 or len({len(r) for r in rows}) != 1:
+        raise InputError(path, f"{what} file has rows of different lengths")
+    return values
+
+
+def read_intrinsics(path: Path) -> np.ndarray:
+    """(3, 3) K from a 4×4 (ScanNet) or 3×3 intrinsic file, checked for plausibility."""
+    m = read_matrix(path, "intrinsic")
+    if m.shape not in ((4, 4), (3, 3), (3, 4)):
+        raise InputError(path, f"intrinsic matrix must be 4x4 or 3x3, got {m.shape[0]}x{m.shape[1]}")
+    k = m[:3, :3]
+    if not np.all(np.isfinite(k)) or k[0, 0] <= 0 or k[1, 1] <= 0 or k[0, 1] != 0 or np.any(k[2] != [0, 0, 1]):
+        raise InputError(path, "intrinsic matrix is not a pinhole K (fx, fy > 0, last row 0 0 1)")
+    return k
+
+
+class ScanFolder:
+    """A scan folder: the list of frames with colour, depth and pose, and the depth camera's intrinsics."""
+
+    def __init__(self, root: str | Path, options: ReadOptions = ReadOptions()) -> None:
+        root = Path(root)
+        if not root.exists():
+            raise InputError(root, "scan folder does not exist")
+        if not root.is_dir():
+            raise InputError(root, "scan folder is not a folder")
+        for sub in ("depth", "pose"):
+            if not (root / sub).is_dir():
+                raise InputError(root / sub, "missing: a ScanNet-layout scan needs color/, depth/, pose/, intrinsic/")
+        if options.frame_step < 1:
+            raise InputError(None, "--frame-step must be at least 1")
+        if not options.depth_scale > 0:
+            raise InputError(None, "--depth-scale must be positive")
+        self.root = root
+        self.options = options
+        self.K_depth = read_intrinsics(root / "intrinsic" / "intrinsic_depth.txt")
+        color_k = root / "intrinsic" / "intrinsic_color.txt"
+        self.K_color = read_intrinsics(color_k) if color_k.exists() else None
+        self.skipped = SkipLog()
+        depth = _index_files(root / "depth", (".png",))
+        color = _index_files(root / "color", IMAGE_SUFFIXES)
+        pose = _index_files(root / "pose", (".txt",))
+        indices = sorted(set(depth) | set(color) | set(pose))[:: options.frame_step]
+        self.frames: list[tuple[int, Path, Path, np.ndarray]] = []
+        for i in indices:
+            if i not in pose:
+                self.skipped.add("missing pose", str(i))
+                continue
+            if i not in depth:
+                self.skipped.add("missing depth", str(i))
+                continue
+            if i not in color:
+                self.skipped.add("missing colour", str(i))
+                continue
+            m = read_matrix(pose[i], "pose")
+            if m.shape != (4, 4):
+                raise InputError(pose[i], f"pose must be a 4x4 matrix, got {m.shape[0]}x{m.shape[1]}")
+            if not np.all(np.isfinite(m)):
+                self.skipped.add("non-finite pose", f"pose/{pose[i].name}")
+                continue
+            if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-6) or abs(np.linalg.det(m[:3, :3]) - 1) > 1e-3:
+                raise InputError(pose[i], "pose is not a rigid camera-to-world transform")
+            self.frames.append((i, depth[i], color[i], m))
+        if not self.frames:
+            raise InputError(root, f"no valid frame ({self.skipped.summary()})")
+        self._depth_shape: tuple[int, int] | None = None
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(n, 4, 4) camera-to-world poses of the valid frames, in order."""
+        return np.stack([f[3] for f in self.frames])
+
+    def check_depth_units(self, samples: int = 5) -> None:
+        """Fail early when the depth images' units do not match ``depth_scale`` (e.g. metres stored as uint16)."""
+        picks = np.linspace(0, len(self.frames) - 1, min(samples, len(self.frames))).astype(int)
+        medians = []
+        for k in picks:
+            path = self.frames[k][1]
+            raw = self._read_depth_raw(path)
+            if raw is None:
+                continue
+            valid = raw[(raw > 0) & (raw < 65535)]
+            if valid.size > 100:
+                medians.append(float(np.median(valid)) / self.options.depth_scale)
+        if not medians:
+            return
+        median = float(np.median(medians))
+        if median < 0.1:
+            raise InputError(
+                self.frames[picks[0]][1],
+                f"depth looks like the wrong unit: median {median * 1000:.1f} mm at depth scale "
+                f"{self.options.depth_scale:g} (metres stored as uint16?); pass --depth-scale",
+            )
+        if median > 20.0:
+            raise InputError(
+                self.frames[picks[0]][1],
+                f"depth looks like the wrong unit: median {median:.1f} m at depth scale "
+                f"{self.options.depth_scale:g}; pass --depth-scale",
+            )
+
+    def _read_depth_raw(self, path: Path) -> np.ndarray | None:
+        try:
+            raw = read_image(path)
+        except InputError:
+            if self.options.skip_corrupt:
+                return None
+            raise
+        if raw.ndim != 2 or raw.dtype != np.uint16:
+            raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {raw.dtype} with shape {raw.shape}")
+        return raw
+
+    def _decode(self, k: int) -> Frame | None:
+        index, depth_path, color_path, pose = self.frames[k]
+        raw = self._read_depth_raw(depth_path)
+        if raw is None:
+            self.skipped.add("corrupt depth", str(depth_path.relative_to(self.root)))
+            return None
+        try:
+            color = read_image(color_path)
+        except InputError:
+            if not self.options.skip_corrupt:
+                raise
+            self.skipped.add("corrupt colour", str(color_path.relative_to(self.root)))
+            return None
+        if color.ndim == 2:
+            color = np.repeat(color[..., None], 3, axis=2)
+        color = np.ascontiguousarray(color[..., :3])
+        if color.dtype != np.uint8:
+            color = (color >> 8).astype(np.uint8)
+        h, w = raw.shape
+        if color.shape[:2] != (h, w):
+            color = resize(color, w, h)
+        o = self.options
+        lo, hi = o.depth_min * o.depth_scale, o.depth_max * o.depth_scale
+        depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
+        return Frame(index, depth_path.stem, depth, o.depth_scale, color, pose)
+
+    def iter_frames(self, workers: int = 2, prefetch: int = 4) -> Iterator[Frame]:
+        """Decode frames on worker threads (reading overlaps the consumer's work), yielding them in order.
+
+        Corrupt images raise ``InputError`` naming the file unless ``skip_corrupt`` is set; then they are skipped
+        and counted in ``skipped``.
+        """
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(self._decode, k) for k in range(min(prefetch, len(self.frames)))]
+            next_k = len(futures)
+            while futures:
+                frame = futures.pop(0).result()
+                if next_k < len(self.frames):
+                    futures.append(pool.submit(self._decode, next_k))
+                    next_k += 1
+                if frame is not None:
+                    yield frame

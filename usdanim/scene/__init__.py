@@ -1,0 +1,1 @@
+"""Scene understanding: fusion, gravity alignment, planes, object instances and collision proxies."""

@@ -1,0 +1,95 @@
+"""TSDF fusion of RGB-D frames into a coloured triangle mesh with Open3D's tensor ``VoxelBlockGrid``."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..open3d_lib import open3d
+from ..scan.reader import Frame
+from .mesh import TriMesh, canonical_order
+
+
+@dataclass(frozen=True)
+class FusionOptions:
+    """TSDF parameters: voxel size (m), block resolution (voxels per block edge), truncation (voxels), device."""
+
+    voxel_size: float = 0.02
+    block_resolution: int = 8
+    block_count: int = 60000
+    depth_max: float = 5.0
+    device: str = "CPU:0"
+    min_component_fraction: float = 0.002  # components smaller than this share of all faces are dropped
+    min_component_faces: int = 200
+
+
+class TsdfFusion:
+    """Incremental TSDF integration in the scan's pose frame."""
+
+    def __init__(self, K: np.ndarray, options: FusionOptions = FusionOptions()) -> None:
+        o3d = open3d()
+        self.o3d = o3d
+        self.options = options
+        try:
+            self.device = o3d.core.Device(options.device)
+            o3d.core.Tensor([0], device=self.device)
+        except RuntimeError as exc:
+            raise ValueError(f"--device {options.device}: not available ({exc})") from None
+        self.K = o3d.core.Tensor(np.asarray(K, dtype=np.float64))
+        self.grid = o3d.t.geometry.VoxelBlockGrid(
+            attr_names=("tsdf", "weight", "color"),
+            attr_dtypes=(o3d.core.float32, o3d.core.float32, o3d.core.float32),
+            attr_channels=((1), (1), (3)),
+            voxel_size=options.voxel_size,
+            block_resolution=options.block_resolution,
+            block_count=options.block_count,
+            device=self.device,
+        )
+        self.frames = 0
+
+    def integrate(self, frame: Frame) -> None:
+        """Integrate one frame (uint16 depth, colour uint8 RGB at depth resolution, camera-to-world pose)."""
+        o3d = self.o3d
+        depth = o3d.t.geometry.Image(np.ascontiguousarray(frame.depth_raw[..., None])).to(self.device)
+        color = o3d.t.geometry.Image(np.ascontiguousarray(frame.color)).to(self.device)
+        extrinsic = o3d.core.Tensor(np.linalg.inv(frame.pose))
+        depth_max = self.options.depth_max
+        scale = float(frame.depth_scale)
+        blocks = self.grid.compute_unique_block_coordinates(depth, self.K, extrinsic, scale, depth_max)
+        self.grid.integrate(blocks, depth, color, self.K, self.K, extrinsic, scale, depth_max)
+        self.frames += 1
+
+    def extract(self) -> TriMesh:
+        """Marching-cubes mesh with vertex colours and normals; small floating components removed."""
+        # Surfaces must be seen by 3 frames (noise rejection), fewer for short scans.
+        weight_threshold = float(min(3, max(1, self.frames // 20)))
+        mesh = self.grid.extract_triangle_mesh(weight_threshold=weight_threshold).to_legacy()
+        if len(mesh.triangles) == 0:
+            raise ValueError("TSDF fusion produced an empty mesh (no depth in range?)")
+        mesh.remove_duplicated_vertices()
+        mesh.remove_degenerate_triangles()
+        clusters, counts, _ = mesh.cluster_connected_triangles()
+        clusters = np.asarray(clusters)
+        counts = np.asarray(counts)
+        keep_min = max(self.options.min_component_faces, self.options.min_component_fraction * len(clusters))
+        mesh.remove_triangles_by_mask(counts[clusters] < keep_min)
+        mesh.remove_unreferenced_vertices()
+        mesh.compute_vertex_normals()
+        return canonical_order(
+            TriMesh(
+                np.asarray(mesh.vertices, dtype=np.float64),
+                np.asarray(mesh.triangles, dtype=np.int64),
+                np.asarray(mesh.vertex_colors, dtype=np.float32),
+                np.asarray(mesh.vertex_normals, dtype=np.float32),
+            )
+        )
+
+
+def fuse(frames: Iterable[Frame], K: np.ndarray, options: FusionOptions = FusionOptions()) -> TriMesh:
+    """Integrate every frame, then extract the mesh."""
+    fusion = TsdfFusion(K, options)
+    for frame in frames:
+        fusion.integrate(frame)
+    return fusion.extract()

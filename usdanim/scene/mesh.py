@@ -1,0 +1,82 @@
+"""The plain-data triangle mesh every scene step passes around."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class TriMesh:
+    """A triangle mesh.
+
+    vertices: (n, 3) float64 metres. faces: (m, 3) int64. colors: (n, 3) float32 linear 0..1 or None.
+    normals: (n, 3) float32 unit vertex normals or None.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colors: np.ndarray | None = None
+    normals: np.ndarray | None = None
+
+    def transformed(self, m: np.ndarray) -> TriMesh:
+        """The mesh under the rigid 4×4 ``m`` (column-vector convention, p' = m · [p, 1])."""
+        r, t = m[:3, :3], m[:3, 3]
+        normals = None if self.normals is None else (self.normals @ r.T).astype(np.float32)
+        return TriMesh(self.vertices @ r.T + t, self.faces, self.colors, normals)
+
+    def face_centroids(self) -> np.ndarray:
+        """(m, 3) float64."""
+        return self.vertices[self.faces].mean(axis=1)
+
+    def face_normals_areas(self) -> tuple[np.ndarray, np.ndarray]:
+        """(m, 3) unit face normals (right-hand rule) and (m,) areas in m²."""
+        tri = self.vertices[self.faces]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        norm = np.linalg.norm(cross, axis=1)
+        normals = cross / np.maximum(norm, 1e-20)[:, None]
+        return normals, 0.5 * norm
+
+
+def canonical_order(mesh: TriMesh) -> TriMesh:
+    """The same mesh with vertices sorted by position and faces by their vertices.
+
+    Open3D's multi-threaded hash map returns marching-cubes output in a run-dependent order; sorting makes the
+    mesh, and every face index derived from it, identical across runs. Each face keeps its orientation (its
+    indices are rotated, never swapped).
+    """
+    v = mesh.vertices
+    order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    faces = rank[mesh.faces]
+    # rotate each face so that its smallest index comes first (orientation preserved)
+    shift = np.argmin(faces, axis=1)
+    rows = np.arange(len(faces))[:, None]
+    faces = faces[rows, (shift[:, None] + np.arange(3)[None, :]) % 3]
+    forder = np.lexsort((faces[:, 2], faces[:, 1], faces[:, 0]))
+    return TriMesh(
+        v[order],
+        faces[forder],
+        None if mesh.colors is None else mesh.colors[order],
+        None if mesh.normals is None else mesh.normals[order],
+    )
+
+
+def smoothed_face_normals(mesh: TriMesh, iterations: int = 2) -> np.ndarray:
+    """(m, 3) unit face normals averaged over the neighbourhood (face → vertex → face, ``iterations`` times).
+
+    Marching-cubes faces of a noisy TSDF point every which way; their neighbourhood average is what a plane
+    test should compare.
+    """
+    normals, areas = mesh.face_normals_areas()
+    n_vertices = len(mesh.vertices)
+    flat = mesh.faces.ravel()
+    for _ in range(iterations):
+        weighted = np.repeat(normals * areas[:, None], 3, axis=0)
+        vertex = np.stack([np.bincount(flat, weighted[:, k], minlength=n_vertices) for k in range(3)], axis=1)
+        vertex = vertex.astype(np.float64)
+        normals = vertex[mesh.faces].sum(axis=1)
+        normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-20)[:, None]
+    return normals

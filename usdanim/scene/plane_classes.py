@@ -1,0 +1,57 @@
+"""Class every plane segment of a gravity-aligned mesh: floor, wall, ceiling, horizontal (walkable), other.
+
+Stage frame: Y-up, metres, floor at y = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .planes import Plane
+
+HORIZONTAL_COS = np.cos(np.deg2rad(10.0))
+VERTICAL_SIN = np.sin(np.deg2rad(10.0))
+PLANE_CLASSES = ("floor", "wall", "ceiling", "horizontal", "other")
+
+
+def transform_plane(plane: Plane, m: np.ndarray) -> Plane:
+    """The plane under the rigid 4×4 ``m``."""
+    normal = m[:3, :3] @ plane.normal
+    centroid = m[:3, :3] @ plane.centroid + m[:3, 3]
+    return Plane(normal, float(normal @ centroid), centroid, plane.area, plane.label)
+
+
+def classify_planes(
+    planes: list[Plane],
+    face_plane: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    camera_heights: np.ndarray,
+    floor_tolerance: float = 0.05,
+) -> list[Plane]:
+    """Set ``label`` on each plane (stage frame) and return them.
+
+    floor: facing up at y ≈ 0. ceiling: facing down above every camera. horizontal: facing up between 5 cm and
+    2.2 m (tables, seats, platforms: walkable). wall: vertical, at least 0.5 m² and 1 m tall, with almost no
+    scanned surface behind it. other: the rest.
+    """
+    y = vertices[:, 1]
+    top = float(np.percentile(camera_heights, 90)) if len(camera_heights) else 1.5
+    for index, plane in enumerate(planes):
+        ny = plane.normal[1]
+        h = plane.centroid[1]
+        plane.label = "other"
+        if ny > HORIZONTAL_COS:
+            if abs(h) < floor_tolerance:
+                plane.label = "floor"
+            elif floor_tolerance <= h < 2.2:
+                plane.label = "horizontal"
+        elif ny < -HORIZONTAL_COS and h > top:
+            plane.label = "ceiling"
+        elif abs(ny) < VERTICAL_SIN and plane.area >= 0.5:
+            fv = np.unique(faces[face_plane == index])
+            extent = y[fv].max() - y[fv].min()
+            behind = (vertices @ plane.normal) < plane.offset - 0.15
+            if extent >= 1.0 and behind.mean() < 0.03:
+                plane.label = "wall"
+    return planes

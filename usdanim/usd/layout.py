@@ -1,0 +1,25 @@
+"""Layer file names and prim paths of the stage contract (../shared/DESIGN.md)."""
+
+from __future__ import annotations
+
+SCENE = "scene.usda"
+LAYERS_DIR = "layers"
+SCAN_LAYER = "layers/scan.usdc"
+PLANES_LAYER = "layers/planes.usda"
+OBJECTS_LAYER = "layers/objects.usda"
+PROXIES_LAYER = "layers/proxies.usda"
+SCENE_LAYERS_STRONGEST_FIRST = (PROXIES_LAYER, OBJECTS_LAYER, PLANES_LAYER, SCAN_LAYER)
+
+WORLD = "/World"
+SCAN_XFORM = "/World/Scan"
+SCAN_MESH = "/World/Scan/Mesh"
+OBJECTS = "/World/Objects"
+ROOM = "/World/Room"
+SKETCH = "/World/Sketch"
+AVATAR = "/World/Avatar"
+
+PLANE_FAMILY = "plane"
+OBJECT_FAMILY = "object"
+
+TIME_CODES_PER_SECOND = 30.0
+SCAN_TO_STAGE_KEY = "usdanim:scanToStage"

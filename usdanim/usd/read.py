@@ -1,0 +1,64 @@
+"""Read back what the build wrote: the scan mesh, the scan-to-stage matrix, the plane and object subsets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pxr import Usd, UsdGeom
+
+from ..errors import InputError
+from ..scene.mesh import TriMesh
+from .layout import SCAN_MESH, SCAN_TO_STAGE_KEY
+
+
+def open_stage(path: str | Path) -> Usd.Stage:
+    """Open a stage; ``InputError`` naming the file when it is missing or not USD."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "stage does not exist")
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Exception as exc:  # pxr raises Tf.ErrorException
+        raise InputError(path, f"not a readable USD stage ({str(exc).strip().splitlines()[-1]})") from None
+    if stage is None:
+        raise InputError(path, "not a readable USD stage")
+    return stage
+
+
+def scan_to_stage(stage: Usd.Stage) -> np.ndarray:
+    """(4, 4) column-vector rigid map from the scan's pose frame to the stage (p_stage = M · [p, 1])."""
+    data = stage.GetRootLayer().customLayerData
+    if SCAN_TO_STAGE_KEY not in data:
+        raise InputError(stage.GetRootLayer().realPath, f"customLayerData has no {SCAN_TO_STAGE_KEY}")
+    return np.array(data[SCAN_TO_STAGE_KEY], dtype=np.float64).T
+
+
+def scan_mesh(stage: Usd.Stage) -> TriMesh:
+    """``/World/Scan/Mesh`` as a triangle mesh in the stage frame (colours as authored, linear)."""
+    prim = stage.GetPrimAtPath(SCAN_MESH)
+    if not prim or not prim.IsA(UsdGeom.Mesh):
+        raise InputError(stage.GetRootLayer().realPath, f"no mesh at {SCAN_MESH}")
+    mesh = UsdGeom.Mesh(prim)
+    points = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get())
+    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
+    if len(counts) and not np.all(counts == 3):
+        raise InputError(stage.GetRootLayer().realPath, f"{SCAN_MESH} is not a triangle mesh")
+    colors = mesh.GetDisplayColorPrimvar().Get()
+    normals = mesh.GetNormalsAttr().Get()
+    return TriMesh(
+        points,
+        indices.reshape(-1, 3),
+        None if colors is None else np.asarray(colors, dtype=np.float32),
+        None if normals is None else np.asarray(normals, dtype=np.float32),
+    )
+
+
+def subsets(stage: Usd.Stage, family: str) -> dict[str, np.ndarray]:
+    """Name → face indices of the GeomSubsets of ``/World/Scan/Mesh`` in ``family``."""
+    mesh = UsdGeom.Imageable(stage.GetPrimAtPath(SCAN_MESH))
+    out = {}
+    for subset in UsdGeom.Subset.GetGeomSubsets(mesh, UsdGeom.Tokens.face, family):
+        out[subset.GetPrim().GetName()] = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int64)
+    return out

@@ -1,0 +1,127 @@
+"""Write the scene's layers: ``scene.usda`` (root), ``layers/scan.usdc`` and ``layers/planes.usda``.
+
+Stage frame: Y-up, metres, floor at y = 0. Colours are written linear (USD's displayColor convention).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom, Vt
+
+from ..scene.mesh import TriMesh
+from ..scene.planes import Plane
+from .layers import create_layer, stage_for
+from .layout import PLANE_FAMILY, SCAN_MESH, SCAN_TO_STAGE_KEY, SCAN_XFORM, SCENE_LAYERS_STRONGEST_FIRST, WORLD
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """sRGB-encoded 0..1 values to linear 0..1."""
+    c = np.clip(c, 0.0, 1.0)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _define_world(stage: Usd.Stage) -> None:
+    world = UsdGeom.Xform.Define(stage, WORLD)
+    Usd.ModelAPI(world.GetPrim()).SetKind(Kind.Tokens.assembly)
+
+
+def write_scan_layer(path: str | Path, mesh: TriMesh) -> None:
+    """``/World/Scan/Mesh``: points, triangles, vertex normals and vertex displayColor (linear)."""
+    layer = create_layer(path, "scan")
+    stage = stage_for(layer)
+    _define_world(stage)
+    UsdGeom.Xform.Define(stage, SCAN_XFORM)
+    usd_mesh = UsdGeom.Mesh.Define(stage, SCAN_MESH)
+    points = mesh.vertices.astype(np.float32)
+    usd_mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
+    usd_mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(mesh.faces), 3, dtype=np.int32)))
+    usd_mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mesh.faces.astype(np.int32).ravel()))
+    usd_mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    usd_mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    usd_mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
+    if mesh.normals is not None:
+        usd_mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(mesh.normals.astype(np.float32)))
+        usd_mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+    if mesh.colors is not None:
+        color = usd_mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
+        color.Set(Vt.Vec3fArray.FromNumpy(srgb_to_linear(mesh.colors).astype(np.float32)))
+    layer.Save()
+
+
+def plane_subset_names(planes: Sequence[Plane]) -> list[str]:
+    """Subset name per plane: ``floor`` for floor planes (one subset), ``wall_00``, ``horizontal_03``, ..."""
+    counters: dict[str, int] = {}
+    names = []
+    for plane in planes:
+        if plane.label == "floor":
+            names.append("floor")
+            continue
+        k = counters.get(plane.label, 0)
+        counters[plane.label] = k + 1
+        names.append(f"{plane.label}_{k:02d}")
+    return names
+
+
+def write_planes_layer(path: str | Path, planes: Sequence[Plane], face_plane: np.ndarray) -> None:
+    """GeomSubsets (family ``plane``, non-overlapping) of ``/World/Scan/Mesh``; every floor plane in ``floor``.
+
+    Each subset carries ``usdanim:class`` (token) and its plane: ``usdanim:normal`` (float3, unit, stage
+    frame), ``usdanim:offset`` (float, normal · p = offset, metres) and ``usdanim:area`` (float, m²).
+    """
+    layer = create_layer(path, "planes")
+    stage = stage_for(layer)
+    mesh_prim = stage.OverridePrim(SCAN_MESH)
+    names = plane_subset_names(planes)
+    groups: dict[str, list[int]] = {}
+    for index, name in enumerate(names):
+        groups.setdefault(name, []).append(index)
+    for name, members in groups.items():
+        faces = np.sort(np.concatenate([np.nonzero(face_plane == i)[0] for i in members])).astype(np.int32)
+        subset = UsdGeom.Subset.Define(stage, f"{SCAN_MESH}/{name}")
+        subset.CreateElementTypeAttr(UsdGeom.Tokens.face)
+        subset.CreateFamilyNameAttr(PLANE_FAMILY)
+        subset.CreateIndicesAttr(Vt.IntArray.FromNumpy(faces))
+        area = sum(planes[i].area for i in members)
+        if name == "floor":
+            normal, offset = np.array([0.0, 1.0, 0.0]), 0.0
+        else:
+            normal, offset = planes[members[0]].normal, planes[members[0]].offset
+        prim = subset.GetPrim()
+        prim.CreateAttribute("usdanim:class", Sdf.ValueTypeNames.Token, custom=True).Set(planes[members[0]].label)
+        prim.CreateAttribute("usdanim:normal", Sdf.ValueTypeNames.Float3, custom=True).Set(
+            Gf.Vec3f(*[round(float(v), 5) for v in normal])
+        )
+        prim.CreateAttribute("usdanim:offset", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(offset), 5))
+        prim.CreateAttribute("usdanim:area", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(area), 4))
+    UsdGeom.Subset.SetFamilyType(UsdGeom.Imageable(mesh_prim), PLANE_FAMILY, UsdGeom.Tokens.nonOverlapping)
+    mark_ancestors_over(layer, SCAN_MESH)
+    layer.Save()
+
+
+def mark_ancestors_over(layer: Sdf.Layer, path: str) -> None:
+    """Make ``path`` and its ancestors ``over`` specs: a layer that only adds to prims of another layer must
+    not (re)define them (UsdGeom's Define turns missing ancestors into typeless ``def``s)."""
+    prim_path = Sdf.Path(path)
+    while prim_path != Sdf.Path.absoluteRootPath:
+        spec = layer.GetPrimAtPath(prim_path)
+        if spec is not None and not spec.typeName:
+            spec.specifier = Sdf.SpecifierOver
+        prim_path = prim_path.GetParentPath()
+
+
+def write_root(path: str | Path, scan_to_stage: np.ndarray, present: Sequence[str], options: dict) -> None:
+    """``scene.usda``: sublayers ``present`` (in contract order, strongest first), ``/World`` (assembly), and
+    ``usdanim:scanToStage`` (Gf.Matrix4d, row vectors: p_stage = [p, 1] · M) with the options used."""
+    extra = {
+        SCAN_TO_STAGE_KEY: Gf.Matrix4d(np.asarray(scan_to_stage, dtype=np.float64).T.tolist()),
+        "usdanim:options": {k: options[k] for k in sorted(options)},
+    }
+    layer = create_layer(path, "build", extra)
+    world = Sdf.PrimSpec(layer.pseudoRoot, WORLD.strip("/"), Sdf.SpecifierDef, "Xform")
+    world.SetInfo("kind", Kind.Tokens.assembly)
+    layer.subLayerPaths = [p for p in SCENE_LAYERS_STRONGEST_FIRST if p in present]
+    layer.Save()
