@@ -7,6 +7,7 @@ import pytest
 from conftest import copy_frames
 
 from usdanim.cli import main
+from usdanim.errors import InputError
 from usdanim.scan.images import read_image, write_image
 from usdanim.scan.reader import ReadOptions, ScanFolder
 
@@ -28,7 +29,11 @@ def test_reads_frames_resizes_colour_to_depth(small_scan):
     scan = ScanFolder(small_scan)
     assert len(scan) == 4
     frame = next(scan.iter_frames())
-    assert frame.color.shape == (480, 640, 3) and frame.depth_raw.shape == (480, 640)
+    assert frame.color.shape == (968, 1296, 3) and frame.depth_raw.shape == (480, 640)
+    assert np.allclose(frame.K_color, np.loadtxt(small_scan / "intrinsic" / "intrinsic_color.txt")[:3, :3])
+    small = frame.color_at_depth()
+    assert small.shape == (480, 640, 3)
+    assert abs(small.astype(float).mean() - frame.color.astype(float).mean()) < 1.0
     assert frame.depth.dtype == np.float32 and 0.3 < np.median(frame.depth[frame.depth > 0]) < 5.0
 
 
@@ -120,3 +125,23 @@ def test_failed_build_leaves_existing_output_untouched(capsys, small_scan, tmp_p
     after = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert before == after
     assert [p.name for p in tmp_path.iterdir() if "partial" in p.name] == []
+
+
+def test_process_and_thread_decoding_give_the_same_frames(synth_scan):
+    scan = ScanFolder(synth_scan)
+    by_thread = list(scan.iter_frames(processes=False))
+    by_process = list(ScanFolder(synth_scan).iter_frames(processes=True, prefetch=3))
+    assert [f.index for f in by_thread] == [f.index for f in by_process] == [f[0] for f in scan.frames]
+    for a, b in zip(by_thread, by_process, strict=True):
+        assert np.array_equal(a.depth_raw, b.depth_raw) and np.array_equal(a.color, b.color)
+        assert np.array_equal(a.pose, b.pose)
+
+
+def test_process_decoding_reports_corrupt_files(small_scan):
+    bad = small_scan / "color" / "2.jpg"
+    bad.write_bytes(bad.read_bytes()[:200])
+    with pytest.raises(InputError, match="color/2.jpg"):
+        list(ScanFolder(small_scan).iter_frames(processes=True))
+    scan = ScanFolder(small_scan, ReadOptions(skip_corrupt=True))
+    assert len(list(scan.iter_frames(processes=True))) == 3
+    assert "corrupt colour (color/2.jpg)" in scan.skipped.summary()

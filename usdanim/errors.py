@@ -20,3 +20,6 @@ class InputError(UsdanimError, ValueError):
         message = " ".join(part.strip() for part in message.splitlines() if part.strip())  # always one line
         self.message = message
         super().__init__(message if path is None else f"{path}: {message}")
+
+    def __reduce__(self):  # picklable across worker processes
+        return (type(self), (self.path, self.message))

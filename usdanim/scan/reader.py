@@ -6,10 +6,13 @@ metres. Depth images are uint16 in units of 1/``depth_scale`` metres; 0 and 6553
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import re
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing import shared_memory
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +40,9 @@ class Frame:
     """One decoded RGB-D frame.
 
     depth_raw: (h, w) uint16 in units of 1/depth_scale metres, 0 = none (also outside [depth_min, depth_max]).
-    color: (h, w, 3) uint8 RGB, resized to the depth image. pose: (4, 4) float64 camera-to-world.
+    color: (hc, wc, 3) uint8 RGB as stored. K_color: (3, 3) of ``color``: the colour intrinsics, or the depth
+    intrinsics scaled to the colour size when the scan has none. pose: (4, 4) float64 camera-to-world (both
+    cameras share it, as in ScanNet exports).
     """
 
     index: int
@@ -45,7 +50,13 @@ class Frame:
     depth_raw: np.ndarray
     depth_scale: float
     color: np.ndarray
+    K_color: np.ndarray
     pose: np.ndarray
+
+    def color_at_depth(self) -> np.ndarray:
+        """(h, w, 3) uint8 colour resized to the depth image (DESIGN.md's reader contract)."""
+        h, w = self.depth_raw.shape
+        return resize(self.color, w, h)
 
     @property
     def depth(self) -> np.ndarray:
@@ -206,54 +217,168 @@ class ScanFolder:
 
     def _read_depth_raw(self, path: Path) -> np.ndarray | None:
         try:
-            raw = read_image(path)
+            return read_depth(path)
         except InputError:
             if self.options.skip_corrupt:
                 return None
             raise
-        if raw.ndim != 2 or raw.dtype != np.uint16:
-            raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {raw.dtype} with shape {raw.shape}")
-        return raw
 
-    def _decode(self, k: int) -> Frame | None:
+    def _frame(self, k: int, decoded: tuple[np.ndarray, np.ndarray] | str) -> Frame | None:
         index, depth_path, color_path, pose = self.frames[k]
-        raw = self._read_depth_raw(depth_path)
-        if raw is None:
-            self.skipped.add("corrupt depth", str(depth_path.relative_to(self.root)))
+        if isinstance(decoded, str):
+            path = depth_path if decoded == "depth" else color_path
+            self.skipped.add(f"corrupt {'depth' if decoded == 'depth' else 'colour'}", str(path.relative_to(self.root)))
             return None
-        try:
-            color = read_image(color_path)
-        except InputError:
-            if not self.options.skip_corrupt:
-                raise
-            self.skipped.add("corrupt colour", str(color_path.relative_to(self.root)))
-            return None
-        if color.ndim == 2:
-            color = np.repeat(color[..., None], 3, axis=2)
-        color = np.ascontiguousarray(color[..., :3])
-        if color.dtype != np.uint8:
-            color = (color >> 8).astype(np.uint8)
-        h, w = raw.shape
-        if color.shape[:2] != (h, w):
-            color = resize(color, w, h)
-        o = self.options
-        lo, hi = o.depth_min * o.depth_scale, o.depth_max * o.depth_scale
-        depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
-        return Frame(index, depth_path.stem, depth, o.depth_scale, color, pose)
+        depth, color = decoded
+        return Frame(index, depth_path.stem, depth, self.options.depth_scale, color,
+                     self._color_intrinsics(depth.shape, color.shape), pose)  # fmt: skip
 
-    def iter_frames(self, workers: int = 2, prefetch: int = 4) -> Iterator[Frame]:
-        """Decode frames on worker threads (reading overlaps the consumer's work), yielding them in order.
+    def _color_intrinsics(self, depth_shape: tuple[int, ...], color_shape: tuple[int, ...]) -> np.ndarray:
+        if self.K_color is not None:
+            return self.K_color
+        # No colour intrinsics: the colour image spans the depth camera's view, scaled to its size.
+        sx, sy = color_shape[1] / depth_shape[1], color_shape[0] / depth_shape[0]
+        k = self.K_depth.copy()
+        k[0, 0], k[0, 2] = k[0, 0] * sx, (k[0, 2] + 0.5) * sx - 0.5
+        k[1, 1], k[1, 2] = k[1, 1] * sy, (k[1, 2] + 0.5) * sy - 0.5
+        return k
 
+    def iter_frames(self, prefetch: int = 6, processes: bool | None = None) -> Iterator[Frame]:
+        """Decode frames ahead of the consumer, yielding them in order.
+
+        Longer scans decode in a worker process that writes into a shared-memory ring: Open3D keeps Python's GIL
+        while it integrates, so a decoding thread would wait for it instead of overlapping (measured: no overlap
+        at all). Short scans, ``processes=False`` and platforms without ``fork`` decode on a worker thread.
         Corrupt images raise ``InputError`` naming the file unless ``skip_corrupt`` is set; then they are skipped
         and counted in ``skipped``.
         """
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(self._decode, k) for k in range(min(prefetch, len(self.frames)))]
-            next_k = len(futures)
-            while futures:
-                frame = futures.pop(0).result()
-                if next_k < len(self.frames):
-                    futures.append(pool.submit(self._decode, next_k))
-                    next_k += 1
+        if not self.frames:
+            return
+        if processes is None:
+            processes = len(self.frames) > 40
+        if processes and "fork" not in multiprocessing.get_all_start_methods():
+            processes = False
+        if processes:
+            yield from self._iter_process(prefetch)
+            return
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            jobs = [pool.submit(decode_frame, *self._job(k)) for k in range(min(prefetch, len(self.frames)))]
+            for k in range(len(self.frames)):
+                decoded = jobs.pop(0).result()
+                if k + len(jobs) + 1 < len(self.frames):
+                    jobs.append(pool.submit(decode_frame, *self._job(k + len(jobs) + 1)))
+                frame = self._frame(k, decoded)
                 if frame is not None:
                     yield frame
+
+    def _job(self, k: int) -> tuple[Path, Path, ReadOptions]:
+        _, depth_path, color_path, _ = self.frames[k]
+        return depth_path, color_path, self.options
+
+    def _iter_process(self, prefetch: int) -> Iterator[Frame]:
+        first = decode_frame(*self._job(0))
+        if isinstance(first, str):  # corrupt first frame: size unknown, keep it simple
+            yield from self.iter_frames(prefetch, processes=False)
+            return
+        shapes = (first[0].shape, first[1].shape)
+        slot_bytes = first[0].nbytes + first[1].nbytes
+        ring = shared_memory.SharedMemory(create=True, size=slot_bytes * prefetch)
+        try:
+            context = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=_lower_priority) as pool:
+
+                def submit(k: int):
+                    return pool.submit(_decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
+
+                jobs = [submit(k) for k in range(1, min(prefetch, len(self.frames)))]
+                frame = self._frame(0, first)
+                if frame is not None:
+                    yield frame
+                for k in range(1, len(self.frames)):
+                    decoded = jobs.pop(0).result()
+                    if decoded == "slot":
+                        offset = (k % prefetch) * slot_bytes
+                        decoded = _read_slot(ring.buf, offset, shapes)
+                    nxt = k + len(jobs) + 1
+                    if nxt < len(self.frames):
+                        jobs.append(submit(nxt))
+                    frame = self._frame(k, decoded)
+                    if frame is not None:
+                        yield frame
+        finally:
+            ring.close()
+            ring.unlink()
+
+
+_ATTACHED: dict[str, shared_memory.SharedMemory] = {}
+
+
+def _lower_priority() -> None:
+    """The decoder yields the CPU to the integrating process's threads when both want it."""
+    os.nice(5)
+
+
+def _slot_views(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
+    (dh, dw), color_shape = shapes
+    depth = np.ndarray((dh, dw), dtype=np.uint16, buffer=buf, offset=offset)
+    color = np.ndarray(color_shape, dtype=np.uint8, buffer=buf, offset=offset + dh * dw * 2)
+    return depth, color
+
+
+def _read_slot(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
+    depth, color = _slot_views(buf, offset, shapes)
+    return depth.copy(), color.copy()
+
+
+def _decode_into(name: str, offset: int, shapes, depth_path: Path, color_path: Path, options: ReadOptions):
+    """Worker-process side: decode one frame into its ring slot; returns ``"slot"``, a corrupt marker, or the
+    arrays themselves when their shapes differ from the ring's."""
+    decoded = decode_frame(depth_path, color_path, options)
+    if isinstance(decoded, str):
+        return decoded
+    depth, color = decoded
+    if (depth.shape, color.shape) != shapes:
+        return decoded
+    shm = _ATTACHED.get(name)
+    if shm is None:  # the parent owns and unlinks the block (a forked child shares its resource tracker)
+        shm = _ATTACHED[name] = shared_memory.SharedMemory(name=name)
+    d, c = _slot_views(shm.buf, offset, shapes)
+    d[...] = depth
+    c[...] = color
+    return "slot"
+
+
+def read_depth(path: Path) -> np.ndarray:
+    """(h, w) uint16 depth image; ``InputError`` naming the file when it is not one."""
+    raw = read_image(path)
+    if raw.ndim != 2 or raw.dtype != np.uint16:
+        raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {raw.dtype} with shape {raw.shape}")
+    return raw
+
+
+def decode_frame(depth_path: Path, color_path: Path, options: ReadOptions) -> tuple[np.ndarray, np.ndarray] | str:
+    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB).
+
+    Returns ``"depth"`` or ``"color"`` for a corrupt file when ``options.skip_corrupt``; raises otherwise.
+    A plain function, so that it runs in a worker process.
+    """
+    try:
+        raw = read_depth(depth_path)
+    except InputError:
+        if options.skip_corrupt:
+            return "depth"
+        raise
+    try:
+        color = read_image(color_path)
+    except InputError:
+        if options.skip_corrupt:
+            return "color"
+        raise
+    if color.ndim == 2:
+        color = np.repeat(color[..., None], 3, axis=2)
+    color = np.ascontiguousarray(color[..., :3])
+    if color.dtype != np.uint8:
+        color = (color >> 8).astype(np.uint8)
+    lo, hi = options.depth_min * options.depth_scale, options.depth_max * options.depth_scale
+    depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
+    return depth, color

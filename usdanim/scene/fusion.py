@@ -50,7 +50,10 @@ class TsdfFusion:
         self.frames = 0
 
     def integrate(self, frame: Frame) -> None:
-        """Integrate one frame (uint16 depth, colour uint8 RGB at depth resolution, camera-to-world pose)."""
+        """Integrate one frame: uint16 depth, uint8 RGB colour at its own resolution and intrinsics, pose.
+
+        Colour is sampled by projecting each voxel with the colour camera's K: no resize, no extra blur.
+        """
         o3d = self.o3d
         depth = o3d.t.geometry.Image(np.ascontiguousarray(frame.depth_raw[..., None])).to(self.device)
         color = o3d.t.geometry.Image(np.ascontiguousarray(frame.color)).to(self.device)
@@ -58,7 +61,8 @@ class TsdfFusion:
         depth_max = self.options.depth_max
         scale = float(frame.depth_scale)
         blocks = self.grid.compute_unique_block_coordinates(depth, self.K, extrinsic, scale, depth_max)
-        self.grid.integrate(blocks, depth, color, self.K, self.K, extrinsic, scale, depth_max)
+        k_color = self.o3d.core.Tensor(np.asarray(frame.K_color, dtype=np.float64))
+        self.grid.integrate(blocks, depth, color, self.K, k_color, extrinsic, scale, depth_max)
         self.frames += 1
 
     def extract(self) -> TriMesh:
@@ -70,11 +74,11 @@ class TsdfFusion:
             raise ValueError("TSDF fusion produced an empty mesh (no depth in range?)")
         mesh.remove_duplicated_vertices()
         mesh.remove_degenerate_triangles()
-        clusters, counts, _ = mesh.cluster_connected_triangles()
-        clusters = np.asarray(clusters)
-        counts = np.asarray(counts)
-        keep_min = max(self.options.min_component_faces, self.options.min_component_fraction * len(clusters))
-        mesh.remove_triangles_by_mask(counts[clusters] < keep_min)
+        faces = np.asarray(mesh.triangles)
+        component = face_components(faces, len(mesh.vertices))
+        counts = np.bincount(component)
+        keep_min = max(self.options.min_component_faces, self.options.min_component_fraction * len(faces))
+        mesh.remove_triangles_by_mask(counts[component] < keep_min)
         mesh.remove_unreferenced_vertices()
         mesh.compute_vertex_normals()
         return canonical_order(
@@ -85,6 +89,17 @@ class TsdfFusion:
                 np.asarray(mesh.vertex_normals, dtype=np.float32),
             )
         )
+
+
+def face_components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(m,) connected-component label of each face (faces sharing a vertex are connected)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    graph = coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])), shape=(n_vertices,) * 2)
+    _, labels = connected_components(graph, directed=False)
+    return labels[faces[:, 0]]
 
 
 def fuse(frames: Iterable[Frame], K: np.ndarray, options: FusionOptions = FusionOptions()) -> TriMesh:

@@ -1,0 +1,111 @@
+"""Fusion benchmark: our whole fusion step (files → mesh) against the bare VoxelBlockGrid loop on frames in memory.
+
+    python bench/bench_fusion.py [SCAN] [--voxel-size 0.02]
+
+Without SCAN a 300-frame `usdanim synth` scan (seed 3) is made in a temporary folder first. Prints ms per frame
+of both, their ratio (goal ≤ 1.3) and the peak resident memory of our step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from _machine import describe, rss_mib
+
+from usdanim.open3d_lib import open3d
+from usdanim.scan.reader import ScanFolder
+from usdanim.scene.fusion import FusionOptions, TsdfFusion
+
+
+class PeakRss:
+    """Samples this process's RSS every 20 ms while active."""
+
+    def __enter__(self):
+        self.peak = rss_mib()
+        self.base = self.peak
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self):
+        while not self._stop.wait(0.02):
+            self.peak = max(self.peak, rss_mib())
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+def ours(scan_dir: Path, options: FusionOptions) -> tuple[float, int]:
+    scan = ScanFolder(scan_dir)
+    start = time.perf_counter()
+    fusion = TsdfFusion(scan.K_depth, options)
+    for frame in scan.iter_frames():
+        fusion.integrate(frame)
+    mesh = fusion.extract()
+    return time.perf_counter() - start, len(mesh.faces), len(scan)
+
+
+def baseline(scan_dir: Path, options: FusionOptions) -> tuple[float, int]:
+    """The plain Open3D loop of its own examples, on frames already decoded in memory."""
+    o3d = open3d()
+    scan = ScanFolder(scan_dir)
+    frames = list(scan.iter_frames())
+    device = o3d.core.Device("CPU:0")
+    K = o3d.core.Tensor(scan.K_depth)
+    depth = [o3d.t.geometry.Image(np.ascontiguousarray(f.depth_raw[..., None])) for f in frames]
+    color = [o3d.t.geometry.Image(np.ascontiguousarray(f.color)) for f in frames]
+    extrinsics = [o3d.core.Tensor(np.linalg.inv(f.pose)) for f in frames]
+    k_color = [o3d.core.Tensor(f.K_color) for f in frames]
+    start = time.perf_counter()
+    grid = o3d.t.geometry.VoxelBlockGrid(
+        attr_names=("tsdf", "weight", "color"),
+        attr_dtypes=(o3d.core.float32, o3d.core.float32, o3d.core.float32),
+        attr_channels=((1), (1), (3)),
+        voxel_size=options.voxel_size,
+        block_resolution=options.block_resolution,
+        block_count=options.block_count,
+        device=device,
+    )
+    for d, c, kc, e in zip(depth, color, k_color, extrinsics, strict=True):
+        blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max)
+        grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max)
+    mesh = grid.extract_triangle_mesh(weight_threshold=3.0)
+    return time.perf_counter() - start, len(mesh.triangle.indices), len(frames)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scan", nargs="?", type=Path)
+    parser.add_argument("--voxel-size", type=float, default=0.02)
+    args = parser.parse_args()
+    options = FusionOptions(voxel_size=args.voxel_size)
+    with tempfile.TemporaryDirectory() as tmp:
+        scan = args.scan
+        if scan is None:
+            from usdanim.synth.generate import SynthOptions, synthesize
+
+            scan = Path(tmp) / "scan"
+            print("making a 300-frame synthetic scan (seed 3) ...", flush=True)
+            synthesize(scan, SynthOptions(seed=3, frames=300))
+        with PeakRss() as rss:
+            t_ours, faces_ours, n = ours(scan, options)
+        t_base, faces_base, _ = baseline(scan, options)
+    print(f"machine: {describe()}")
+    print(f"scan: {scan if args.scan else 'synth seed 3'}, {n} frames, voxel {args.voxel_size * 100:g} cm")
+    print(f"ours (files -> mesh, decode in a worker process): {1000 * t_ours / n:.1f} ms/frame, {faces_ours} faces")
+    print(
+        f"baseline (bare VoxelBlockGrid loop, frames in memory): {1000 * t_base / n:.1f} ms/frame, {faces_base} faces"
+    )
+    print(f"ratio ours/baseline: {t_ours / t_base:.2f} (goal <= 1.3)")
+    print(f"peak resident memory during our fusion: {rss.peak:.0f} MiB ({rss.peak - rss.base:.0f} MiB above start)")
+
+
+if __name__ == "__main__":
+    main()
