@@ -81,6 +81,93 @@ def eval_command(out: Path, scan: Path) -> None:
     click.echo(json.dumps(evaluate(out, scan), indent=2, sort_keys=True))
 
 
+@cli.group()
+def templates() -> None:
+    """Motion templates of the recognizer ($1 gesture-log XML): list, add, test."""
+
+
+@templates.command(name="list")
+@click.option(
+    "--dir",
+    "folder",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="User template folder (default: $USDANIM_TEMPLATES or ~/.local/share/usdanim/templates).",
+)
+def templates_list(folder: Path | None) -> None:
+    """Templates per motion, built-in and the user's."""
+    from .sketch.gesture_xml import read_folder
+    from .sketch.templates import builtin_dir, user_dir
+
+    folder = folder or user_dir()
+    for source, path in (("built-in", builtin_dir()), ("user", folder)):
+        gestures = read_folder(path) if path.is_dir() else []
+        counts: dict[str, int] = {}
+        for g in gestures:
+            counts[g.label] = counts.get(g.label, 0) + 1
+        summary = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
+        click.echo(f"{source} ({path}): {summary}")
+
+
+@templates.command(name="add")
+@click.argument("name")
+@click.argument("strokes", type=click.Path(path_type=Path))
+@click.option(
+    "--dir",
+    "folder",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="User template folder (default: $USDANIM_TEMPLATES or ~/.local/share/usdanim/templates).",
+)
+def templates_add(name: str, strokes: Path, folder: Path | None) -> None:
+    """Add every stroke of the strokes file STROKES as a template of motion NAME."""
+    from .sketch.gesture_xml import write_gesture
+    from .sketch.strokes import load_strokes
+    from .sketch.templates import user_dir
+    from .types import RECOGNIZED_MOTIONS
+
+    if name not in RECOGNIZED_MOTIONS:
+        raise click.BadParameter(f"{name!r}: templates are for {', '.join(RECOGNIZED_MOTIONS)}", param_hint="NAME")
+    folder = folder or user_dir()
+    existing = {p.stem for p in folder.glob(f"{name}-*.xml")} if folder.is_dir() else set()
+    k = 1
+    for stroke in load_strokes(strokes).strokes:
+        while f"{name}-{k:02d}" in existing:
+            k += 1
+        stem = f"{name}-{k:02d}"
+        existing.add(stem)
+        write_gesture(folder / f"{stem}.xml", stem, stroke.points, stroke.times_ms, Subject="user")
+        click.echo(f"added {folder / (stem + '.xml')}")
+
+
+@templates.command(name="test")
+@click.argument("folder", type=click.Path(path_type=Path))
+@click.option("--recognizer", type=click.Choice(["dollar", "protractor"]), default="dollar", show_default=True)
+def templates_test(folder: Path, recognizer: str) -> None:
+    """Recognise every gesture file under FOLDER (its Name is the expected motion) and report accuracy."""
+    from .sketch.gesture_xml import read_folder
+    from .sketch.recognize import MotionRecognizer, NoMatchError
+
+    rec = MotionRecognizer(recognizer)
+    gestures = read_folder(folder)
+    if not gestures:
+        raise UsdanimError(f"{folder}: no gesture XML files")
+    table: dict[str, dict[str, int]] = {}
+    for g in gestures:
+        try:
+            got = rec.classify(g.points, g.name).motion
+        except NoMatchError:
+            got = "(no match)"
+        table.setdefault(g.label, {}).setdefault(got, 0)
+        table[g.label][got] += 1
+    correct = sum(row.get(label, 0) for label, row in table.items())
+    for label, row in sorted(table.items()):
+        total = sum(row.values())
+        others = ", ".join(f"{k} {v}" for k, v in sorted(row.items()) if k != label)
+        click.echo(f"{label}: {row.get(label, 0)}/{total}" + (f" (as {others})" if others else ""))
+    click.echo(f"accuracy: {correct}/{len(gestures)} = {correct / len(gestures):.3f} ({recognizer})")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI; user errors become one line on stderr and exit status 1."""
     try:
