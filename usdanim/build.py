@@ -17,7 +17,9 @@ from .progress import info, track
 from .scan.reader import ReadOptions, ScanFolder
 from .scene.fusion import FusionOptions, TsdfFusion
 from .scene.gravity import Alignment, align
+from .scene.instances import InstanceMap, InstanceOptions
 from .scene.mesh import TriMesh
+from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
 from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
 
@@ -48,6 +50,7 @@ class SceneModel:
     alignment: Alignment
     segmentation: PlaneSegmentation
     camera_poses_stage: np.ndarray
+    objects: list[SceneObject] | None = None  # None: the scan has no detections
     timings: dict[str, float] = field(default_factory=dict)
     skipped: str = ""
 
@@ -61,15 +64,26 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     if options.voxel_size <= 0.003 or options.voxel_size > 0.2:
         raise InputError(None, f"--voxel-size {options.voxel_size} m is outside 0.003..0.2")
     fusion = TsdfFusion(scan.K_depth, options.fusion_options())
+    instances: InstanceMap | None = None
     poses = []
+    t_instances = 0.0
     for frame in track(scan.iter_frames(), "build: fusing frames", total=len(scan)):
         fusion.integrate(frame)
         poses.append(frame.pose)
+        if frame.detections is not None:
+            t = time.perf_counter()
+            if instances is None:
+                instances = InstanceMap(scan.K_depth, frame.depth_raw.shape, InstanceOptions(options.voxel_size))
+            instances.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color)
+            t_instances += time.perf_counter() - t
     if not poses:
         raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")
     info(f"build: {scan.skipped.summary()}")
+    if scan.has_predictions:
+        info(f"build: detections: {scan.detection_problems.summary('detection files')}")
     mesh_scan = fusion.extract()
-    timings["fusion"] = time.perf_counter() - t0
+    timings["fusion"] = time.perf_counter() - t0 - t_instances
+    timings["instances"] = t_instances
 
     t = time.perf_counter()
     seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
@@ -83,21 +97,40 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     poses_stage = np.einsum("ij,njk->nik", m, poses_scan)
     seg.planes = [transform_plane(p, m) for p in seg.planes]
     classify_planes(seg.planes, seg.face_plane, mesh.vertices, mesh.faces, poses_stage[:, 1, 3])
-    return SceneModel(mesh, alignment, seg, poses_stage, timings, scan.skipped.summary())
+    objects = None
+    if instances is not None:
+        t = time.perf_counter()
+        fused = instances.finish()
+        structure = np.array([p.label in ("floor", "wall", "ceiling") for p in seg.planes] + [False])
+        excluded = structure[seg.face_plane]  # face_plane -1 indexes the trailing False
+        face_instance = assign_faces(mesh_scan.face_centroids(), fused, options.voxel_size, excluded)
+        objects = make_objects(fused, face_instance, options.voxel_size, m)
+        st = instances.stats
+        info(
+            f"build: {len(objects)} objects from {st.detections} detections ({st.small} tiny masks, "
+            f"{st.large_box} image-sized boxes, {st.structure} room structure, {st.suppressed} suppressed by NMS)"
+        )
+        timings["instances"] += time.perf_counter() - t
+    return SceneModel(mesh, alignment, seg, poses_stage, objects, timings, scan.skipped.summary())
 
 
 def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str) -> Path:
     """Write ``scene.usda`` and its layers into ``out`` atomically (a failure leaves ``out`` untouched)."""
-    from .usd.layout import PLANES_LAYER, SCAN_LAYER, SCENE
+    from .usd.layout import OBJECTS_LAYER, PLANES_LAYER, SCAN_LAYER, SCENE
+    from .usd.objects_layer import write_objects_layer
     from .usd.scene_layers import write_planes_layer, write_root, write_scan_layer
 
     out = Path(out)
     with staged_directory(out) as stage_dir:
         write_scan_layer(stage_dir / SCAN_LAYER, model.mesh)
         write_planes_layer(stage_dir / PLANES_LAYER, model.segmentation.planes, model.segmentation.face_plane)
+        present = [SCAN_LAYER, PLANES_LAYER]
+        if model.objects is not None:
+            write_objects_layer(stage_dir / OBJECTS_LAYER, model.objects)
+            present.append(OBJECTS_LAYER)
         recorded = {k: v for k, v in asdict(options).items()}
         recorded["scan"] = scan_name
-        write_root(stage_dir / SCENE, model.alignment.scan_to_stage, [SCAN_LAYER, PLANES_LAYER], recorded)
+        write_root(stage_dir / SCENE, model.alignment.scan_to_stage, present, recorded)
     return out / SCENE
 
 

@@ -68,6 +68,63 @@ def floor_metrics(scan_to_stage: np.ndarray, summary: dict) -> dict[str, float]:
     return {"floor_normal_error_deg": angle, "floor_height_error_m": abs(height)}
 
 
+def transfer_instances(recon_scan: TriMesh, truth_path: Path, max_distance: float = 0.03) -> np.ndarray:
+    """(m,) ground-truth instance per reconstructed face (0 structure or too far, k object k): the instance of
+    the nearest true face to the face's centroid, both in the pose frame."""
+    o3d = open3d()
+    gt = read_ply(truth_path)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(gt["vertices"].astype(np.float32)),
+                        o3d.core.Tensor(gt["faces"].astype(np.uint32)))  # fmt: skip
+    query = o3d.core.Tensor(recon_scan.face_centroids().astype(np.float32))
+    closest = scene.compute_closest_points(query)
+    ids = closest["primitive_ids"].numpy().astype(np.int64)
+    dist = np.linalg.norm(closest["points"].numpy() - recon_scan.face_centroids(), axis=1)
+    out = gt["instance"][ids].astype(np.int64)
+    out[dist > max_distance] = 0
+    return out
+
+
+def object_metrics(predicted: dict[str, tuple[str, np.ndarray]], truth_faces: np.ndarray, summary: dict,
+                   min_iou: float = 0.5, min_true_faces: int = 30) -> dict:  # fmt: skip
+    """Precision, recall, label accuracy and mean IoU of predicted objects (name → (label, faces)) against the
+    true objects transferred onto the same mesh; a prediction matches a true object at face-set IoU ≥ 0.5
+    (greedy, best IoU first). True objects with fewer than ``min_true_faces`` reconstructed faces are unseen."""
+    from .scene.labels import normalize
+
+    true_sets = {o["id"]: np.nonzero(truth_faces == o["id"])[0] for o in summary["objects"]}
+    true_labels = {o["id"]: normalize(o["label"]) for o in summary["objects"]}
+    seen = {k: v for k, v in true_sets.items() if len(v) >= min_true_faces}
+    pairs = []
+    for name, (_, faces) in predicted.items():
+        for k, true in seen.items():
+            inter = np.intersect1d(faces, true, assume_unique=True).size
+            if inter:
+                pairs.append((inter / (len(faces) + len(true) - inter), name, k))
+    pairs.sort(reverse=True)
+    used_p, used_t, matches = set(), set(), []
+    for iou, name, k in pairs:
+        if iou < min_iou:
+            break
+        if name in used_p or k in used_t:
+            continue
+        used_p.add(name)
+        used_t.add(k)
+        matches.append((name, k, iou))
+    correct = sum(normalize(predicted[name][0]) == true_labels[k] for name, k, _ in matches)
+    return {
+        "predicted": len(predicted),
+        "true_seen": len(seen),
+        "matched": len(matches),
+        "precision": len(matches) / max(len(predicted), 1),
+        "recall": len(matches) / max(len(seen), 1),
+        "label_accuracy": correct / max(len(matches), 1),
+        "mean_iou": float(np.mean([m[2] for m in matches])) if matches else 0.0,
+        "unmatched_predictions": sorted(set(predicted) - used_p),
+        "missed": sorted(f"{true_labels[k]} ({k})" for k in set(seen) - used_t),
+    }
+
+
 def evaluate(out: str | Path, scan: str | Path) -> dict:
     """All metrics of the stage in ``out`` against ``scan``'s ground truth."""
     from .usd.read import open_stage, scan_mesh, scan_to_stage
@@ -77,4 +134,11 @@ def evaluate(out: str | Path, scan: str | Path) -> dict:
     m = scan_to_stage(stage)
     summary, truth, observed = load_ground_truth(scan)
     recon_scan = scan_mesh(stage).transformed(np.linalg.inv(m))
-    return {"mesh": mesh_metrics(recon_scan, truth, observed), "floor": floor_metrics(m, summary)}
+    result = {"mesh": mesh_metrics(recon_scan, truth, observed), "floor": floor_metrics(m, summary)}
+    from .usd.read import objects as read_objects
+
+    predicted = read_objects(stage)
+    if predicted is not None:
+        truth_faces = transfer_instances(recon_scan, Path(scan) / "ground_truth" / "mesh.ply")
+        result["objects"] = object_metrics(predicted, truth_faces, summary)
+    return result

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .detections import FrameDetections, prediction_files, read_detections
 from .images import read_image, resize
 
 _INDEX = re.compile(r"^(?:frame-)?(\d+)$")
@@ -52,6 +53,7 @@ class Frame:
     color: np.ndarray
     K_color: np.ndarray
     pose: np.ndarray
+    detections: FrameDetections | None = None
 
     def color_at_depth(self) -> np.ndarray:
         """(h, w, 3) uint8 colour resized to the depth image (DESIGN.md's reader contract)."""
@@ -151,6 +153,8 @@ class ScanFolder:
         color_k = root / "intrinsic" / "intrinsic_color.txt"
         self.K_color = read_intrinsics(color_k) if color_k.exists() else None
         self.skipped = SkipLog()
+        self.detection_problems = SkipLog()
+        self.has_predictions = (root / "prediction").is_dir()
         depth = _index_files(root / "depth", (".png",))
         color = _index_files(root / "color", IMAGE_SUFFIXES)
         pose = _index_files(root / "pose", (".txt",))
@@ -223,15 +227,18 @@ class ScanFolder:
                 return None
             raise
 
-    def _frame(self, k: int, decoded: tuple[np.ndarray, np.ndarray] | str) -> Frame | None:
+    def _frame(self, k: int, decoded: tuple | str) -> Frame | None:
         index, depth_path, color_path, pose = self.frames[k]
         if isinstance(decoded, str):
             path = depth_path if decoded == "depth" else color_path
             self.skipped.add(f"corrupt {'depth' if decoded == 'depth' else 'colour'}", str(path.relative_to(self.root)))
             return None
-        depth, color = decoded
+        depth, color, dets = decoded
+        if isinstance(dets, str):
+            self.detection_problems.add("malformed detections", dets)
+            dets = None
         return Frame(index, depth_path.stem, depth, self.options.depth_scale, color,
-                     self._color_intrinsics(depth.shape, color.shape), pose)  # fmt: skip
+                     self._color_intrinsics(depth.shape, color.shape), pose, dets)  # fmt: skip
 
     def _color_intrinsics(self, depth_shape: tuple[int, ...], color_shape: tuple[int, ...]) -> np.ndarray:
         if self.K_color is not None:
@@ -271,16 +278,17 @@ class ScanFolder:
                 if frame is not None:
                     yield frame
 
-    def _job(self, k: int) -> tuple[Path, Path, ReadOptions]:
+    def _job(self, k: int) -> tuple[Path, Path, Path | None, Path | None, ReadOptions]:
         _, depth_path, color_path, _ = self.frames[k]
-        return depth_path, color_path, self.options
+        label, mask = prediction_files(self.root, color_path.stem) if self.has_predictions else (None, None)
+        return depth_path, color_path, label, mask, self.options
 
     def _iter_process(self, prefetch: int) -> Iterator[Frame]:
         first = decode_frame(*self._job(0))
         if isinstance(first, str):  # corrupt first frame: size unknown, keep it simple
             yield from self.iter_frames(prefetch, processes=False)
             return
-        shapes = (first[0].shape, first[1].shape)
+        shapes = (first[0].shape, first[1].shape)  # depth and colour sizes of the ring's slots
         slot_bytes = first[0].nbytes + first[1].nbytes
         ring = shared_memory.SharedMemory(create=True, size=slot_bytes * prefetch)
         try:
@@ -296,9 +304,9 @@ class ScanFolder:
                     yield frame
                 for k in range(1, len(self.frames)):
                     decoded = jobs.pop(0).result()
-                    if decoded == "slot":
+                    if isinstance(decoded, tuple) and decoded[0] == "slot":
                         offset = (k % prefetch) * slot_bytes
-                        decoded = _read_slot(ring.buf, offset, shapes)
+                        decoded = (*_read_slot(ring.buf, offset, shapes), decoded[1])
                     nxt = k + len(jobs) + 1
                     if nxt < len(self.frames):
                         jobs.append(submit(nxt))
@@ -330,13 +338,13 @@ def _read_slot(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
     return depth.copy(), color.copy()
 
 
-def _decode_into(name: str, offset: int, shapes, depth_path: Path, color_path: Path, options: ReadOptions):
-    """Worker-process side: decode one frame into its ring slot; returns ``"slot"``, a corrupt marker, or the
-    arrays themselves when their shapes differ from the ring's."""
-    decoded = decode_frame(depth_path, color_path, options)
+def _decode_into(name: str, offset: int, shapes, *job):
+    """Worker-process side: decode one frame into its ring slot; returns ``("slot", detections)``, a corrupt
+    marker, or everything itself when the images' shapes differ from the ring's."""
+    decoded = decode_frame(*job)
     if isinstance(decoded, str):
         return decoded
-    depth, color = decoded
+    depth, color, dets = decoded
     if (depth.shape, color.shape) != shapes:
         return decoded
     shm = _ATTACHED.get(name)
@@ -345,7 +353,7 @@ def _decode_into(name: str, offset: int, shapes, depth_path: Path, color_path: P
     d, c = _slot_views(shm.buf, offset, shapes)
     d[...] = depth
     c[...] = color
-    return "slot"
+    return ("slot", dets)
 
 
 def read_depth(path: Path) -> np.ndarray:
@@ -356,8 +364,20 @@ def read_depth(path: Path) -> np.ndarray:
     return raw
 
 
-def decode_frame(depth_path: Path, color_path: Path, options: ReadOptions) -> tuple[np.ndarray, np.ndarray] | str:
-    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB).
+def decode_detections(label_path: Path | None, mask_path: Path | None) -> FrameDetections | str | None:
+    """The frame's detections, None when it has none, or the one-line problem of a malformed file."""
+    if label_path is None or not label_path.exists():
+        return None
+    try:
+        return read_detections(label_path, mask_path)
+    except InputError as exc:
+        return str(exc)
+
+
+def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, mask_path: Path | None,
+                 options: ReadOptions) -> tuple | str:  # fmt: skip
+    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB, detections:
+    ``FrameDetections``, None, or the problem of a malformed file as one line).
 
     Returns ``"depth"`` or ``"color"`` for a corrupt file when ``options.skip_corrupt``; raises otherwise.
     A plain function, so that it runs in a worker process.
@@ -381,4 +401,4 @@ def decode_frame(depth_path: Path, color_path: Path, options: ReadOptions) -> tu
         color = (color >> 8).astype(np.uint8)
     lo, hi = options.depth_min * options.depth_scale, options.depth_max * options.depth_scale
     depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
-    return depth, color
+    return depth, color, decode_detections(label_path, mask_path)

@@ -9,7 +9,7 @@ from pxr import Usd, UsdGeom
 
 from ..errors import InputError
 from ..scene.mesh import TriMesh
-from .layout import SCAN_MESH, SCAN_TO_STAGE_KEY
+from .layout import OBJECT_FAMILY, OBJECTS, SCAN_MESH, SCAN_TO_STAGE_KEY
 
 
 def open_stage(path: str | Path) -> Usd.Stage:
@@ -61,4 +61,17 @@ def subsets(stage: Usd.Stage, family: str) -> dict[str, np.ndarray]:
     out = {}
     for subset in UsdGeom.Subset.GetGeomSubsets(mesh, UsdGeom.Tokens.face, family):
         out[subset.GetPrim().GetName()] = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int64)
+    return out
+
+
+def objects(stage: Usd.Stage) -> dict[str, tuple[str, np.ndarray]] | None:
+    """Object name → (label, face indices of the scan mesh), or None when the stage has no objects layer."""
+    root = stage.GetPrimAtPath(OBJECTS)
+    if not root:
+        return None
+    faces = subsets(stage, OBJECT_FAMILY)
+    out = {}
+    for prim in root.GetChildren():
+        label = prim.GetAttribute("userProperties:semanticClass").Get()
+        out[prim.GetName()] = (str(label), faces.get(prim.GetName(), np.zeros(0, dtype=np.int64)))
     return out

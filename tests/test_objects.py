@@ -1,0 +1,96 @@
+"""Object instances from 2D detections: vocabulary, association, the objects layer, and accuracy against
+ground truth on synthetic scans."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import copy_frames
+from pxr import Kind, Usd, UsdGeom, UsdSemantics
+
+from usdanim.build import build
+from usdanim.evaluation import evaluate
+from usdanim.scene.association import assign, iou_matrix, iou_matrix_per_pair
+from usdanim.scene.labels import is_structure, normalize, prim_name
+from usdanim.usd.read import open_stage, subsets
+
+
+@pytest.mark.parametrize(
+    "phrase, label",
+    [("Chairs", "chair"), ("couch", "sofa"), ("BOOKSHELVES", "shelf"), ("bookshelf", "shelf"), ("Tables ", "table"),
+     ("trash bins", "trash can"), ("boxes", "box"), ("glasses", "glass"), ("TV", "monitor"), ("wood floor", "wood floor")],
+)  # fmt: skip
+def test_phrases_normalise_to_vocabulary(phrase, label):
+    assert normalize(phrase) == label
+
+
+def test_structure_and_prim_names():
+    assert is_structure("floor") and is_structure("wall") and is_structure(normalize("Walls"))
+    assert not is_structure("table") and not is_structure("picture")
+    assert prim_name("trash can") == "trash_can" and prim_name("3d printer") == "_3d_printer"
+
+
+def test_iou_matrix_matches_the_per_pair_loop_and_assignment_is_one_to_one():
+    rng = np.random.default_rng(0)
+    det = rng.integers(-1, 6, (60, 80))
+    inst = rng.integers(-1, 9, (60, 80))
+    assert np.allclose(iou_matrix(det, inst, 6, 9), iou_matrix_per_pair(det, inst, 6, 9))
+    iou = np.array([[0.8, 0.1], [0.6, 0.3], [0.1, 0.2], [0.0, 0.05]])
+    # detections 0 and 1 both want instance 0: the higher IoU keeps it, the other starts a new instance
+    assert assign(iou, 0.25).tolist() == [0, -1, -1, -1]
+    assert assign(np.array([[0.3, 0.5]]), 0.25).tolist() == [1]
+
+
+def test_objects_meet_the_goals_on_the_synthetic_scan(built_scene, synth_scan):
+    metrics = evaluate(built_scene, synth_scan)["objects"]
+    assert metrics["precision"] >= 0.9, metrics
+    assert metrics["recall"] >= 0.9, metrics
+    assert metrics["label_accuracy"] >= 0.9, metrics
+    assert metrics["mean_iou"] >= 0.6, metrics
+
+
+def test_objects_layer_follows_the_contract(built_scene):
+    stage = open_stage(built_scene / "scene.usda")
+    assert "layers/objects.usda" in stage.GetRootLayer().subLayerPaths
+    objects = stage.GetPrimAtPath("/World/Objects").GetChildren()
+    assert len(objects) >= 5
+    faces = subsets(stage, "object")
+    for prim in objects:
+        label = prim.GetAttribute("userProperties:semanticClass").Get()
+        assert prim.GetName().rsplit("_", 1)[0] == prim_name(label)
+        assert prim.IsA(UsdGeom.Xform) and Usd.ModelAPI(prim).GetKind() == Kind.Tokens.component
+        assert list(UsdSemantics.LabelsAPI(prim, "class").GetLabelsAttr().Get()) == [label]
+        data = prim.GetCustomData()
+        assert set(data) >= {"usdanim:score", "usdanim:labels", "usdanim:framesSeen"}
+        assert abs(sum(data["usdanim:labels"].values()) - 1) < 1e-3 and data["usdanim:framesSeen"] >= 3
+        assert data["usdanim:labels"][label] == pytest.approx(data["usdanim:score"], abs=1e-4)
+        assert len(faces[prim.GetName()]) >= 20
+    all_faces = np.concatenate(list(faces.values()))
+    assert len(np.unique(all_faces)) == len(all_faces)
+    # no object takes floor or wall faces
+    planes = subsets(stage, "plane")
+    structure = np.concatenate([v for k, v in planes.items() if k == "floor" or k.startswith("wall_")])
+    assert len(np.intersect1d(all_faces, structure)) == 0
+
+
+def test_malformed_detections_are_skipped_counted_and_named(synth_scan, tmp_path, capsys):
+    scan = copy_frames(synth_scan, tmp_path / "scan", 12, stride=2)
+    (scan / "prediction").mkdir()
+    src = synth_scan / "prediction"
+    valid = sorted((synth_scan / "pose").glob("*.txt"), key=lambda p: int(p.stem))
+    valid = [p for p in valid if np.isfinite(np.loadtxt(p)).all()][::2][:12]
+    for k, pose in enumerate(valid):
+        for suffix in ("_label.json", "_mask.png"):
+            f = src / f"{pose.stem}{suffix}"
+            if f.exists():
+                (scan / "prediction" / f"{k}{suffix}").write_bytes(f.read_bytes())
+    (scan / "prediction" / "3_label.json").write_text("{ not json")
+    (scan / "prediction" / "5_label.json").write_text(json.dumps({"mask": [{"value": 0, "label": "background"},
+                                                                           {"value": 1, "labels": {"chair": 7}}]}))  # fmt: skip
+    build(scan, tmp_path / "out")
+    err = capsys.readouterr().err
+    line = next(line for line in err.splitlines() if "detection files" in line)
+    assert "skipped 2 detection files: 2 malformed detections" in line
+    assert "3_label.json" in line and "5_label.json" in line

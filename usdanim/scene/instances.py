@@ -1,0 +1,316 @@
+"""3D object instances fused from per-frame 2D detections (the report's InstanceMap, after FM-Fusion).
+
+Per frame: drop tiny masks and boxes over 90 % of the image; NMS with smaller masks first; project the current
+instances into the frame, z-buffered against the depth image; associate detections to instances by mask IoU (one
+detection per instance, highest IoU wins); integrate each detection's depth points, voxelised, into its instance;
+fuse label scores into a probability vector over the normalised vocabulary. After the sequence: merge instances
+that overlap in 3D with compatible labels, drop instances seen in too few frames.
+
+Frames: the scan's pose frame, metres; masks at colour resolution are sampled at the depth camera's pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..scan.detections import FrameDetections
+from .association import assign, iou_matrix
+from .labels import is_structure, normalize
+
+
+@dataclass(frozen=True)
+class InstanceOptions:
+    voxel_size: float = 0.02
+    min_mask_pixels: int = 100  # at colour resolution
+    max_box_fraction: float = 0.9
+    nms_iou: float = 0.5
+    match_iou: float = 0.25
+    grid_step: int = 4  # association at 1/step of the depth resolution
+    depth_gap: float = 0.15  # metres: a mask's depths split at gaps wider than this; the largest part is kept
+    merge_overlap: float = 0.3  # shared voxels / the smaller instance's voxels, with compatible labels
+    merge_any_label: float = 0.6  # ... with any labels
+    core_fraction: float = 0.05  # a voxel seen in fewer of an instance's detections is bleeding
+    min_frames: int = 3
+    min_frame_fraction: float = 0.015  # and at least this share of the frames
+    min_voxels: int = 30
+
+
+@dataclass
+class Instance:
+    """voxels: sorted unique int64 voxel keys; counts: in how many of its detections each voxel was seen."""
+
+    id: int
+    voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    scores: dict[str, float] = field(default_factory=dict)
+    frames: set[int] = field(default_factory=set)
+    detections: int = 0
+
+    def add_voxels(self, keys: np.ndarray) -> None:
+        keys = np.unique(keys)
+        counts = np.ones(len(keys), dtype=np.int64)
+        all_keys = np.concatenate([self.voxels, keys])
+        all_counts = np.concatenate([self.counts, counts])
+        self.voxels, inverse = np.unique(all_keys, return_inverse=True)
+        self.counts = np.bincount(inverse, weights=all_counts).astype(np.int64)
+
+    def core(self, fraction: float) -> np.ndarray:
+        """Voxel keys seen in at least ``fraction`` of its detections (and twice): without mask bleeding."""
+        return self.voxels[self.counts >= max(2.0, fraction * self.detections)]
+
+    def distribution(self) -> dict[str, float]:
+        total = sum(self.scores.values())
+        return {k: v / total for k, v in sorted(self.scores.items(), key=lambda kv: (-kv[1], kv[0]))}
+
+    @property
+    def label(self) -> str:
+        return next(iter(self.distribution()))
+
+
+_OFFSET = 1 << 20
+
+
+def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    """(n,) int64 keys of the voxels containing (n, 3) points (±10 km range at 1 cm)."""
+    ijk = np.floor(points / voxel).astype(np.int64) + _OFFSET
+    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+
+def key_centres(keys: np.ndarray, voxel: float) -> np.ndarray:
+    """(n, 3) voxel centres of int64 keys."""
+    ijk = np.stack([(keys >> 42) & 0x1FFFFF, (keys >> 21) & 0x1FFFFF, keys & 0x1FFFFF], 1) - _OFFSET
+    return (ijk + 0.5) * voxel
+
+
+@dataclass
+class FrameStats:
+    detections: int = 0
+    small: int = 0
+    large_box: int = 0
+    suppressed: int = 0
+    structure: int = 0
+    matched: int = 0
+    created: int = 0
+
+
+class InstanceMap:
+    """Accumulates instances over frames; ``finish`` merges and filters them."""
+
+    def __init__(self, K_depth: np.ndarray, depth_shape: tuple[int, int], options: InstanceOptions = InstanceOptions()):
+        self.K = np.asarray(K_depth, dtype=np.float64)
+        self.h, self.w = depth_shape
+        self.options = options
+        self.instances: list[Instance] = []
+        self.frames = 0
+        self.stats = FrameStats()
+        s = options.grid_step
+        v, u = np.mgrid[0 : self.h : s, 0 : self.w : s]
+        self._grid_uv = (u.astype(np.float64), v.astype(np.float64))
+        vv, uu = np.mgrid[0 : self.h, 0 : self.w]
+        self._rays = np.stack([(uu - self.K[0, 2]) / self.K[0, 0], (vv - self.K[1, 2]) / self.K[1, 1]], -1)
+
+    # ---- per frame -------------------------------------------------------------------------------------------
+    def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[np.ndarray, list[int]]:
+        """(h, w) detection index per depth pixel (-1 none) after filtering and NMS, and the kept detections."""
+        o = self.options
+        mask = dets.mask
+        hc, wc = mask.shape
+        areas = np.bincount(mask.ravel(), minlength=256)
+        kept: list[int] = []
+        for k, d in enumerate(dets.detections):
+            self.stats.detections += 1
+            u0, v0, u1, v1 = d.box
+            if areas[d.value] < o.min_mask_pixels:
+                self.stats.small += 1
+                continue
+            if (u1 - u0) * (v1 - v0) > o.max_box_fraction * wc * hc:
+                self.stats.large_box += 1
+                continue
+            top = max(d.labels, key=lambda p: d.labels[p])
+            if is_structure(normalize(top)):
+                self.stats.structure += 1
+                continue
+            kept.append(k)
+        # depth pixel -> colour pixel (the cameras share the pose; only intrinsics differ)
+        uu = np.round(K_color[0, 0] * self._rays[..., 0] + K_color[0, 2]).astype(np.int64)
+        vv = np.round(K_color[1, 1] * self._rays[..., 1] + K_color[1, 2]).astype(np.int64)
+        inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
+        values = np.zeros((self.h, self.w), dtype=np.uint8)
+        values[inside] = mask[vv[inside], uu[inside]]
+        lut = np.full(256, -1, dtype=np.int64)
+        for k in kept:
+            lut[dets.detections[k].value] = k
+        ids = lut[values]
+        # NMS, smaller masks scored higher (the report). The PNG's masks are already disjoint (later ones overwrite
+        # earlier ones), so overlap is judged on the boxes; a suppressed detection's pixels go to its survivor,
+        # which saw the same object.
+        order = sorted(kept, key=lambda k: (areas[dets.detections[k].value], k))
+        survivors: list[int] = []
+        for k in order:
+            bk = dets.detections[k].box
+            overlaps = [(_box_iou(bk, dets.detections[j].box), j) for j in survivors]
+            best = max(overlaps, default=(0.0, -1))
+            if best[0] > o.nms_iou:
+                self.stats.suppressed += 1
+                ids[ids == k] = best[1]
+                continue
+            survivors.append(k)
+        return ids, survivors
+
+    def _project_instances(self, depth: np.ndarray, world_to_cam: np.ndarray) -> np.ndarray:
+        """(h/s, w/s) visible instance index per grid cell (-1 none), z-buffered and checked against depth."""
+        o = self.options
+        s = o.grid_step
+        gh, gw = (self.h + s - 1) // s, (self.w + s - 1) // s
+        zbuf = np.full(gh * gw, np.inf)
+        ids = np.full(gh * gw, -1, dtype=np.int64)
+        if not self.instances:
+            return ids.reshape(gh, gw)
+        pts, owner = [], []
+        for index, inst in enumerate(self.instances):
+            pts.append(key_centres(inst.voxels, o.voxel_size))
+            owner.append(np.full(len(inst.voxels), index))
+        p = np.concatenate(pts) @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+        own = np.concatenate(owner)
+        z = p[:, 2]
+        front = z > 0.1
+        p, own, z = p[front], own[front], z[front]
+        u = np.round(self.K[0, 0] * p[:, 0] / z + self.K[0, 2]).astype(np.int64)
+        v = np.round(self.K[1, 1] * p[:, 1] / z + self.K[1, 2]).astype(np.int64)
+        inside = (u >= 0) & (u < self.w) & (v >= 0) & (v < self.h)
+        u, v, z, own = u[inside], v[inside], z[inside], own[inside]
+        measured = depth[v, u]
+        # hidden behind what the sensor saw: not visible (no depth: keep, nothing to contradict it)
+        visible = (measured == 0) | (z < measured + max(2.5 * o.voxel_size, 0.03))
+        u, v, z, own = u[visible], v[visible], z[visible], own[visible]
+        cell = (v // s) * gw + (u // s)
+        order = np.lexsort((own, z))  # nearest first, ties by instance index
+        cell, z, own = cell[order], z[order], own[order]
+        first = np.unique(cell, return_index=True)[1]
+        zbuf[cell[first]] = z[first]
+        ids[cell[first]] = own[first]
+        return ids.reshape(gh, gw)
+
+    def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
+                  K_color: np.ndarray) -> None:  # fmt: skip
+        """One frame: depth (h, w) float32 metres (0 none), pose camera-to-world, detections, colour K."""
+        o = self.options
+        self.frames += 1
+        det_ids, kept = self._masks_at_depth(dets, K_color)
+        if not kept:
+            return
+        world_to_cam = np.linalg.inv(pose)
+        inst_grid = self._project_instances(depth, world_to_cam)
+        s = o.grid_step
+        det_grid = det_ids[::s, ::s]
+        index_of = {k: i for i, k in enumerate(kept)}
+        lut = np.full(len(dets.detections) + 1, -1, dtype=np.int64)
+        for k, i in index_of.items():
+            lut[k] = i
+        det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
+        iou = iou_matrix(det_compact, inst_grid, len(kept), len(self.instances))
+        matches = assign(iou, o.match_iou)
+        for i, k in enumerate(kept):
+            pixels = (det_ids == k) & (depth > 0)
+            if pixels.sum() < 10:
+                continue
+            z = depth[pixels].astype(np.float64)
+            keep = _largest_depth_cluster(z, o.depth_gap)
+            rays = self._rays[pixels][keep]
+            zc = z[keep]
+            cam = np.column_stack([rays * zc[:, None], zc])
+            world = cam @ pose[:3, :3].T + pose[:3, 3]
+            keys = voxel_keys(world, o.voxel_size)
+            if matches[i] >= 0:
+                inst = self.instances[matches[i]]
+                self.stats.matched += 1
+            else:
+                inst = Instance(len(self.instances))
+                self.instances.append(inst)
+                self.stats.created += 1
+            inst.add_voxels(keys)
+            inst.frames.add(frame_index)
+            inst.detections += 1
+            for phrase, score in dets.detections[k].labels.items():
+                label = normalize(phrase)
+                if label and not is_structure(label):
+                    inst.scores[label] = inst.scores.get(label, 0.0) + score
+
+    # ---- after the sequence ----------------------------------------------------------------------------------
+    def finish(self) -> list[Instance]:
+        """Merge overlapping compatible instances, drop rare or tiny ones; returns them in a stable order."""
+        o = self.options
+        items = [i for i in self.instances if i.scores and len(i.voxels)]
+        merged = True
+        while merged:
+            merged = False
+            items.sort(key=lambda i: -len(i.voxels))
+            for a_index in range(len(items)):
+                a = items[a_index]
+                for b_index in range(a_index + 1, len(items)):
+                    b = items[b_index]
+                    ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
+                    if len(ca) == 0 or len(cb) == 0:
+                        ca, cb = a.voxels, b.voxels
+                    inter = np.intersect1d(ca, cb, assume_unique=True).size
+                    overlap = inter / min(len(ca), len(cb))
+                    if overlap < o.merge_overlap:
+                        continue
+                    # two things cannot fill the same space: mostly shared voxels merge whatever the labels say
+                    if overlap < o.merge_any_label and not _compatible(a.distribution(), b.distribution()):
+                        continue
+                    keys = np.concatenate([a.voxels, b.voxels])
+                    counts = np.concatenate([a.counts, b.counts])
+                    a.voxels, inverse = np.unique(keys, return_inverse=True)
+                    a.counts = np.bincount(inverse, weights=counts).astype(np.int64)
+                    for label, score in b.scores.items():
+                        a.scores[label] = a.scores.get(label, 0.0) + score
+                    a.frames |= b.frames
+                    a.detections += b.detections
+                    items.pop(b_index)
+                    merged = True
+                    break
+                if merged:
+                    break
+        min_frames = max(o.min_frames, int(np.ceil(o.min_frame_fraction * self.frames)))
+        kept = []
+        for inst in items:
+            if len(inst.frames) < min_frames or len(inst.voxels) < o.min_voxels:
+                continue
+            # rarely seen voxels are mostly mask bleeding onto what is beside or behind the object
+            if len(inst.frames) >= 2 * min_frames:
+                solid = inst.counts >= max(2.0, o.core_fraction * inst.detections)
+                if solid.sum() >= o.min_voxels:
+                    inst.voxels, inst.counts = inst.voxels[solid], inst.counts[solid]
+            kept.append(inst)
+        kept.sort(key=lambda i: (i.label, tuple(key_centres(i.voxels[:1], 1.0)[0]), len(i.voxels)))
+        return kept
+
+
+def _compatible(a: dict[str, float], b: dict[str, float]) -> bool:
+    """Same top label, or each one's top label carries weight in the other's distribution."""
+    ta, tb = next(iter(a)), next(iter(b))
+    return ta == tb or (b.get(ta, 0.0) >= 0.25 and a.get(tb, 0.0) >= 0.25)
+
+
+def _largest_depth_cluster(z: np.ndarray, gap: float) -> np.ndarray:
+    """Boolean mask of the depths in the largest run of sorted depths without a gap wider than ``gap``."""
+    order = np.argsort(z)
+    zs = z[order]
+    breaks = np.nonzero(np.diff(zs) > gap)[0]
+    starts = np.concatenate([[0], breaks + 1])
+    ends = np.concatenate([breaks + 1, [len(zs)]])
+    best = int(np.argmax(ends - starts))
+    keep = np.zeros(len(z), dtype=bool)
+    keep[order[starts[best] : ends[best]]] = True
+    return keep
+
+
+def _box_iou(a, b) -> float:
+    iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = iw * ih
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0

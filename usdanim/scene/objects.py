@@ -1,0 +1,62 @@
+"""Objects of the scene: fused instances tied to the faces of the scan mesh, named for the stage."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .instances import Instance, key_centres
+from .labels import prim_name
+
+
+@dataclass
+class SceneObject:
+    """name: ``<label>_<nn>``. faces: (k,) int64 sorted face indices of the scan mesh. distribution: label →
+    probability. score: the probability of ``label``. frames: how many frames saw it. points: (n, 3) voxel
+    centres (stage frame, metres)."""
+
+    name: str
+    label: str
+    score: float
+    distribution: dict[str, float]
+    frames: int
+    faces: np.ndarray
+    points: np.ndarray
+
+
+def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float, excluded: np.ndarray) -> np.ndarray:
+    """(m,) instance index per face (-1 none): the instance of the nearest voxel centre within 1.5 voxels.
+
+    centroids: (m, 3) face centroids in the scan frame. excluded: (m,) bool, faces that are room structure.
+    """
+    face_instance = np.full(len(centroids), -1, dtype=np.int64)
+    if not instances:
+        return face_instance
+    centres = np.concatenate([key_centres(i.voxels, voxel) for i in instances])
+    owner = np.concatenate([np.full(len(i.voxels), k) for k, i in enumerate(instances)])
+    dist, idx = cKDTree(centres).query(centroids, distance_upper_bound=1.5 * voxel)
+    hit = np.isfinite(dist) & ~excluded
+    face_instance[hit] = owner[idx[hit]]
+    return face_instance
+
+
+def make_objects(instances: list[Instance], face_instance: np.ndarray, voxel: float, scan_to_stage: np.ndarray,
+                 min_faces: int = 20) -> list[SceneObject]:  # fmt: skip
+    """Named objects, ordered by label then position; instances with fewer than ``min_faces`` faces dropped."""
+    candidates = []
+    for k, inst in enumerate(instances):
+        faces = np.nonzero(face_instance == k)[0]
+        if len(faces) < min_faces:
+            continue
+        pts = key_centres(inst.voxels, voxel) @ scan_to_stage[:3, :3].T + scan_to_stage[:3, 3]
+        dist = inst.distribution()
+        candidates.append((inst.label, tuple(np.round(pts.mean(axis=0), 3)), faces, pts, dist, len(inst.frames)))
+    candidates.sort(key=lambda c: (c[0], c[1]))
+    objects, counters = [], {}
+    for label, _, faces, pts, dist, frames in candidates:
+        n = counters.get(label, 0)
+        counters[label] = n + 1
+        objects.append(SceneObject(f"{prim_name(label)}_{n:02d}", label, float(dist[label]), dist, frames, faces, pts))
+    return objects
