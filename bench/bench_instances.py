@@ -63,9 +63,8 @@ def main() -> None:
     t = time.perf_counter()
     b = assign(iou_matrix_per_pair(d, i, 20, 100), 0.25)
     t2 = time.perf_counter() - t
-    print(
-        f"at 640×480: ours {1000 * t1:.2f} ms, baseline {1000 * t2:.0f} ms, {t2 / t1:.0f}×, identical: {np.array_equal(a, b)}"
-    )
+    same = np.array_equal(a, b)
+    print(f"at 640×480: ours {1000 * t1:.2f} ms, baseline {1000 * t2:.0f} ms, {t2 / t1:.0f}×, identical: {same}")
 
 
 if __name__ == "__main__":

@@ -19,8 +19,9 @@ from usdanim.usd.read import open_stage, subsets
 
 @pytest.mark.parametrize(
     "phrase, label",
-    [("Chairs", "chair"), ("couch", "sofa"), ("BOOKSHELVES", "shelf"), ("bookshelf", "shelf"), ("Tables ", "table"),
-     ("trash bins", "trash can"), ("boxes", "box"), ("glasses", "glass"), ("TV", "monitor"), ("wood floor", "wood floor")],
+    [("Chairs", "chair"), ("couch", "sofa"), ("BOOKSHELVES", "shelf"), ("bookshelf", "shelf"),
+     ("Tables ", "table"), ("trash bins", "trash can"), ("boxes", "box"), ("glasses", "glass"), ("TV", "monitor"),
+     ("wood floor", "wood floor")],
 )  # fmt: skip
 def test_phrases_normalise_to_vocabulary(phrase, label):
     assert normalize(phrase) == label
@@ -87,8 +88,8 @@ def test_malformed_detections_are_skipped_counted_and_named(synth_scan, tmp_path
             if f.exists():
                 (scan / "prediction" / f"{k}{suffix}").write_bytes(f.read_bytes())
     (scan / "prediction" / "3_label.json").write_text("{ not json")
-    (scan / "prediction" / "5_label.json").write_text(json.dumps({"mask": [{"value": 0, "label": "background"},
-                                                                           {"value": 1, "labels": {"chair": 7}}]}))  # fmt: skip
+    bad = {"mask": [{"value": 0, "label": "background"}, {"value": 1, "labels": {"chair": 7}}]}
+    (scan / "prediction" / "5_label.json").write_text(json.dumps(bad))
     build(scan, tmp_path / "out")
     err = capsys.readouterr().err
     line = next(line for line in err.splitlines() if "detection files" in line)
