@@ -22,6 +22,8 @@ from .scene.mesh import TriMesh
 from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
 from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
+from .scene.proxies import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
+from .scene.room_proxies import RoomPart, room_parts
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,8 @@ class BuildOptions:
     depth_max: float = 5.0
     device: str = "CPU:0"
     skip_corrupt: bool = False
+    proxy_voxel_size: float = 0.05
+    proxy_faces: int = 500
 
     def read_options(self) -> ReadOptions:
         return ReadOptions(self.frame_step, self.depth_scale, self.depth_max, skip_corrupt=self.skip_corrupt)
@@ -51,6 +55,8 @@ class SceneModel:
     segmentation: PlaneSegmentation
     camera_poses_stage: np.ndarray
     objects: list[SceneObject] | None = None  # None: the scan has no detections
+    proxies: dict[str, Proxy] = field(default_factory=dict)  # object name → proxy
+    room: list[RoomPart] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     skipped: str = ""
 
@@ -67,9 +73,13 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     instances: InstanceMap | None = None
     poses = []
     t_instances = 0.0
-    for frame in track(scan.iter_frames(), "build: fusing frames", total=len(scan)):
+    free_every = max(1, len(scan) // 150)  # frames kept to tell empty space from unseen space for the proxies
+    free_depths = []
+    for k, frame in enumerate(track(scan.iter_frames(), "build: fusing frames", total=len(scan))):
         fusion.integrate(frame)
         poses.append(frame.pose)
+        if k % free_every == 0:
+            free_depths.append((frame.depth_raw, frame.pose))
         if frame.detections is not None:
             t = time.perf_counter()
             if instances is None:
@@ -111,13 +121,41 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
             f"{st.large_box} image-sized boxes, {st.structure} room structure, {st.suppressed} suppressed by NMS)"
         )
         timings["instances"] += time.perf_counter() - t
-    return SceneModel(mesh, alignment, seg, poses_stage, objects, timings, scan.skipped.summary())
+    model = SceneModel(mesh, alignment, seg, poses_stage, objects, timings=timings, skipped=scan.skipped.summary())
+    t = time.perf_counter()
+    free = FreeSpace(np.stack([d for d, _ in free_depths]), np.stack([np.linalg.inv(m @ p) for _, p in free_depths]),
+                     scan.K_depth, options.depth_scale)  # fmt: skip
+    model.proxies = object_proxies(model, options, free)
+    model.room = room_parts(seg.planes, seg.face_plane, mesh)
+    timings["proxies"] = time.perf_counter() - t
+    return model
+
+
+def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) -> dict[str, Proxy]:
+    """A proxy per object; objects too small or degenerate for one are logged and skipped."""
+    if not model.objects:
+        return {}
+    proxy_options = ProxyOptions(options.proxy_voxel_size, options.proxy_faces)
+    blockers = [(np.array([0.0, 1.0, 0.0]), 0.0)]
+    blockers += [(p.normal, p.offset) for p in model.segmentation.planes if p.label == "wall"]
+    out: dict[str, Proxy] = {}
+    skipped = []
+    for obj in track(model.objects, "build: collision proxies"):
+        points = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
+        try:
+            out[obj.name] = make_proxy(points, proxy_options, blockers, free)
+        except ProxyError as exc:
+            skipped.append(f"{obj.name} ({exc})")
+    if skipped:
+        info(f"build: no proxy for {len(skipped)} objects: {', '.join(skipped)}")
+    return out
 
 
 def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str) -> Path:
     """Write ``scene.usda`` and its layers into ``out`` atomically (a failure leaves ``out`` untouched)."""
-    from .usd.layout import OBJECTS_LAYER, PLANES_LAYER, SCAN_LAYER, SCENE
+    from .usd.layout import OBJECTS_LAYER, PLANES_LAYER, PROXIES_LAYER, SCAN_LAYER, SCENE
     from .usd.objects_layer import write_objects_layer
+    from .usd.proxies_layer import write_proxies_layer
     from .usd.scene_layers import write_planes_layer, write_root, write_scan_layer
 
     out = Path(out)
@@ -128,6 +166,8 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
         if model.objects is not None:
             write_objects_layer(stage_dir / OBJECTS_LAYER, model.objects)
             present.append(OBJECTS_LAYER)
+        write_proxies_layer(stage_dir / PROXIES_LAYER, model.proxies, model.room)
+        present.append(PROXIES_LAYER)
         recorded = {k: v for k, v in asdict(options).items()}
         recorded["scan"] = scan_name
         write_root(stage_dir / SCENE, model.alignment.scan_to_stage, present, recorded)

@@ -49,6 +49,9 @@ def synth(out: Path, seed: int, frames: int) -> None:
 @click.option("--depth-max", type=float, default=5.0, show_default=True, help="Ignore depth beyond this (m).")
 @click.option("--device", default="CPU:0", show_default=True, help="Open3D device for fusion, e.g. CUDA:0.")
 @click.option("--skip-corrupt", is_flag=True, help="Skip frames whose images are corrupt instead of failing.")
+@click.option("--proxy-voxel-size", type=float, default=0.05, show_default=True, help="Proxy voxel size (m).")
+@click.option("--proxy-faces", type=click.IntRange(min=12), default=500, show_default=True,
+              help="Face budget of each object proxy.")  # fmt: skip
 def build(
     scan: Path,
     out: Path,
@@ -58,12 +61,15 @@ def build(
     depth_max: float,
     device: str,
     skip_corrupt: bool,
+    proxy_voxel_size: float,
+    proxy_faces: int,
 ) -> None:
-    """Fuse the scan folder SCAN into OUT/scene.usda: mesh, gravity, floor and planes."""
+    """Fuse the scan folder SCAN into OUT/scene.usda: mesh, gravity, floor, planes, objects and proxies."""
     from .build import BuildOptions
     from .build import build as run_build
 
-    options = BuildOptions(voxel_size, frame_step, depth_scale, depth_max, device, skip_corrupt)
+    options = BuildOptions(voxel_size, frame_step, depth_scale, depth_max, device, skip_corrupt, proxy_voxel_size,
+                           proxy_faces)  # fmt: skip
     start = time.perf_counter()
     run_build(scan, out, options)
     info(f"build: done in {time.perf_counter() - start:.1f} s")

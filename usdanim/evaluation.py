@@ -125,6 +125,46 @@ def object_metrics(predicted: dict[str, tuple[str, np.ndarray]], truth_faces: np
     }
 
 
+def _occupancy(mesh: TriMesh, points: np.ndarray) -> np.ndarray:
+    """(n,) bool inside a closed mesh (Open3D ray parity)."""
+    o3d = open3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
+    )
+    return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32))).numpy() > 0.5
+
+
+def _parts(mesh: TriMesh) -> list[TriMesh]:
+    """Vertex-connected components (the synthetic objects are unions of closed parts)."""
+    from .scene.fusion import face_components
+
+    comp = face_components(mesh.faces, len(mesh.vertices))
+    return [TriMesh(mesh.vertices, mesh.faces[comp == c]) for c in np.unique(comp)]
+
+
+def proxy_metrics(proxy: TriMesh, truth: TriMesh, voxel: float, step: float = 0.01) -> dict[str, float]:
+    """Volume IoU (sampled on a ``step`` grid) and the 95th-percentile distance from the proxy's surface to the
+    true surface, in metres and in voxels; both meshes in the stage frame."""
+    import trimesh
+
+    lo = np.minimum(proxy.vertices.min(axis=0), truth.vertices.min(axis=0))
+    hi = np.maximum(proxy.vertices.max(axis=0), truth.vertices.max(axis=0))
+    axes = [np.arange(lo[a] + step / 2, hi[a], step) for a in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    inside_p = _occupancy(proxy, grid)
+    inside_t = np.zeros(len(grid), dtype=bool)
+    for part in _parts(truth):
+        inside_t |= _occupancy(part, grid)
+    union = np.sum(inside_p | inside_t)
+    samples, _ = trimesh.sample.sample_surface_even(trimesh.Trimesh(proxy.vertices, proxy.faces, process=False),
+                                                    4000, seed=0)  # fmt: skip
+    d = distances_to_mesh(np.asarray(samples), truth)
+    p95 = float(np.percentile(d, 95))
+    return {"volume_iou": float(np.sum(inside_p & inside_t) / max(union, 1)), "p95_distance_m": p95,
+            "p95_distance_voxels": p95 / voxel}  # fmt: skip
+
+
 def evaluate(out: str | Path, scan: str | Path) -> dict:
     """All metrics of the stage in ``out`` against ``scan``'s ground truth."""
     from .usd.read import open_stage, scan_mesh, scan_to_stage
@@ -141,4 +181,39 @@ def evaluate(out: str | Path, scan: str | Path) -> dict:
     if predicted is not None:
         truth_faces = transfer_instances(recon_scan, Path(scan) / "ground_truth" / "mesh.ply")
         result["objects"] = object_metrics(predicted, truth_faces, summary)
+        result["proxies"] = _all_proxy_metrics(stage, predicted, truth_faces, summary, m, Path(scan))
     return result
+
+
+def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, scan: Path) -> dict:
+    """Per matched object: watertight, faces, volume IoU, p95 distance (its true object is the best-IoU one)."""
+    import trimesh
+
+    from .usd.read import proxy_mesh
+
+    gt = read_ply(scan / "ground_truth" / "mesh.ply")
+    voxel = float(stage.GetRootLayer().customLayerData["usdanim:options"].get("proxy_voxel_size", 0.05))
+    out = {}
+    for name, (_, faces) in sorted(predicted.items()):
+        proxy = proxy_mesh(stage, name)
+        if proxy is None or len(faces) == 0:
+            continue
+        ids, counts = np.unique(truth_faces[faces], return_counts=True)
+        counts[ids == 0] = 0
+        if counts.max() == 0:
+            continue
+        true_id = int(ids[np.argmax(counts)])
+        obj = next(o for o in summary["objects"] if o["id"] == true_id)
+        first, count = obj["faces"]
+        tri = gt["faces"][first : first + count]
+        truth = TriMesh(gt["vertices"], tri).transformed(m)
+        used = np.unique(tri)
+        remap = np.full(len(gt["vertices"]), -1)
+        remap[used] = np.arange(len(used))
+        truth = TriMesh(truth.vertices[used], remap[tri])
+        metrics = proxy_metrics(proxy, truth, voxel)
+        metrics["watertight"] = bool(trimesh.Trimesh(proxy.vertices, proxy.faces, process=True).is_watertight)
+        metrics["faces"] = len(proxy.faces)
+        metrics["true_object"] = f"{obj['label']} ({true_id})"
+        out[name] = metrics
+    return out

@@ -75,3 +75,13 @@ def objects(stage: Usd.Stage) -> dict[str, tuple[str, np.ndarray]] | None:
         label = prim.GetAttribute("userProperties:semanticClass").Get()
         out[prim.GetName()] = (str(label), faces.get(prim.GetName(), np.zeros(0, dtype=np.int64)))
     return out
+
+
+def proxy_mesh(stage: Usd.Stage, name: str) -> TriMesh | None:
+    """The collision proxy of object ``name`` (stage frame), or None."""
+    prim = stage.GetPrimAtPath(f"{OBJECTS}/{name}/Proxy")
+    if not prim:
+        return None
+    mesh = UsdGeom.Mesh(prim)
+    points = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
+    return TriMesh(points, np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3))
