@@ -24,7 +24,7 @@ def test_reconstruction_and_floor_meet_the_goals(built_scene, synth_scan):
 
 
 def test_every_layer_carries_the_contract_metadata(built_scene):
-    for name in ("scene.usda", "layers/scan.usdc", "layers/planes.usda"):
+    for name in ("scene.usda", "layers/scan.usdc", "layers/planes.usda", "layers/objects.usda", "layers/proxies.usda"):
         layer = Sdf.Layer.FindOrOpen(str(built_scene / name))
         assert layer.defaultPrim == "World", name
         assert layer.timeCodesPerSecond == 30, name
@@ -35,7 +35,9 @@ def test_every_layer_carries_the_contract_metadata(built_scene):
 
 def test_stage_composes_world_mesh_and_floor(built_scene):
     stage = open_stage(built_scene / "scene.usda")
-    assert stage.GetRootLayer().subLayerPaths == ["layers/planes.usda", "layers/scan.usdc"]
+    assert list(stage.GetRootLayer().subLayerPaths) == [
+        "layers/proxies.usda", "layers/objects.usda", "layers/planes.usda", "layers/scan.usdc"
+    ]  # fmt: skip
     world = stage.GetDefaultPrim()
     assert world.GetPath() == "/World" and world.IsA(UsdGeom.Xform)
     assert Usd.ModelAPI(world).GetKind() == Kind.Tokens.assembly
@@ -72,7 +74,7 @@ def test_scan_to_stage_is_a_typed_matrix_that_maps_cameras_above_the_floor(built
 
 def test_rebuild_gives_byte_identical_usda_layers(built_scene, synth_scan, tmp_path):
     again = build(synth_scan, tmp_path / "again").parent
-    for name in ("scene.usda", "layers/planes.usda"):
+    for name in ("scene.usda", "layers/planes.usda", "layers/objects.usda", "layers/proxies.usda"):
         assert (again / name).read_bytes() == (built_scene / name).read_bytes(), name
 
 

@@ -212,7 +212,7 @@ def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, scan: Path) ->
         remap[used] = np.arange(len(used))
         truth = TriMesh(truth.vertices[used], remap[tri])
         metrics = proxy_metrics(proxy, truth, voxel)
-        metrics["watertight"] = bool(trimesh.Trimesh(proxy.vertices, proxy.faces, process=True).is_watertight)
+        metrics["watertight"] = bool(trimesh.Trimesh(proxy.vertices, proxy.faces, process=False).is_watertight)
         metrics["faces"] = len(proxy.faces)
         metrics["true_object"] = f"{obj['label']} ({true_id})"
         out[name] = metrics

@@ -48,7 +48,7 @@ def sample_faces(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> np.
     """Points on triangles: the vertices plus barycentric samples so that no face is sparser than ``spacing``."""
     tri = vertices[faces]
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    n = np.clip(np.ceil(area / (spacing * spacing) * 2), 1, 50).astype(int)
+    n = np.clip(np.ceil(area / (spacing * spacing) * 2), 1, 20000).astype(int)
     rng = np.random.default_rng(0)
     reps = np.repeat(np.arange(len(faces)), n)
     w = rng.dirichlet(np.ones(3), size=len(reps))
@@ -195,12 +195,28 @@ def make_proxy(
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
     manifold = union_of_boxes(boxes, v)
-    simplified = manifold.simplify(1e-6)
-    tolerance = 0.0
-    for tol in (0.1 * v, 0.25 * v, 0.5 * v, v, 1.5 * v, 2 * v, 3 * v):
-        if simplified.num_tri() <= options.face_budget:
+    chosen, tolerance = None, 0.0
+    for tol in (1e-6, 0.1 * v, 0.25 * v, 0.5 * v, v, 1.5 * v, 2 * v, 3 * v):
+        candidate = manifold.simplify(tol)
+        if candidate.num_tri() <= options.face_budget and closed_surface(_to_trimesh(candidate)):
+            chosen, tolerance = candidate, tol
             break
-        simplified, tolerance = manifold.simplify(tol), tol
-    if simplified.num_tri() > options.face_budget:
-        simplified, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")  # last resort: convex hull
-    return Proxy(_to_trimesh(simplified), int(solid.sum()), tolerance, time.perf_counter() - start, simplified.genus())
+    if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
+        chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
+    return Proxy(_to_trimesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
+
+
+def closed_surface(mesh: TriMesh) -> bool:
+    """Every edge has exactly two faces, used once in each direction: a closed, consistently oriented surface.
+    (Parts that touch at a vertex or an edge keep their own vertices, as manifold3d writes them.)"""
+    if len(mesh.faces) == 0:
+        return False
+    f = mesh.faces
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    if np.any(directed[:, 0] == directed[:, 1]):
+        return False
+    uniq, counts = np.unique(directed, axis=0, return_counts=True)
+    if np.any(counts != 1):
+        return False  # an edge used twice in one direction: non-manifold or inconsistent
+    reverse = {tuple(e) for e in uniq[:, ::-1].tolist()}
+    return all(tuple(e) in reverse for e in uniq.tolist())
