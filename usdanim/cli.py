@@ -87,6 +87,20 @@ def eval_command(out: Path, scan: Path) -> None:
     click.echo(json.dumps(evaluate(out, scan), indent=2, sort_keys=True))
 
 
+@cli.command(name="sketch")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.argument("strokes", type=click.Path(path_type=Path))
+@click.option("--name", default="shot", show_default=True, help="Shot name: OUT/shots/NAME.usda.")
+@click.option("--recognizer", type=click.Choice(["dollar", "protractor"]), default="dollar", show_default=True)
+def sketch_command(stage: Path, strokes: Path, name: str, recognizer: str) -> None:
+    """Turn the strokes in STROKES into an avatar animation over STAGE (a build's scene.usda)."""
+    from .shot import sketch
+
+    start = time.perf_counter()
+    path = sketch(stage, strokes, name, recognizer)
+    info(f"sketch: {path} in {time.perf_counter() - start:.1f} s")
+
+
 @cli.group()
 def templates() -> None:
     """Motion templates of the recognizer ($1 gesture-log XML): list, add, test."""
