@@ -188,6 +188,58 @@ def templates_test(folder: Path, recognizer: str) -> None:
     click.echo(f"accuracy: {correct}/{len(gestures)} = {correct / len(gestures):.3f} ({recognizer})")
 
 
+@cli.command(name="check")
+@click.argument("stage", type=click.Path(path_type=Path))
+def check_command(stage: Path) -> None:
+    """Validate STAGE: every UsdValidation validator plus the usdanim contract; exit 1 on problems."""
+    from .usd.check import check
+    from .usd.read import open_stage
+
+    problems = check(open_stage(stage))
+    for p in problems:
+        click.echo(p)
+    if problems:
+        click.echo(f"{stage}: {len(problems)} problems", err=True)
+        raise SystemExit(1)
+    click.echo(f"{stage}: ok")
+
+
+@cli.command(name="cat")
+@click.argument("layer", type=click.Path(path_type=Path))
+def cat_command(layer: Path) -> None:
+    """Print LAYER (usda or usdc) as usda text."""
+    from .usd.text import layer_text
+
+    click.echo(layer_text(layer), nl=False)
+
+
+@cli.command(name="diff")
+@click.argument("a", type=click.Path(path_type=Path))
+@click.argument("b", type=click.Path(path_type=Path))
+@click.option("--full", is_flag=True, help="Show long arrays and time samples in full.")
+def diff_command(a: Path, b: Path, full: bool) -> None:
+    """Layer-by-layer unified diff of two stages (folders) or two layers; exit 1 when they differ."""
+    from .usd.text import diff
+
+    text = diff(a, b, full)
+    if text:
+        click.echo(text, nl=False)
+        raise SystemExit(1)
+
+
+@cli.command(name="preview")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.option("-o", "--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="x.png (the middle frame), x.gif or x.mp4.")  # fmt: skip
+@click.option("--proxies", is_flag=True, help="Show the collision proxies instead of the scan.")
+@click.option("--every", type=click.IntRange(min=1), default=2, show_default=True, help="Render every N-th frame.")
+def preview_command(stage: Path, out: Path, proxies: bool, every: int) -> None:
+    """Render STAGE offscreen: scan (or proxies), stroke paths and the skinned avatar."""
+    from .preview import preview
+
+    info(f"preview: {preview(stage, out, proxies, every=every)}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI; user errors become one line on stderr and exit status 1."""
     try:
@@ -203,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     except UsdanimError as exc:
         click.echo(f"usdanim: error: {exc}", err=True)
         return 1
+    except SystemExit as exc:
+        return int(exc.code or 0)
     return 0
 
 

@@ -74,12 +74,13 @@ def douglas_peucker(points: np.ndarray, epsilon: float) -> np.ndarray:
 
 
 def run_centre_line(points: np.ndarray) -> np.ndarray:
-    """The path a run stroke stands for: repeated midpoint smoothing through the teeth, then Douglas–Peucker."""
-    p = resample(points, 64)
-    for _ in range(6):
-        p = midpoint_smooth(p)
+    """The path a run stroke stands for: Douglas–Peucker finds the zigzag's corners, the midpoints of the edges
+    between corners lie on the centre line (twice, to even out uneven teeth), the end points are kept."""
+    p = resample(points, 128)
     size = np.linalg.norm(p.max(axis=0) - p.min(axis=0))
-    return douglas_peucker(p, 0.02 * size)
+    corners = douglas_peucker(p, 0.03 * size)
+    centre = midpoint_smooth(midpoint_smooth(corners))
+    return douglas_peucker(centre, 0.01 * size)
 
 
 @dataclass
