@@ -57,3 +57,25 @@ def copy_frames(src: Path, dst: Path, count: int, stride: int = 3) -> Path:
         shutil.copy(src / "depth" / f"{i}.png", dst / "depth" / f"{k}.png")
         shutil.copy(pose, dst / "pose" / f"{k}.txt")
     return dst
+
+
+@pytest.fixture(scope="session")
+def demo_shot(built_scene, tmp_path_factory):
+    """The demo strokes (all six motions) sketched over the built synthetic scene; returns (shot, strokes file)."""
+    import json
+
+    import numpy as np
+    from pxr import UsdGeom
+
+    from usdanim.demo_strokes import demo_strokes
+    from usdanim.shot import scene_meshes, sketch
+    from usdanim.sketch.strokes import stroke_set_to_json
+    from usdanim.sketch.trajectory import SceneRays
+    from usdanim.usd.read import open_stage
+
+    stage = open_stage(built_scene / "scene.usda")
+    pts = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath("/World/Room/Floor")).GetPointsAttr().Get())
+    strokes = demo_strokes(SceneRays(scene_meshes(stage)), pts[:, [0, 2]].min(0), pts[:, [0, 2]].max(0))
+    path = tmp_path_factory.mktemp("strokes") / "strokes.json"
+    path.write_text(json.dumps(stroke_set_to_json(strokes)))
+    return sketch(built_scene / "scene.usda", path, "demo"), path

@@ -119,7 +119,7 @@ def test_templates_cli_add_list_test(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "user" in out and "run 2" in out
     assert main(["templates", "test", str(builtin_dir())]) == 0
-    assert "accuracy: 45/45" in capsys.readouterr().out
+    assert "accuracy: 49/49" in capsys.readouterr().out
     assert main(["templates", "add", "dance", str(tmp_path / "s.json"), "--dir", str(user)]) == 2
 
 

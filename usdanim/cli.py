@@ -240,6 +240,32 @@ def preview_command(stage: Path, out: Path, proxies: bool, every: int) -> None:
     info(f"preview: {preview(stage, out, proxies, every=every)}")
 
 
+@cli.command(name="demo")
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path), default="demo", required=False)
+@click.option("--seed", type=int, default=3, show_default=True)
+@click.option("--frames", type=click.IntRange(min=20), default=150, show_default=True)
+def demo_command(out: Path, seed: int, frames: int) -> None:
+    """The whole pipeline on built-in data: synth → build → sketch (all six motions) → check → preview."""
+    from .demo import run_demo
+
+    paths = run_demo(out, seed, frames)
+    shot = paths["shot"].resolve()
+    click.echo(f"""
+The demo shot is ready:
+  stage:    {shot}
+  scene:    {paths["scene"].resolve()}
+  strokes:  {paths["strokes"].resolve()}
+  preview:  {paths["png"].resolve()}  and  {paths["gif"].resolve()}
+
+Open it:
+  usdview:  usdview {shot}
+  Blender:  File > Import > Universal Scene Description, pick {shot.name}, tick "Guide" to see the
+            collision proxies; set the scene to 30 fps (Blender does not take it from the stage). Or:
+            blender --python-expr "import bpy; bpy.ops.wm.usd_import(filepath='{shot}', import_guide=True)"
+  check:    usdanim check {shot}
+""")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI; user errors become one line on stderr and exit status 1."""
     try:

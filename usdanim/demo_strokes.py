@@ -59,7 +59,9 @@ def _line(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
 def _zigzag(a: np.ndarray, b: np.ndarray, teeth: int) -> np.ndarray:
     d = b - a
     normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
-    amp = 0.45 * np.linalg.norm(d) / teeth
+    if normal[1] < 0:  # teeth point up the screen, whichever way the stroke goes
+        normal = -normal
+    amp = 0.9 * np.linalg.norm(d) / teeth
     pts = [a]
     for k in range(teeth):
         pts.append(a + d * (k + 0.5) / teeth - normal * amp)

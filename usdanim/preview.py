@@ -18,7 +18,7 @@ def _faces_pv(faces: np.ndarray) -> np.ndarray:
 
 
 def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size: tuple[int, int] = (960, 540),
-            every: int = 2) -> Path:  # fmt: skip
+            every: int = 2, max_faces: int = 60000) -> Path:  # fmt: skip
     """Render ``stage_path`` to ``out`` (.png: the middle frame; .gif / .mp4: every ``every``-th frame)."""
     os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
     import pyvista as pv
@@ -54,8 +54,11 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
         mesh = pv.PolyData(scan.vertices, _faces_pv(scan.faces))
         if scan.colors is not None:  # displayColor is linear; the screen wants sRGB
             c = np.clip(scan.colors, 0, 1)
-            srgb = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
-            mesh.point_data["rgb"] = (srgb * 255).astype(np.uint8)
+            mesh.point_data["rgb"] = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+        if mesh.n_cells > max_faces:  # software OpenGL draws a few 10k faces per frame quickly, not 300k
+            mesh = mesh.decimate(1 - max_faces / mesh.n_cells, scalars=True, attribute_error=True)
+        if "rgb" in mesh.point_data:
+            mesh.point_data["rgb"] = (np.clip(mesh.point_data["rgb"], 0, 1) * 255).astype(np.uint8)
             plotter.add_mesh(mesh, scalars="rgb", rgb=True)
         else:
             plotter.add_mesh(mesh, color="lightgray")

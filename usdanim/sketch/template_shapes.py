@@ -83,6 +83,8 @@ def builtin_templates() -> list[tuple[str, np.ndarray]]:
                (4, 1.0, True), (6, 1.2, True), (3, 0.6, False), (5, 0.6, True), (7, 0.8, False)]  # fmt: skip
     for teeth, amp, saw in zigzags:
         add("run", run_zigzag(teeth, amp, saw))
+    for teeth, amp, saw in zigzags[::3]:  # some people draw the teeth below the line
+        add("run", run_zigzag(teeth, amp, saw) * np.array([1.0, -1.0]))
     for h, peak in [(0.3, 0.5), (0.5, 0.5), (0.8, 0.5), (0.45, 0.35), (0.45, 0.65), (0.3, 0.4), (1.1, 0.5),
                     (0.6, 0.4), (0.6, 0.6), (0.35, 0.45), (1.0, 0.45)]:  # fmt: skip
         add("jump", jump_arc(h, peak))

@@ -33,12 +33,12 @@ class SkinnedBody:
 
     def joint_world(self, frame: float) -> np.ndarray:
         """(J, 4, 4) joint-to-world matrices (row-vector convention, as Gf) at ``frame``."""
-        xforms = self.skel_query.ComputeJointWorldTransforms(UsdGeom.XformCache(frame))
+        xforms = self.skel_query.ComputeJointWorldTransforms(UsdGeom.XformCache(Usd.TimeCode(float(frame))))
         return np.array([np.array(m) for m in xforms])
 
     def points_at(self, frame: float) -> np.ndarray:
         """(V, 3) skinned points at ``frame``."""
-        skin = self.skel_query.ComputeSkinningTransforms(Usd.TimeCode(frame))
+        skin = self.skel_query.ComputeSkinningTransforms(Usd.TimeCode(float(frame)))
         m = np.array([np.array(x) for x in skin])  # (J, 4, 4) row-vector
         p = np.hstack([self.points, np.ones((len(self.points), 1))]) @ self.geom_bind
         out = np.zeros((len(p), 4))

@@ -1,0 +1,145 @@
+"""``usdanim sketch``: the shot's files and prims, skinning at every frame, feet on the ground without sliding,
+jump apex, flips that turn, and errors for strokes that miss the scene."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from pxr import Sdf, Usd, UsdGeom
+
+from usdanim.anim.skeleton import ANKLE_HEIGHT, HIP_HEIGHT
+from usdanim.cli import main
+from usdanim.shot import scene_meshes, sketch
+from usdanim.sketch.trajectory import SceneRays
+from usdanim.usd.check import check
+from usdanim.usd.read import open_stage
+from usdanim.usd.skinning import SkinnedBody
+
+
+def _strokes(stage):
+    out = []
+    for p in stage.GetPrimAtPath("/World/Sketch").GetChildren():
+        out.append({
+            "motion": p.GetAttribute("usdanim:motion").Get(),
+            "frames": tuple(p.GetAttribute("usdanim:frameRange").Get()),
+            "path": np.asarray(UsdGeom.BasisCurves(p).GetPointsAttr().Get(), dtype=np.float64),
+        })  # fmt: skip
+    return out
+
+
+def test_shot_files_metadata_and_check(demo_shot):
+    shot, _ = demo_shot
+    layer = Sdf.Layer.FindOrOpen(str(shot))
+    assert list(layer.subLayerPaths) == ["demo/animation.usda", "demo/strokes.usda", "../scene.usda"]
+    assert layer.framesPerSecond == 30 and layer.timeCodesPerSecond == 30 and layer.startTimeCode == 0
+    stage = open_stage(shot)
+    strokes = _strokes(stage)
+    assert [s["motion"] for s in strokes] == ["walk", "run", "jump", "frontflip", "backflip", "climb"]
+    assert layer.endTimeCode == strokes[-1]["frames"][1]
+    assert [p.GetName() for p in stage.GetPrimAtPath("/World/Sketch").GetChildren()] == [
+        f"Stroke_{i:02d}" for i in range(6)
+    ]
+    assert check(stage) == []
+
+
+def test_every_frame_skins_and_the_body_moves(demo_shot):
+    stage = open_stage(demo_shot[0])
+    body = SkinnedBody(stage)
+    end = int(stage.GetEndTimeCode())
+    frames = [body.points_at(f) for f in range(0, end + 1, 7)]
+    assert all(np.isfinite(p).all() for p in frames)
+    heights = np.ptp(frames[0], axis=0)[1]
+    assert 1.5 < heights < 2.0  # person sized, standing
+    assert np.abs(frames[1] - frames[0]).max() > 0.1
+
+
+def _feet(body, frames):
+    idx = [list(body.skel_query.GetJointOrder()).index(j) for j in ("Hips/LeftUpLeg/LeftLeg/LeftFoot",
+                                                                    "Hips/RightUpLeg/RightLeg/RightFoot")]  # fmt: skip
+    return np.array([body.joint_world(f)[idx, 3, :3] for f in frames])
+
+
+def test_feet_stay_on_the_surface_and_do_not_slide(demo_shot, built_scene):
+    stage = open_stage(demo_shot[0])
+    body = SkinnedBody(stage)
+    rays = SceneRays(scene_meshes(open_stage(built_scene / "scene.usda")))
+    for s in _strokes(stage):
+        if s["motion"] not in ("walk", "run"):
+            continue
+        a, b = s["frames"]
+        frames = np.arange(a + 8, b - 2)  # after the blend from the previous motion
+        feet = _feet(body, frames)  # (F, 2, 3)
+        lower = np.argmin(feet[:, :, 1], axis=1)
+        planted = feet[np.arange(len(frames)), lower]
+        down = np.tile([0.0, -1.0, 0.0], (len(planted), 1))
+        hit, _, ok = rays.cast(planted + [0, 0.5, 0], down)
+        gap = np.where(ok, planted[:, 1] - ANKLE_HEIGHT - hit[:, 1], np.nan)
+        assert ok.mean() > 0.9
+        assert np.nanmin(gap) > -0.05  # never through the floor
+        on_ground = np.abs(gap) < 0.05
+        # walking always has a foot down; running has flight phases (a foot is down ~70 % of a cycle)
+        assert on_ground[ok].mean() > (0.98 if s["motion"] == "walk" else 0.55), (s["motion"], on_ground.mean())
+        planted_now = np.abs(gap) < 0.01
+        same = (lower[1:] == lower[:-1]) & planted_now[1:] & planted_now[:-1]
+        speed = np.linalg.norm(np.diff(planted, axis=0), axis=1)[same] * 30
+        assert same.sum() >= 3 and speed.mean() < 0.05, (s["motion"], speed.mean())
+        if len(frames) >= 30:  # the feet take turns
+            assert 0.2 < lower.mean() < 0.8
+
+
+def test_jump_apex_matches_the_sketch_and_flips_turn(demo_shot):
+    stage = open_stage(demo_shot[0])
+    body = SkinnedBody(stage)
+    for s in _strokes(stage):
+        if s["motion"] not in ("jump", "frontflip", "backflip"):
+            continue
+        a, b = s["frames"]
+        hips = np.array([body.joint_world(f)[0] for f in range(a, b + 1)])
+        sketched = s["path"][:, 1].max() - s["path"][0, 1]
+        rise = hips[:, 3, 1].max() - (s["path"][0, 1] + HIP_HEIGHT)
+        assert abs(rise - sketched) < 0.10, (s["motion"], rise, sketched)
+        up = hips[:, 1, :3]  # the hips' local +Y in the world (row-vector matrices)
+        side = np.cross(up[:-1], up[1:])
+        lateral = hips[8, 0, :3]  # the flip's own side axis, after the blend from the previous motion
+        turn = np.degrees(np.sum(np.arctan2(side @ lateral, np.einsum("ij,ij->i", up[:-1], up[1:]))))
+        if s["motion"] == "jump":
+            assert abs(turn) < 30
+        else:
+            assert 330 < abs(turn) < 390, (s["motion"], turn)
+    fronts = [s for s in _strokes(stage) if s["motion"] == "frontflip"]
+    assert fronts
+
+
+def test_same_strokes_give_identical_layers(demo_shot, built_scene, tmp_path):
+    shot, strokes = demo_shot
+    again = sketch(built_scene / "scene.usda", strokes, "again")
+    for a, b in (("demo.usda", "again.usda"), ("demo/strokes.usda", "again/strokes.usda"),
+                 ("demo/animation.usda", "again/animation.usda")):  # fmt: skip
+        ta = (shot.parent / a).read_text().replace("demo/", "again/")
+        assert ta == (shot.parent / b).read_text(), a
+
+
+def test_a_stroke_that_misses_the_scene_is_named(demo_shot, built_scene, tmp_path, capsys):
+    doc = json.loads(demo_shot[1].read_text())
+    doc["strokes"][1]["points"] = [[5.0 + i, 2.0] for i in range(40)]  # along the top edge: into the ceiling-less sky
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    code = main(["sketch", str(built_scene / "scene.usda"), str(bad), "--name", "bad"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1
+    assert "bad.json: stroke 1" in err[0]
+    assert not (built_scene / "shots" / "bad.usda").exists()
+
+
+@pytest.mark.parametrize("motion", ["walk", "jump"])
+def test_forced_motion_overrides_recognition(demo_shot, built_scene, tmp_path, motion):
+    doc = json.loads(demo_shot[1].read_text())
+    doc["strokes"] = [dict(doc["strokes"][2], motion=motion)]
+    path = tmp_path / "forced.json"
+    path.write_text(json.dumps(doc))
+    shot = sketch(built_scene / "scene.usda", path, f"forced_{motion}")
+    stage = Usd.Stage.Open(str(shot))
+    got = stage.GetPrimAtPath("/World/Sketch/Stroke_00").GetAttribute("usdanim:motion").Get()
+    assert got == motion or (motion == "walk" and got == "climb")

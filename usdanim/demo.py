@@ -1,0 +1,52 @@
+"""``usdanim demo``: synth → build → sketch (built-in strokes using all six motions) → check → preview."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_text
+from .errors import UsdanimError
+from .progress import info
+
+
+def run_demo(out: str | Path = "demo", seed: int = 3, frames: int = 150) -> dict[str, Path]:
+    from pxr import UsdGeom
+
+    from .build import BuildOptions, build
+    from .demo_strokes import demo_strokes
+    from .preview import preview
+    from .shot import scene_meshes, sketch
+    from .sketch.strokes import stroke_set_to_json
+    from .sketch.trajectory import SceneRays
+    from .synth.generate import SynthOptions, synthesize
+    from .usd.check import check
+    from .usd.read import open_stage
+
+    out = Path(out)
+    start = time.perf_counter()
+    scan = out / "scan"
+    info(f"demo: 1/5 synth: room seed {seed}, {frames} frames -> {scan}")
+    synthesize(scan, SynthOptions(seed=seed, frames=frames))
+    info("demo: 2/5 build")
+    scene = build(scan, out / "stage", BuildOptions())
+    info("demo: 3/5 sketch: walk, run, jump, front flip, back flip, climb")
+    stage = open_stage(scene)
+    floor = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Room/Floor"))
+    pts = np.asarray(floor.GetPointsAttr().Get())
+    strokes = demo_strokes(SceneRays(scene_meshes(stage)), pts[:, [0, 2]].min(0), pts[:, [0, 2]].max(0))
+    strokes_file = out / "strokes.json"
+    write_text(strokes_file, json.dumps(stroke_set_to_json(strokes), indent=1) + "\n")
+    shot = sketch(scene, strokes_file, "demo")
+    info("demo: 4/5 check")
+    problems = check(open_stage(shot))
+    if problems:
+        raise UsdanimError(f"{shot}: the demo shot fails its check: {problems[0]} (+{len(problems) - 1} more)")
+    info("demo: 5/5 preview")
+    png = preview(shot, out / "preview.png")
+    gif = preview(shot, out / "preview.gif", every=3)
+    info(f"demo: done in {time.perf_counter() - start:.0f} s")
+    return {"scan": scan, "scene": scene, "strokes": strokes_file, "shot": shot, "png": png, "gif": gif}
