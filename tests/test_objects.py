@@ -95,3 +95,16 @@ def test_malformed_detections_are_skipped_counted_and_named(synth_scan, tmp_path
     line = next(line for line in err.splitlines() if "detection files" in line)
     assert "skipped 2 detection files: 2 malformed detections" in line
     assert "3_label.json" in line and "5_label.json" in line
+
+
+@pytest.mark.slow
+def test_objects_meet_the_goals_on_a_second_seed(tmp_path):
+    from usdanim.synth.generate import SynthOptions, synthesize
+
+    scan = tmp_path / "scan7"
+    synthesize(scan, SynthOptions(seed=7, frames=120))
+    build(scan, tmp_path / "out7")
+    metrics = evaluate(tmp_path / "out7", scan)
+    objects = metrics["objects"]
+    assert objects["precision"] >= 0.9 and objects["recall"] >= 0.9 and objects["label_accuracy"] >= 0.9, objects
+    assert metrics["mesh"]["fscore"] >= 0.9 and metrics["floor"]["floor_normal_error_deg"] < 1.0

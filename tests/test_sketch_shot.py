@@ -114,7 +114,7 @@ def test_jump_apex_matches_the_sketch_and_flips_turn(demo_shot):
 
 def test_same_strokes_give_identical_layers(demo_shot, built_scene, tmp_path):
     shot, strokes = demo_shot
-    again = sketch(built_scene / "scene.usda", strokes, "again")
+    sketch(built_scene / "scene.usda", strokes, "again")
     for a, b in (("demo.usda", "again.usda"), ("demo/strokes.usda", "again/strokes.usda"),
                  ("demo/animation.usda", "again/animation.usda")):  # fmt: skip
         ta = (shot.parent / a).read_text().replace("demo/", "again/")

@@ -255,7 +255,7 @@ The demo shot is ready:
   stage:    {shot}
   scene:    {paths["scene"].resolve()}
   strokes:  {paths["strokes"].resolve()}
-  preview:  {paths["png"].resolve()}  and  {paths["gif"].resolve()}
+  preview:  {paths["png"].resolve()}  and  {paths["video"].resolve()}
 
 Open it:
   usdview:  usdview {shot}

@@ -51,8 +51,9 @@ class InAirClip:
     def states(self, ascent: int, descent: int) -> dict[str, tuple[int, int]]:
         """First and last frame (inclusive) of each state for the given ascent and descent lengths."""
         out, f = {}, 0
-        for name, n in (("anticipate", self.anticipate), ("launch", self.launch), ("ascent", ascent),
-                        ("descent", descent), ("landing", self.landing), ("follow_through", self.follow_through)):  # fmt: skip
+        order = (("anticipate", self.anticipate), ("launch", self.launch), ("ascent", ascent), ("descent", descent),
+                 ("landing", self.landing), ("follow_through", self.follow_through))  # fmt: skip
+        for name, n in order:
             out[name] = (f, f + n - 1)
             f += n
         out["apex"] = (out["ascent"][1], out["ascent"][1])

@@ -50,7 +50,7 @@ class PoseBuilder:
 
     def pose(self, root: np.ndarray, yaw: float, pitch: float = 0.0, lean: float = 0.0, twist: float = 0.0,
              feet: tuple[np.ndarray, np.ndarray] | None = None, leg_fk: tuple[float, float] | None = None,
-             arm_swing: float = 0.0, arms_up: float = 0.0, elbow: float = 0.5, face_wall: bool = False) -> np.ndarray:  # fmt: skip
+             arm_swing: float = 0.0, arms_up: float = 0.0, elbow: float = 0.5) -> np.ndarray:  # fmt: skip
         """(J, 4) local quaternions. feet: world ankle targets (left, right) for IK; else leg_fk = (hip flexion,
         knee bend) in radians for both legs. arm_swing: ±radians (left arm forward for positive)."""
         s, j = self.skel, self.j
@@ -180,13 +180,17 @@ def ground_cycle(builder: PoseBuilder, path: np.ndarray, clip: CycleClip, wall_n
             base = np.array([centre[f, 0], ground + HIP_HEIGHT - clip.hip_drop, centre[f, 2]])
             base[1] += clip.bob * np.cos(2 * phase[f])
         root[f] = base
-        swing = clip.arm_swing * np.sin(phase[f])
-        rotations.append(builder.pose(base, float(yaw[f]), lean=clip.lean, twist=0.3 * np.sin(phase[f]) * clip.arm_swing,
-                                      feet=(feet[f, 0], feet[f, 1]), arm_swing=swing,
-                                      arms_up=0.9 if climbing else 0.0, elbow=1.1 if clip.name == "run" else 0.35))  # fmt: skip
+        planted = (feet[f, 0], feet[f, 1])
         if climbing:  # hands reach up alternately
-            rotations[-1] = builder.pose(base, float(yaw[f]), feet=(feet[f, 0], feet[f, 1]),
-                                         arm_swing=0.5 * np.sin(phase[f]), arms_up=0.85, elbow=0.6)  # fmt: skip
+            pose = builder.pose(base, float(yaw[f]), feet=planted, arm_swing=0.5 * np.sin(phase[f]), arms_up=0.85,
+                                elbow=0.6)  # fmt: skip
+        else:  # arms counter-swing against the legs
+            swing = clip.arm_swing * np.sin(phase[f])
+            twist = 0.3 * np.sin(phase[f]) * clip.arm_swing
+            elbow = 1.1 if clip.name == "run" else 0.35
+            pose = builder.pose(base, float(yaw[f]), lean=clip.lean, twist=twist, feet=planted, arm_swing=swing,
+                                elbow=elbow)  # fmt: skip
+        rotations.append(pose)
     return root, np.stack(rotations), contacts, feet
 
 

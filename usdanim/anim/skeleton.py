@@ -138,7 +138,8 @@ _LIMBS = [
     ("LeftForeArm", "LeftHand", 0.04, 0.033), ("LeftHand", None, 0.035, 0.03),
     ("RightShoulder", "RightArm", 0.05, 0.05), ("RightArm", "RightForeArm", 0.05, 0.04),
     ("RightForeArm", "RightHand", 0.04, 0.033), ("RightHand", None, 0.035, 0.03),
-    ("LeftUpLeg", "LeftLeg", 0.075, 0.055), ("LeftLeg", "LeftFoot", 0.05, 0.04), ("LeftFoot", "LeftToeBase", 0.04, 0.035),
+    ("LeftUpLeg", "LeftLeg", 0.075, 0.055), ("LeftLeg", "LeftFoot", 0.05, 0.04),
+    ("LeftFoot", "LeftToeBase", 0.04, 0.035),
     ("RightUpLeg", "RightLeg", 0.075, 0.055), ("RightLeg", "RightFoot", 0.05, 0.04),
     ("RightFoot", "RightToeBase", 0.04, 0.035),
 ]  # fmt: skip
