@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# Blender (bpy 5.0.1) needs numpy < 2: it gets a virtual environment of its own, for the Blender import check.
+BLENDER_VENV  ?= .venv-blender
+BLENDER_STAMP := $(BLENDER_VENV)/.installed
 # Seconds the slow-marked tests may take after the default suite (make test SLOW_BUDGET=0 skips them).
 SLOW_BUDGET ?= 3000
 
@@ -16,13 +19,17 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+$(BLENDER_STAMP):
+	@($(PYTHON) -m venv $(BLENDER_VENV) && $(BLENDER_VENV)/bin/python -m pip install --quiet "bpy==5.0.1" "numpy<2" \
+		&& touch $(BLENDER_STAMP)) || echo "bpy==5.0.1 could not be installed here: the Blender check will be skipped"
+
 demo: $(STAMP)
 	$(VENV)/bin/usdanim demo demo
 
-test: $(STAMP)
+test: $(STAMP) $(BLENDER_STAMP)
 	$(PY) -m pytest -q -m "not slow"
 	@if [ "$(SLOW_BUDGET)" -gt 0 ]; then \
-		timeout $(SLOW_BUDGET) $(PY) -m pytest -q -m slow; rc=$$?; \
+		USDANIM_BLENDER_VENV=$(BLENDER_VENV) timeout $(SLOW_BUDGET) $(PY) -m pytest -q -m slow; rc=$$?; \
 		if [ $$rc -eq 124 ]; then echo "slow tests stopped after $(SLOW_BUDGET) s (time budget)"; exit 0; fi; \
 		if [ $$rc -eq 5 ]; then exit 0; fi; exit $$rc; \
 	fi
@@ -38,4 +45,4 @@ bench: $(STAMP)
 	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(BLENDER_VENV) .pytest_cache .ruff_cache
