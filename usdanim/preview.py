@@ -22,11 +22,10 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
     """Render ``stage_path`` to ``out`` (.png: the middle frame; .gif / .mp4: every ``every``-th frame)."""
     os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
     import pyvista as pv
-    from pxr import Usd, UsdGeom
+    from pxr import UsdGeom
 
-    from .usd.layout import OBJECTS, ROOM, SKETCH
-    from .usd.read import open_stage, scan_mesh
-    from .usd.scene_layers import srgb_to_linear  # noqa: F401  (colour space note below)
+    from .usd.layout import ROOM, SKETCH
+    from .usd.read import collision_meshes, open_stage, scan_mesh
     from .usd.skinning import SkinnedBody
 
     out = Path(out)
@@ -37,18 +36,10 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
     plotter = pv.Plotter(off_screen=True, window_size=list(size))
     plotter.set_background("white")
     if proxies:
-        for root in (OBJECTS, ROOM):
-            prim = stage.GetPrimAtPath(root)
-            if prim:
-                for p in Usd.PrimRange(prim):
-                    if p.IsA(UsdGeom.Mesh):
-                        m = UsdGeom.Mesh(p)
-                        pts = np.asarray(m.GetPointsAttr().Get())
-                        faces = np.asarray(m.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
-                        color = "lightgray" if root == ROOM else "tan"
-                        plotter.add_mesh(
-                            pv.PolyData(pts, _faces_pv(faces)), color=color, opacity=0.6 if root == ROOM else 1
-                        )
+        for root, m in collision_meshes(stage):
+            room = root == ROOM
+            plotter.add_mesh(pv.PolyData(m.vertices, _faces_pv(m.faces)), color="lightgray" if room else "tan",
+                             opacity=0.6 if room else 1.0)  # fmt: skip
     else:
         scan = scan_mesh(stage)
         mesh = pv.PolyData(scan.vertices, _faces_pv(scan.faces))

@@ -21,25 +21,9 @@ from .types import IN_AIR_MOTIONS
 
 def scene_meshes(stage) -> list:
     """The scan mesh and every collision proxy of the stage, stage frame: what strokes land on."""
-    import numpy as np
-    from pxr import Usd, UsdGeom
+    from .usd.read import collision_meshes, scan_mesh
 
-    from .scene.mesh import TriMesh
-    from .usd.layout import OBJECTS, ROOM
-    from .usd.read import scan_mesh
-
-    meshes = [scan_mesh(stage)]
-    for root in (OBJECTS, ROOM):
-        prim = stage.GetPrimAtPath(root)
-        if not prim:
-            continue
-        for p in Usd.PrimRange(prim):
-            if p.IsA(UsdGeom.Mesh):
-                m = UsdGeom.Mesh(p)
-                pts = np.asarray(m.GetPointsAttr().Get(), dtype=np.float64)
-                faces = np.asarray(m.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3)
-                meshes.append(TriMesh(pts, faces))
-    return meshes
+    return [scan_mesh(stage)] + [mesh for _, mesh in collision_meshes(stage)]
 
 
 def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot", method: str = "dollar") -> Path:

@@ -155,7 +155,8 @@ def _boxes(solid: np.ndarray, origin: np.ndarray, voxel: float) -> list[tuple[np
     return boxes
 
 
-def _to_trimesh(manifold: m3.Manifold) -> TriMesh:
+def manifold_to_mesh(manifold: m3.Manifold) -> TriMesh:
+    """A manifold3d solid as a plain triangle mesh (float64 vertices)."""
     mesh = manifold.to_mesh()
     return TriMesh(
         np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3], np.asarray(mesh.tri_verts, dtype=np.int64)
@@ -198,12 +199,12 @@ def make_proxy(
     chosen, tolerance = None, 0.0
     for tol in (1e-6, 0.1 * v, 0.25 * v, 0.5 * v, v, 1.5 * v, 2 * v, 3 * v):
         candidate = manifold.simplify(tol)
-        if candidate.num_tri() <= options.face_budget and closed_surface(_to_trimesh(candidate)):
+        if candidate.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(candidate)):
             chosen, tolerance = candidate, tol
             break
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
-    return Proxy(_to_trimesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
+    return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
 
 
 def closed_surface(mesh: TriMesh) -> bool:

@@ -11,6 +11,7 @@ from scipy import ndimage
 
 from .mesh import TriMesh
 from .planes import Plane
+from .proxies import manifold_to_mesh
 
 THICKNESS = 0.05
 
@@ -21,13 +22,6 @@ class RoomPart:
 
     name: str
     mesh: TriMesh
-
-
-def _to_trimesh(manifold: m3.Manifold) -> TriMesh:
-    mesh = manifold.to_mesh()
-    return TriMesh(
-        np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3], np.asarray(mesh.tri_verts, dtype=np.int64)
-    )
 
 
 def outline(points_xz: np.ndarray, cell: float = 0.05, simplify: float = 0.03) -> m3.CrossSection:
@@ -58,7 +52,7 @@ def slab(section: m3.CrossSection, y_top: float, thickness: float = THICKNESS) -
     # section (x, y) → stage (x, z); extrusion axis → −y ... map (x, y, e) to (x, y_top - thickness + e, y)
     m = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, y_top - thickness], [0, 1.0, 0, 0]])
     solid = solid.transform(m.tolist())
-    return _to_trimesh(solid)  # manifold keeps the faces outward under a mirroring map
+    return manifold_to_mesh(solid)  # manifold keeps the faces outward under a mirroring map
 
 
 def wall_box(plane: Plane, points: np.ndarray, thickness: float = THICKNESS * 2) -> TriMesh:
@@ -74,7 +68,7 @@ def wall_box(plane: Plane, points: np.ndarray, thickness: float = THICKNESS * 2)
     corner = u * s.min() + up * min(y.min(), 0.0) + n * (plane.offset - thickness)
     box = m3.Manifold.cube((float(length), float(height), float(thickness)))
     m = np.column_stack([u, up, n, corner])  # cube axes → (u, up, n): a rotation (right-handed)
-    return _to_trimesh(box.transform(m.tolist()))
+    return manifold_to_mesh(box.transform(m.tolist()))
 
 
 def room_parts(

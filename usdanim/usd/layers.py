@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pxr import Sdf, Usd, UsdGeom
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from .. import __version__
 from .layout import TIME_CODES_PER_SECOND
@@ -33,3 +34,31 @@ def create_layer(path: str | Path, step: str, extra: dict | None = None) -> Sdf.
 def stage_for(layer: Sdf.Layer) -> Usd.Stage:
     """A stage editing ``layer`` (no session layer), for the UsdGeom authoring API."""
     return Usd.Stage.Open(layer, Usd.Stage.LoadNone)
+
+
+def define_triangle_mesh(stage: Usd.Stage, path: str, vertices: np.ndarray, faces: np.ndarray) -> UsdGeom.Mesh:
+    """A ``Mesh`` of triangles (float32 points, no subdivision, extent authored)."""
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    points = np.asarray(vertices, dtype=np.float32)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(faces), 3, dtype=np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(faces, dtype=np.int32).ravel()))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
+    return mesh
+
+
+def typeless_to_over(layer: Sdf.Layer, path: str = "/World") -> None:
+    """Prims this layer only adds to (no type here) become ``over``s, never re-definitions: UsdGeom's Define
+    turns missing ancestors into typeless ``def``s."""
+
+    def visit(spec: Sdf.PrimSpec | None) -> None:
+        if spec is None:
+            return
+        if not spec.typeName:
+            spec.specifier = Sdf.SpecifierOver
+        for child in spec.nameChildren:
+            visit(child)
+
+    visit(layer.GetPrimAtPath(path))

@@ -8,9 +8,8 @@ import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSemantics, Vt
 
 from ..scene.objects import SceneObject
-from .layers import create_layer, stage_for
+from .layers import create_layer, stage_for, typeless_to_over
 from .layout import OBJECT_FAMILY, OBJECTS, SCAN_MESH
-from .scene_layers import mark_ancestors_over
 
 
 def write_objects_layer(path: str | Path, objects: list[SceneObject]) -> None:
@@ -47,5 +46,5 @@ def write_objects_layer(path: str | Path, objects: list[SceneObject]) -> None:
             f"{OBJECTS}/{obj.name}"
         )
     UsdGeom.Subset.SetFamilyType(UsdGeom.Imageable(mesh_prim), OBJECT_FAMILY, UsdGeom.Tokens.nonOverlapping)
-    mark_ancestors_over(layer, SCAN_MESH)
+    typeless_to_over(layer)
     layer.Save()

@@ -4,26 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-from pxr import Gf, Sdf, UsdGeom, UsdPhysics, Vt
+from pxr import UsdGeom, UsdPhysics
 
 from ..scene.mesh import TriMesh
 from ..scene.proxies import Proxy
 from ..scene.room_proxies import RoomPart
-from .layers import create_layer, stage_for
+from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
 from .layout import OBJECTS, ROOM
 
 
 def _define_proxy_mesh(stage, path: str, mesh: TriMesh, approximation: str) -> UsdGeom.Mesh:
-    usd_mesh = UsdGeom.Mesh.Define(stage, path)
-    points = mesh.vertices.astype(np.float32)
-    usd_mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
-    usd_mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(mesh.faces), 3, dtype=np.int32)))
-    usd_mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mesh.faces.astype(np.int32).ravel()))
-    usd_mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    usd_mesh = define_triangle_mesh(stage, path, mesh.vertices, mesh.faces)
     usd_mesh.CreatePurposeAttr(UsdGeom.Tokens.guide)
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    usd_mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
     prim = usd_mesh.GetPrim()
     UsdPhysics.CollisionAPI.Apply(prim).CreateCollisionEnabledAttr(True)
     UsdPhysics.MeshCollisionAPI.Apply(prim).CreateApproximationAttr(approximation)
@@ -45,15 +37,5 @@ def write_proxies_layer(path: str | Path, proxies: dict[str, Proxy], room: list[
     UsdGeom.Scope.Define(stage, ROOM)
     for part in room:
         _define_proxy_mesh(stage, f"{ROOM}/{part.name}", part.mesh, UsdPhysics.Tokens.none)
-    _typeless_to_over(layer.GetPrimAtPath("/World"))
+    typeless_to_over(layer)
     layer.Save()
-
-
-def _typeless_to_over(spec: Sdf.PrimSpec) -> None:
-    """Prims this layer only adds to (no type here) are ``over``s, never re-definitions."""
-    if spec is None:
-        return
-    if not spec.typeName:
-        spec.specifier = Sdf.SpecifierOver
-    for child in spec.nameChildren:
-        _typeless_to_over(child)

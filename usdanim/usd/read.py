@@ -9,7 +9,7 @@ from pxr import Usd, UsdGeom
 
 from ..errors import InputError
 from ..scene.mesh import TriMesh
-from .layout import OBJECT_FAMILY, OBJECTS, SCAN_MESH, SCAN_TO_STAGE_KEY
+from .layout import OBJECT_FAMILY, OBJECTS, ROOM, SCAN_MESH, SCAN_TO_STAGE_KEY
 
 
 def open_stage(path: str | Path) -> Usd.Stage:
@@ -77,11 +77,24 @@ def objects(stage: Usd.Stage) -> dict[str, tuple[str, np.ndarray]] | None:
     return out
 
 
-def proxy_mesh(stage: Usd.Stage, name: str) -> TriMesh | None:
-    """The collision proxy of object ``name`` (stage frame), or None."""
-    prim = stage.GetPrimAtPath(f"{OBJECTS}/{name}/Proxy")
-    if not prim:
-        return None
+def triangle_mesh(prim: Usd.Prim) -> TriMesh:
+    """A triangle Mesh prim's points and faces as authored (our meshes are in the stage frame, untransformed)."""
     mesh = UsdGeom.Mesh(prim)
     points = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
     return TriMesh(points, np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64).reshape(-1, 3))
+
+
+def proxy_mesh(stage: Usd.Stage, name: str) -> TriMesh | None:
+    """The collision proxy of object ``name`` (stage frame), or None."""
+    prim = stage.GetPrimAtPath(f"{OBJECTS}/{name}/Proxy")
+    return triangle_mesh(prim) if prim else None
+
+
+def collision_meshes(stage: Usd.Stage) -> list[tuple[str, TriMesh]]:
+    """(root path, mesh) of every collision proxy under /World/Objects and /World/Room."""
+    out = []
+    for root in (OBJECTS, ROOM):
+        prim = stage.GetPrimAtPath(root)
+        if prim:
+            out += [(root, triangle_mesh(p)) for p in Usd.PrimRange(prim) if p.IsA(UsdGeom.Mesh)]
+    return out

@@ -13,7 +13,7 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom, Vt
 
 from ..scene.mesh import TriMesh
 from ..scene.planes import Plane
-from .layers import create_layer, stage_for
+from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
 from .layout import PLANE_FAMILY, SCAN_MESH, SCAN_TO_STAGE_KEY, SCAN_XFORM, SCENE_LAYERS_STRONGEST_FIRST, WORLD
 
 
@@ -34,15 +34,8 @@ def write_scan_layer(path: str | Path, mesh: TriMesh) -> None:
     stage = stage_for(layer)
     _define_world(stage)
     UsdGeom.Xform.Define(stage, SCAN_XFORM)
-    usd_mesh = UsdGeom.Mesh.Define(stage, SCAN_MESH)
-    points = mesh.vertices.astype(np.float32)
-    usd_mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points))
-    usd_mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(mesh.faces), 3, dtype=np.int32)))
-    usd_mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(mesh.faces.astype(np.int32).ravel()))
-    usd_mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    usd_mesh = define_triangle_mesh(stage, SCAN_MESH, mesh.vertices, mesh.faces)
     usd_mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    usd_mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
     if mesh.normals is not None:
         usd_mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(mesh.normals.astype(np.float32)))
         usd_mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
@@ -98,19 +91,8 @@ def write_planes_layer(path: str | Path, planes: Sequence[Plane], face_plane: np
         prim.CreateAttribute("usdanim:offset", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(offset), 5))
         prim.CreateAttribute("usdanim:area", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(area), 4))
     UsdGeom.Subset.SetFamilyType(UsdGeom.Imageable(mesh_prim), PLANE_FAMILY, UsdGeom.Tokens.nonOverlapping)
-    mark_ancestors_over(layer, SCAN_MESH)
+    typeless_to_over(layer)
     layer.Save()
-
-
-def mark_ancestors_over(layer: Sdf.Layer, path: str) -> None:
-    """Make ``path`` and its ancestors ``over`` specs: a layer that only adds to prims of another layer must
-    not (re)define them (UsdGeom's Define turns missing ancestors into typeless ``def``s)."""
-    prim_path = Sdf.Path(path)
-    while prim_path != Sdf.Path.absoluteRootPath:
-        spec = layer.GetPrimAtPath(prim_path)
-        if spec is not None and not spec.typeName:
-            spec.specifier = Sdf.SpecifierOver
-        prim_path = prim_path.GetParentPath()
 
 
 def write_root(path: str | Path, scan_to_stage: np.ndarray, present: Sequence[str], options: dict) -> None:

@@ -11,7 +11,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..anim.compose import Animation
 from ..anim.skeleton import Body, Skeleton
-from .layers import create_layer, stage_for
+from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
 from .layout import AVATAR, SKETCH, TIME_CODES_PER_SECOND
 
 
@@ -25,12 +25,6 @@ class StrokeRecord:
     motion: str
     score: float
     frames: tuple[int, int]
-
-
-def _over_world(layer: Sdf.Layer) -> None:
-    spec = layer.GetPrimAtPath("/World")
-    if spec is not None and not spec.typeName:
-        spec.specifier = Sdf.SpecifierOver
 
 
 def write_strokes_layer(path: str | Path, strokes: list[StrokeRecord]) -> None:
@@ -53,7 +47,7 @@ def write_strokes_layer(path: str | Path, strokes: list[StrokeRecord]) -> None:
             Vt.Vec2fArray.FromNumpy(s.screen.astype(np.float32)))  # fmt: skip
         prim.CreateAttribute("usdanim:frameRange", Sdf.ValueTypeNames.Int2, custom=True).Set(Gf.Vec2i(*s.frames))
         prim.CreateAttribute("usdanim:score", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(s.score), 4))
-    _over_world(layer)
+    typeless_to_over(layer)
     layer.Save()
 
 
@@ -87,15 +81,11 @@ def write_animation_layer(path: str | Path, skel: Skeleton, body: Body, anim: An
         scale_attr.Set(scales, Usd.TimeCode(f))
     binding = UsdSkel.BindingAPI.Apply(skeleton.GetPrim())
     binding.CreateAnimationSourceRel().SetTargets([animation.GetPath()])
-    mesh = UsdGeom.Mesh.Define(stage, f"{AVATAR}/Body")
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(body.points.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(body.faces), 3, dtype=np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(body.faces.astype(np.int32).ravel()))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh = define_triangle_mesh(stage, f"{AVATAR}/Body", body.points, body.faces)
     mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(0.85, 0.45, 0.2)]))
     # the body's extent over the whole shot (its rest extent would be wrong once it moves)
     lo, hi = anim.root.min(axis=0) - 1.2, anim.root.max(axis=0) + 1.2
-    mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
+    mesh.GetExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
     mesh_binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
     mesh_binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
     k = body.joint_indices.shape[1]
@@ -103,7 +93,7 @@ def write_animation_layer(path: str | Path, skel: Skeleton, body: Body, anim: An
     mesh_binding.CreateJointWeightsPrimvar(False, k).Set(Vt.FloatArray.FromNumpy(body.joint_weights.ravel()))
     mesh_binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
     UsdSkel.BindingAPI.Apply(root.GetPrim())
-    _over_world(layer)
+    typeless_to_over(layer)
     layer.Save()
 
 
