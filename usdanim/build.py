@@ -135,7 +135,7 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     """A proxy per object; objects too small or degenerate for one are logged and skipped."""
     if not model.objects:
         return {}
-    proxy_options = ProxyOptions(options.proxy_voxel_size, options.proxy_faces)
+    proxy_options = ProxyOptions(options.proxy_voxel_size, options.proxy_faces, options.proxy_voxel_size)
     blockers = [(np.array([0.0, 1.0, 0.0]), 0.0)]
     blockers += [(p.normal, p.offset) for p in model.segmentation.planes if p.label == "wall"]
     out: dict[str, Proxy] = {}

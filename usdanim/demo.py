@@ -47,6 +47,6 @@ def run_demo(out: str | Path = "demo", seed: int = 3, frames: int = 150) -> dict
         raise UsdanimError(f"{shot}: the demo shot fails its check: {problems[0]} (+{len(problems) - 1} more)")
     info("demo: 5/5 preview")
     png = preview(shot, out / "preview.png")
-    video = preview(shot, out / "preview.mp4", size=(640, 360), every=5, max_faces=30000)
+    video = preview(shot, out / "preview.mp4", size=(640, 352), every=5, max_faces=30000)
     info(f"demo: done in {time.perf_counter() - start:.0f} s")
     return {"scan": scan, "scene": scene, "strokes": strokes_file, "shot": shot, "png": png, "video": video}

@@ -27,6 +27,7 @@ EPS = 1e-5
 class ProxyOptions:
     voxel_size: float = 0.05
     face_budget: int = 500
+    voxel_size_limit: float = 0.05  # coarsest retry is 4 × this
 
 
 @dataclass
@@ -202,6 +203,12 @@ def make_proxy(
         if candidate.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(candidate)):
             chosen, tolerance = candidate, tol
             break
+    if chosen is None and v < 4 * options.voxel_size_limit:
+        # too detailed for the budget even when simplified: the same object on voxels twice as large
+        coarser = ProxyOptions(2 * v, options.face_budget, options.voxel_size_limit)
+        proxy = make_proxy(points, coarser, blockers, free_space)
+        proxy.seconds = time.perf_counter() - start
+        return proxy
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
     return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
