@@ -91,3 +91,18 @@ def test_schema_file_is_the_one_in_schemas(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     assert schema() == json.loads((root / "schemas" / "strokes.schema.json").read_text())
+
+
+def test_nearly_orthonormal_camera_from_a_real_pose_file_is_accepted_and_cleaned(tmp_path):
+    # 7-Scenes pose files are orthonormal to ~1.5e-4 only
+    c = np.array(CAMERA["camera_to_world"], dtype=float)
+    c[:3, :3] *= 1.0002
+    s = load_strokes(_write(tmp_path, _doc(camera={"intrinsics": CAMERA["intrinsics"], "camera_to_world": c.tolist()})))
+    r = s.camera.camera_to_world[:3, :3]
+    assert np.allclose(r @ r.T, np.eye(3), atol=1e-12) and np.linalg.det(r) > 0
+    mirrored = np.array(CAMERA["camera_to_world"], dtype=float)
+    mirrored[:3, 0] *= -1
+    with pytest.raises(InputError, match="mirroring"):
+        load_strokes(
+            _write(tmp_path, _doc(camera={"intrinsics": CAMERA["intrinsics"], "camera_to_world": mirrored.tolist()}))
+        )

@@ -71,8 +71,13 @@ def _camera(data: dict, image_size: tuple[int, int], where: str, path: Path) -> 
     size = tuple(data.get("image_size", image_size))
     if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]):
         raise InputError(path, f"{where}.intrinsics: not a pinhole K (fx, fy > 0, last row 0 0 1)")
-    if not np.allclose(C[3], [0, 0, 0, 1]) or not np.allclose(C[:3, :3] @ C[:3, :3].T, np.eye(3), atol=1e-4):
+    if not np.allclose(C[3], [0, 0, 0, 1]) or not np.allclose(C[:3, :3] @ C[:3, :3].T, np.eye(3), atol=1e-2):
         raise InputError(path, f"{where}.camera_to_world: not a rigid transform (rotation and translation)")
+    if np.linalg.det(C[:3, :3]) < 0:
+        raise InputError(path, f"{where}.camera_to_world: a mirroring, not a rotation")
+    u, _, vt = np.linalg.svd(C[:3, :3])  # poses from files are orthonormal to ~1e-4 only: make them exactly so
+    C = C.copy()
+    C[:3, :3] = u @ vt
     return Camera(K, C, (int(size[0]), int(size[1])))
 
 
