@@ -143,3 +143,31 @@ def test_forced_motion_overrides_recognition(demo_shot, built_scene, tmp_path, m
     stage = Usd.Stage.Open(str(shot))
     got = stage.GetPrimAtPath("/World/Sketch/Stroke_00").GetAttribute("usdanim:motion").Get()
     assert got == motion or (motion == "walk" and got == "climb")
+
+
+@pytest.mark.slow
+def test_sketch_over_a_real_scan_from_one_of_its_own_views(tmp_path):
+    """7-Scenes redkitchen: build, then a stroke drawn on frame 150's view (its pose in the stage frame)."""
+    from conftest import shared_data
+
+    from usdanim.build import build
+    from usdanim.usd.read import scan_to_stage
+
+    scan = shared_data("rgbd/7scenes_redkitchen_0-299")
+    scene = build(scan, tmp_path / "kitchen")
+    m = scan_to_stage(open_stage(scene))
+    camera = m @ np.loadtxt(scan / "pose" / "150.txt")
+    k = np.loadtxt(scan / "intrinsic" / "intrinsic_depth.txt")[:3, :3]
+    arc = [[200 + 3 * i, 420 - 120 * np.sin(np.pi * i / 59)] for i in range(60)]
+    doc = {"format": "usdanim.strokes", "version": 1, "image_size": [640, 480],
+           "camera": {"intrinsics": k.tolist(), "camera_to_world": camera.tolist()},
+           "strokes": [{"points": [[200 + 3 * i, 420] for i in range(60)]}, {"points": arc}]}  # fmt: skip
+    strokes = tmp_path / "strokes.json"
+    strokes.write_text(json.dumps(doc))
+    shot = sketch(scene, strokes, "real")
+    stage = open_stage(shot)
+    motions = [s["motion"] for s in _strokes(stage)]
+    assert motions[0] in ("walk", "climb") and motions[1] == "jump"
+    assert check(stage) == []
+    body = SkinnedBody(stage)
+    assert np.isfinite(body.points_at(int(stage.GetEndTimeCode()))).all()
