@@ -32,8 +32,8 @@ def classify_planes(
     """Set ``label`` on each plane (stage frame) and return them.
 
     floor: facing up at y ≈ 0. ceiling: facing down above every camera. horizontal: facing up between 5 cm and
-    2.2 m (tables, seats, platforms: walkable). wall: vertical, at least 0.5 m² and 1 m tall, with almost no
-    scanned surface behind it. other: the rest.
+    2.2 m (tables, seats, platforms: walkable). wall: vertical, at least 0.5 m² and 1 m tall (or 1 m² large),
+    with almost no scanned surface behind it. other: the rest.
     """
     y = vertices[:, 1]
     top = float(np.percentile(camera_heights, 90)) if len(camera_heights) else 1.5
@@ -52,6 +52,7 @@ def classify_planes(
             fv = np.unique(faces[face_plane == index])
             extent = y[fv].max() - y[fv].min()
             behind = (vertices @ plane.normal) < plane.offset - 0.15
-            if extent >= 1.0 and behind.mean() < 0.03:
+            # nothing scanned behind it, and tall or large (scans rarely see the top of a wall)
+            if behind.mean() < 0.03 and (extent >= 1.0 or plane.area >= 1.0):
                 plane.label = "wall"
     return planes
