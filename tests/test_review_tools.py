@@ -82,3 +82,12 @@ def test_preview_renders_the_shot(demo_shot, tmp_path):
     orange = (img[..., 0] > 150) & (img[..., 1] > 60) & (img[..., 1] < 160) & (img[..., 2] < 90)
     assert orange.sum() > 20
     assert np.unique(img.reshape(-1, img.shape[-1]), axis=0).shape[0] > 500
+
+
+def test_tools_report_non_usd_files_in_one_line(tmp_path, capsys):
+    bad = tmp_path / "notes.json"
+    bad.write_text("{}")
+    for argv in (["cat", str(bad)], ["check", str(bad)], ["preview", str(bad), "-o", str(tmp_path / "x.png")]):
+        assert main(argv) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"usdanim: error: {bad}: ") and "Traceback" not in err[0]

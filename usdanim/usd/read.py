@@ -12,6 +12,12 @@ from ..scene.mesh import TriMesh
 from .layout import OBJECT_FAMILY, OBJECTS, ROOM, SCAN_MESH, SCAN_TO_STAGE_KEY
 
 
+def usd_error_text(exc: Exception) -> str:
+    """The human part of a pxr error ("Error in '...' at line N in file F : 'what'") → what."""
+    text = " ".join(str(exc).split())
+    return text.rsplit(" : ", 1)[-1].strip("'") if " : " in text else text
+
+
 def open_stage(path: str | Path) -> Usd.Stage:
     """Open a stage; ``InputError`` naming the file when it is missing or not USD."""
     path = Path(path)
@@ -20,7 +26,7 @@ def open_stage(path: str | Path) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(str(path))
     except Exception as exc:  # pxr raises Tf.ErrorException
-        raise InputError(path, f"not a readable USD stage ({str(exc).strip().splitlines()[-1]})") from None
+        raise InputError(path, f"not a readable USD stage ({usd_error_text(exc)})") from None
     if stage is None:
         raise InputError(path, "not a readable USD stage")
     return stage

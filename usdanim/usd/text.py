@@ -10,6 +10,7 @@ from pathlib import Path
 from pxr import Sdf
 
 from ..errors import InputError
+from .read import usd_error_text
 
 _LONG = re.compile(r"^(\s*.*?= )(\[.*\]|\{.*\})(.*)$")
 
@@ -19,7 +20,10 @@ def layer_text(path: str | Path) -> str:
     path = Path(path)
     if not path.exists():
         raise InputError(path, "layer does not exist")
-    layer = Sdf.Layer.FindOrOpen(str(path))
+    try:
+        layer = Sdf.Layer.FindOrOpen(str(path))
+    except Exception as exc:  # pxr raises Tf.ErrorException
+        raise InputError(path, f"not a USD layer ({usd_error_text(exc)})") from None
     if layer is None:
         raise InputError(path, "not a USD layer")
     return layer.ExportToString()
