@@ -13,7 +13,7 @@ import numpy as np
 
 from .atomic import staged_directory
 from .errors import InputError
-from .progress import info, track
+from .progress import info, status, track
 from .scan.reader import ReadOptions, ScanFolder
 from .scene.fusion import FusionOptions, TsdfFusion
 from .scene.gravity import Alignment, align
@@ -91,12 +91,14 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     info(f"build: {scan.skipped.summary()}")
     if scan.has_predictions:
         info(f"build: detections: {scan.detection_problems.summary('detection files')}")
-    mesh_scan = fusion.extract()
+    with status("build: extracting the mesh"):
+        mesh_scan = fusion.extract()
     timings["fusion"] = time.perf_counter() - t0 - t_instances
     timings["instances"] = t_instances
 
     t = time.perf_counter()
-    seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
+    with status("build: segmenting planes"):
+        seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
     timings["planes"] = time.perf_counter() - t
     poses_scan = np.stack(poses)
     alignment = align(mesh_scan, seg, poses_scan)
@@ -159,7 +161,7 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
     from .usd.scene_layers import write_planes_layer, write_root, write_scan_layer
 
     out = Path(out)
-    with staged_directory(out) as stage_dir:
+    with staged_directory(out) as stage_dir, status("build: writing the stage"):
         write_scan_layer(stage_dir / SCAN_LAYER, model.mesh)
         write_planes_layer(stage_dir / PLANES_LAYER, model.segmentation.planes, model.segmentation.face_plane)
         present = [SCAN_LAYER, PLANES_LAYER]

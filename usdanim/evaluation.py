@@ -167,6 +167,13 @@ def proxy_metrics(proxy: TriMesh, truth: TriMesh, voxel: float, step: float = 0.
 
 def evaluate(out: str | Path, scan: str | Path) -> dict:
     """All metrics of the stage in ``out`` against ``scan``'s ground truth."""
+    from .progress import status
+
+    with status("eval: measuring against the ground truth"):
+        return _evaluate(out, scan)
+
+
+def _evaluate(out: str | Path, scan: str | Path) -> dict:
     from .usd.read import open_stage, scan_mesh, scan_to_stage
 
     stage_path = Path(out) / "scene.usda" if Path(out).is_dir() else Path(out)

@@ -36,3 +36,19 @@ def track(items: Iterable[T], description: str, total: int | None = None) -> Ite
 def info(message: str) -> None:
     """Print one log line to stderr."""
     console.print(message, soft_wrap=True)
+
+
+class status:
+    """A spinner with a message while a step of unknown length runs (on a terminal)."""
+
+    def __init__(self, message: str) -> None:
+        self._status = console.status(message) if sys.stderr.isatty() else None
+
+    def __enter__(self) -> status:
+        if self._status is not None:
+            self._status.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._status is not None:
+            self._status.__exit__(*exc)
