@@ -47,7 +47,7 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
             c = np.clip(scan.colors, 0, 1)
             mesh.point_data["rgb"] = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
         if mesh.n_cells > max_faces:  # software OpenGL draws a few 10k faces per frame quickly, not 300k
-            mesh = mesh.decimate(1 - max_faces / mesh.n_cells, scalars=True, attribute_error=True)
+            mesh = mesh.decimate(1 - max_faces / mesh.n_cells, scalars=True, enable_all_attribute_error=True)
         if "rgb" in mesh.point_data:
             mesh.point_data["rgb"] = (np.clip(mesh.point_data["rgb"], 0, 1) * 255).astype(np.uint8)
             plotter.add_mesh(mesh, scalars="rgb", rgb=True)

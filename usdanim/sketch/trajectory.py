@@ -66,7 +66,8 @@ def douglas_peucker(points: np.ndarray, epsilon: float) -> np.ndarray:
     a, b = points[0], points[-1]
     ab = b - a
     n = np.linalg.norm(ab)
-    d = np.abs(np.cross(ab, points - a)) / n if n > 1e-12 else np.linalg.norm(points - a, axis=1)
+    rel = points - a
+    d = np.abs(ab[0] * rel[:, 1] - ab[1] * rel[:, 0]) / n if n > 1e-12 else np.linalg.norm(rel, axis=1)
     k = int(np.argmax(d))
     if d[k] <= epsilon:
         return np.vstack([a, b])
