@@ -52,10 +52,10 @@ def main() -> None:
         imports = "import pxr.Usd, numpy, scipy; import usdanim.open3d_lib as o; o.open3d()"
         subprocess.run([sys.executable, "-c", imports], check=True)
         base = time.perf_counter() - t
+        steps: dict[str, float] = {}
         t = time.perf_counter()
-        sketch(stage_dir / "scene.usda", path, "bench_inproc")
+        sketch(stage_dir / "scene.usda", path, "bench_inproc", timings=steps)
         inproc = time.perf_counter() - t
-        steps = sketch.last_timings  # type: ignore[attr-defined]
     print(f"machine: {describe()}")
     print(f"usdanim sketch, 6 strokes, wall with start-up: {wall:.2f} s (goal < 3 s)")
     print(f"baseline, interpreter start-up with pxr + open3d imported: {base:.2f} s (ratio {wall / base:.2f})")

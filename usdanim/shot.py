@@ -26,12 +26,14 @@ def scene_meshes(stage) -> list:
     return [scan_mesh(stage)] + [mesh for _, mesh in collision_meshes(stage)]
 
 
-def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot", method: str = "dollar") -> Path:
-    """Make the shot ``name`` from a strokes file over the stage at ``stage_path`` (a build's scene.usda)."""
+def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot", method: str = "dollar",
+           timings: dict[str, float] | None = None) -> Path:  # fmt: skip
+    """Make the shot ``name`` from a strokes file over the stage at ``stage_path`` (a build's scene.usda).
+    ``timings``, when given, receives the seconds of each step."""
     from .usd.read import open_stage
     from .usd.shot_layers import StrokeRecord, write_animation_layer, write_shot_root, write_strokes_layer
 
-    timings: dict[str, float] = {}
+    timings = {} if timings is None else timings
     t = time.perf_counter()
     stage_path = Path(stage_path)
     if not name.replace("_", "").replace("-", "").isalnum():
@@ -75,5 +77,4 @@ def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot",
     timings["write"] = time.perf_counter() - t
     motions = ", ".join(f"{tr.motion} {a}-{b}" for tr, (a, b) in zip(trajectories, anim.ranges, strict=True))
     info(f"sketch: {len(trajectories)} strokes -> {motions}; {anim.frames} frames at 30 fps")
-    sketch.last_timings = timings  # type: ignore[attr-defined]
     return out / "shots" / f"{name}.usda"
