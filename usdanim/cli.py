@@ -101,19 +101,22 @@ def sketch_command(stage: Path, strokes: Path, name: str, recognizer: str) -> No
     info(f"sketch: {path} in {time.perf_counter() - start:.1f} s")
 
 
-@cli.group()
-def templates() -> None:
-    """Motion templates of the recognizer ($1 gesture-log XML): list, add, test."""
-
-
-@templates.command(name="list")
-@click.option(
+_template_dir_option = click.option(
     "--dir",
     "folder",
     type=click.Path(file_okay=False, path_type=Path),
     default=None,
     help="User template folder (default: $USDANIM_TEMPLATES or ~/.local/share/usdanim/templates).",
 )
+
+
+@cli.group()
+def templates() -> None:
+    """Motion templates of the recognizer ($1 gesture-log XML): list, add, test."""
+
+
+@templates.command(name="list")
+@_template_dir_option
 def templates_list(folder: Path | None) -> None:
     """Templates per motion, built-in and the user's."""
     from .sketch.gesture_xml import read_folder
@@ -132,13 +135,7 @@ def templates_list(folder: Path | None) -> None:
 @templates.command(name="add")
 @click.argument("name")
 @click.argument("strokes", type=click.Path(path_type=Path))
-@click.option(
-    "--dir",
-    "folder",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="User template folder (default: $USDANIM_TEMPLATES or ~/.local/share/usdanim/templates).",
-)
+@_template_dir_option
 def templates_add(name: str, strokes: Path, folder: Path | None) -> None:
     """Add every stroke of the strokes file STROKES as a template of motion NAME."""
     from .sketch.gesture_xml import write_gesture

@@ -18,8 +18,9 @@ from .scene.mesh import TriMesh
 from .synth.ply import read_ply
 
 
-def load_ground_truth(scan: str | Path) -> tuple[dict, TriMesh, np.ndarray]:
-    """scene.json, the true mesh (pose frame) and the observed true points (pose frame)."""
+def load_ground_truth(scan: str | Path) -> tuple[dict, TriMesh, np.ndarray, np.ndarray]:
+    """scene.json, the true mesh (pose frame), the observed true points (pose frame) and the true instance of
+    each face of the mesh (0 structure, k object k)."""
     gt_dir = Path(scan) / "ground_truth"
     scene = gt_dir / "scene.json"
     if not scene.exists():
@@ -27,7 +28,7 @@ def load_ground_truth(scan: str | Path) -> tuple[dict, TriMesh, np.ndarray]:
     summary = json.loads(scene.read_text())
     mesh = read_ply(gt_dir / "mesh.ply")
     observed = read_ply(gt_dir / "observed_points.ply")["vertices"]
-    return summary, TriMesh(mesh["vertices"], mesh["faces"]), observed
+    return summary, TriMesh(mesh["vertices"], mesh["faces"]), observed, mesh["instance"]
 
 
 def distances_to_mesh(points: np.ndarray, mesh: TriMesh) -> np.ndarray:
@@ -68,19 +69,19 @@ def floor_metrics(scan_to_stage: np.ndarray, summary: dict) -> dict[str, float]:
     return {"floor_normal_error_deg": angle, "floor_height_error_m": abs(height)}
 
 
-def transfer_instances(recon_scan: TriMesh, truth_path: Path, max_distance: float = 0.03) -> np.ndarray:
+def transfer_instances(recon_scan: TriMesh, truth: TriMesh, truth_instance: np.ndarray,
+                       max_distance: float = 0.03) -> np.ndarray:  # fmt: skip
     """(m,) ground-truth instance per reconstructed face (0 structure or too far, k object k): the instance of
     the nearest true face to the face's centroid, both in the pose frame."""
     o3d = open3d()
-    gt = read_ply(truth_path)
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(gt["vertices"].astype(np.float32)),
-                        o3d.core.Tensor(gt["faces"].astype(np.uint32)))  # fmt: skip
+    scene.add_triangles(o3d.core.Tensor(truth.vertices.astype(np.float32)),
+                        o3d.core.Tensor(truth.faces.astype(np.uint32)))  # fmt: skip
     query = o3d.core.Tensor(recon_scan.face_centroids().astype(np.float32))
     closest = scene.compute_closest_points(query)
     ids = closest["primitive_ids"].numpy().astype(np.int64)
     dist = np.linalg.norm(closest["points"].numpy() - recon_scan.face_centroids(), axis=1)
-    out = gt["instance"][ids].astype(np.int64)
+    out = truth_instance[ids].astype(np.int64)
     out[dist > max_distance] = 0
     return out
 
@@ -179,26 +180,25 @@ def _evaluate(out: str | Path, scan: str | Path) -> dict:
     stage_path = Path(out) / "scene.usda" if Path(out).is_dir() else Path(out)
     stage = open_stage(stage_path)
     m = scan_to_stage(stage)
-    summary, truth, observed = load_ground_truth(scan)
+    summary, truth, observed, truth_instance = load_ground_truth(scan)
     recon_scan = scan_mesh(stage).transformed(np.linalg.inv(m))
     result = {"mesh": mesh_metrics(recon_scan, truth, observed), "floor": floor_metrics(m, summary)}
     from .usd.read import objects as read_objects
 
     predicted = read_objects(stage)
     if predicted is not None:
-        truth_faces = transfer_instances(recon_scan, Path(scan) / "ground_truth" / "mesh.ply")
+        truth_faces = transfer_instances(recon_scan, truth, truth_instance)
         result["objects"] = object_metrics(predicted, truth_faces, summary)
-        result["proxies"] = _all_proxy_metrics(stage, predicted, truth_faces, summary, m, Path(scan))
+        result["proxies"] = _all_proxy_metrics(stage, predicted, truth_faces, summary, m, truth)
     return result
 
 
-def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, scan: Path) -> dict:
+def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, truth_mesh: TriMesh) -> dict:
     """Per matched object: watertight, faces, volume IoU, p95 distance (its true object is the best-IoU one)."""
     import trimesh
 
     from .usd.read import proxy_mesh
 
-    gt = read_ply(scan / "ground_truth" / "mesh.ply")
     voxel = float(stage.GetRootLayer().customLayerData["usdanim:options"].get("proxy_voxel_size", 0.05))
     out = {}
     for name, (_, faces) in sorted(predicted.items()):
@@ -212,10 +212,10 @@ def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, scan: Path) ->
         true_id = int(ids[np.argmax(counts)])
         obj = next(o for o in summary["objects"] if o["id"] == true_id)
         first, count = obj["faces"]
-        tri = gt["faces"][first : first + count]
-        truth = TriMesh(gt["vertices"], tri).transformed(m)
+        tri = truth_mesh.faces[first : first + count]
+        truth = TriMesh(truth_mesh.vertices, tri).transformed(m)
         used = np.unique(tri)
-        remap = np.full(len(gt["vertices"]), -1)
+        remap = np.full(len(truth_mesh.vertices), -1)
         remap[used] = np.arange(len(used))
         truth = TriMesh(truth.vertices[used], remap[tri])
         metrics = proxy_metrics(proxy, truth, voxel)

@@ -72,7 +72,7 @@ def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot",
         shots = staged / "shots"
         write_strokes_layer(shots / name / "strokes.usda", records)
         write_animation_layer(shots / name / "animation.usda", skel, body(skel), anim)
-        write_shot_root(shots / f"{name}.usda", name, anim.frames, f"{name}/strokes.usda", f"{name}/animation.usda",
+        write_shot_root(shots / f"{name}.usda", anim.frames, f"{name}/strokes.usda", f"{name}/animation.usda",
                         {"usdanim:strokes": Path(strokes_path).name, "usdanim:recognizer": method})  # fmt: skip
     timings["write"] = time.perf_counter() - t
     motions = ", ".join(f"{tr.motion} {a}-{b}" for tr, (a, b) in zip(trajectories, anim.ranges, strict=True))

@@ -164,7 +164,6 @@ class InstanceMap:
         o = self.options
         s = o.grid_step
         gh, gw = (self.h + s - 1) // s, (self.w + s - 1) // s
-        zbuf = np.full(gh * gw, np.inf)
         ids = np.full(gh * gw, -1, dtype=np.int64)
         if not self.instances:
             return ids.reshape(gh, gw)
@@ -187,9 +186,8 @@ class InstanceMap:
         u, v, z, own = u[visible], v[visible], z[visible], own[visible]
         cell = (v // s) * gw + (u // s)
         order = np.lexsort((own, z))  # nearest first, ties by instance index
-        cell, z, own = cell[order], z[order], own[order]
+        cell, own = cell[order], own[order]
         first = np.unique(cell, return_index=True)[1]
-        zbuf[cell[first]] = z[first]
         ids[cell[first]] = own[first]
         return ids.reshape(gh, gw)
 

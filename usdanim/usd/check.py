@@ -103,7 +103,6 @@ def _skinning(prim: Usd.Prim, n_points: int) -> list[str]:
     dup = np.zeros(len(per), dtype=bool)
     for a in range(k):
         for b in range(a + 1, k):
-            dup |= (per[:, a] == per[:, b]) & (w[:, a] > 0) & (w[:, b] > 0)
             dup |= per[:, a] == per[:, b]
     if dup.any():
         out.append(f"{path}: {int(dup.sum())} vertices list a joint twice")

@@ -97,8 +97,7 @@ def write_animation_layer(path: str | Path, skel: Skeleton, body: Body, anim: An
     layer.Save()
 
 
-def write_shot_root(path: str | Path, name: str, frames: int, strokes_file: str, animation_file: str,
-                    extra: dict) -> None:  # fmt: skip
+def write_shot_root(path: str | Path, frames: int, strokes_file: str, animation_file: str, extra: dict) -> None:
     layer = create_layer(path, "sketch", extra)
     layer.framesPerSecond = TIME_CODES_PER_SECOND
     layer.startTimeCode = 0
