@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import copy_frames
@@ -25,16 +27,56 @@ def _fail(capsys, argv):
     return err[0]
 
 
+def _colour_agreement(frame, full: np.ndarray, k_depth: np.ndarray) -> float:
+    """Mean |difference| between the frame's resized colour and the stored colour image sampled at the same 3D
+    points (depth pixels projected with K_color and K_color_file respectively)."""
+    v, u = np.nonzero(frame.depth_raw[::7, ::7] > 0)
+    v, u = v * 7, u * 7
+    rays = np.stack([u, v, np.ones_like(u)], 1).astype(float)
+    points = (np.linalg.inv(k_depth) @ rays.T).T * frame.depth[v, u][:, None]
+
+    def sample(image, K):
+        uvw = (K @ points.T).T
+        uu, vv = np.round(uvw[:, 0] / uvw[:, 2]).astype(int), np.round(uvw[:, 1] / uvw[:, 2]).astype(int)
+        ok = (uu >= 0) & (uu < image.shape[1]) & (vv >= 0) & (vv < image.shape[0])
+        return image[vv.clip(0, image.shape[0] - 1), uu.clip(0, image.shape[1] - 1)].astype(float), ok
+
+    a, ok_a = sample(frame.color, frame.K_color)
+    b, ok_b = sample(full, frame.K_color_file)
+    ok = ok_a & ok_b
+    assert ok.sum() > 1000
+    return float(np.abs(a[ok] - b[ok]).mean())
+
+
 def test_reads_frames_resizes_colour_to_depth(small_scan):
     scan = ScanFolder(small_scan)
     assert len(scan) == 4
     frame = next(scan.iter_frames())
-    assert frame.color.shape == (968, 1296, 3) and frame.depth_raw.shape == (480, 640)
-    assert np.allclose(frame.K_color, np.loadtxt(small_scan / "intrinsic" / "intrinsic_color.txt")[:3, :3])
-    small = frame.color_at_depth()
-    assert small.shape == (480, 640, 3)
-    assert abs(small.astype(float).mean() - frame.color.astype(float).mean()) < 1.0
+    assert frame.color.shape == (480, 640, 3) and frame.depth_raw.shape == (480, 640)
+    assert np.allclose(frame.K_color_file, np.loadtxt(small_scan / "intrinsic" / "intrinsic_color.txt")[:3, :3])
+    full = read_image(small_scan / "color" / "0.jpg")
+    assert full.shape == (968, 1296, 3)
+    # The resized image and its K see the same colour at the same 3D point as the stored image and its K;
+    # a slip of the principal point shows up as texture mismatch (measured: 1.3 grey levels; 2.4 with K_color's
+    # centre moved by one pixel).
+    good = _colour_agreement(frame, full, scan.K_depth)
+    shifted = dataclasses.replace(frame, K_color=frame.K_color + np.array([[0, 0, 1.0], [0, 0, 0], [0, 0, 0]]))
+    assert good < 2.0
+    assert _colour_agreement(shifted, full, scan.K_depth) > 1.5 * good
     assert frame.depth.dtype == np.float32 and 0.3 < np.median(frame.depth[frame.depth > 0]) < 5.0
+
+
+def test_png_colour_and_no_colour_intrinsics(small_scan):
+    """PNG colour goes through OpenImageIO; without intrinsic_color.txt the depth K scaled to the file stands in."""
+    for p in sorted((small_scan / "color").iterdir()):
+        write_image(p.with_suffix(".png"), read_image(p))
+        p.unlink()
+    (small_scan / "intrinsic" / "intrinsic_color.txt").unlink()
+    frame = next(ScanFolder(small_scan).iter_frames())
+    assert frame.color.shape == (480, 640, 3)
+    k_depth = np.loadtxt(small_scan / "intrinsic" / "intrinsic_depth.txt")[:3, :3]
+    assert np.allclose(frame.K_color, k_depth)
+    assert np.isclose(frame.K_color_file[0, 0], k_depth[0, 0] * 1296 / 640)
 
 
 def test_frame_dash_names_and_frame_step(small_scan):

@@ -84,7 +84,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
             t = time.perf_counter()
             if instances is None:
                 instances = InstanceMap(scan.K_depth, frame.depth_raw.shape, InstanceOptions(options.voxel_size))
-            instances.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color)
+            instances.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color_file)
             t_instances += time.perf_counter() - t
     if not poses:
         raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")

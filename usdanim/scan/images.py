@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+from PIL import Image
 
 from ..atomic import temporary_path
 from ..errors import InputError
@@ -67,30 +68,56 @@ def write_image(path: str | Path, pixels: np.ndarray, quality: int = 92) -> None
 
 
 def resize(pixels: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Resize (h, w[, c]) uint8 pixels to (height, width[, c]) by bilinear sampling at output pixel centres.
+    """Resize (h, w[, c]) uint8 pixels to (height, width[, c]).
 
-    Pixel centres map as (u + 0.5) · w / width − 0.5, so the image edges stay aligned (OpenCV ``INTER_LINEAR``).
-    Fast enough to run per frame (~10 ms for 1296×968 → 640×480).
+    Pixel centres map as (u + 0.5) · w / width − 0.5, so the image edges stay aligned. Bilinear (Pillow,
+    antialiased when shrinking), except for a near-identity change of at most 2 % (e.g. a 648×484 scaled JPEG
+    decode to 640×480): there bilinear would only blur, and each output pixel takes the input pixel under its
+    centre (off by < 0.5 px, a tenth of the time).
     """
     h, w = pixels.shape[:2]
     if (w, h) == (width, height):
         return pixels
+    if max(abs(w / width - 1), abs(h / height - 1)) <= 0.02:
+        rows = np.minimum(((np.arange(height) + 0.5) * (h / height)).astype(np.intp), h - 1)
+        cols = np.minimum(((np.arange(width) + 0.5) * (w / width)).astype(np.intp), w - 1)
+        return np.take(np.take(pixels, rows, axis=0), cols, axis=1)  # 5× faster than one 2-D fancy index
+    return np.asarray(Image.fromarray(pixels).resize((width, height), Image.Resampling.BILINEAR))
 
-    def axis(n_out: int, n_in: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        x = (np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5
-        x = np.clip(x, 0, n_in - 1)
-        i0 = np.floor(x).astype(np.intp)
-        i1 = np.minimum(i0 + 1, n_in - 1)
-        return i0, i1, (x - i0).astype(np.float32)
 
-    y0, y1, fy = axis(height, h)
-    x0, x1, fx = axis(width, w)
-    src = pixels.astype(np.float32)
-    if src.ndim == 2:
-        src = src[..., None]
-    fx = fx[None, :, None]
-    top = src[y0][:, x0] * (1 - fx) + src[y0][:, x1] * fx
-    bottom = src[y1][:, x0] * (1 - fx) + src[y1][:, x1] * fx
-    out = top * (1 - fy[:, None, None]) + bottom * fy[:, None, None]
-    out = np.clip(out + 0.5, 0, 255).astype(np.uint8)
-    return out[..., 0] if pixels.ndim == 2 else out
+def read_color(path: str | Path, width: int, height: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """Read a colour image as (height, width, 3) uint8 RGB, resized to that size, and its stored (width, height).
+
+    JPEGs are decoded by libjpeg-turbo's scaled inverse DCT (through Pillow: OpenImageIO has no reduced-size
+    JPEG decode) at the smallest 1/2^k size not below the target, then resized: a ScanNet 1296×968 frame decodes
+    at 648×484 in about half the time of a full decode. Other formats are read by OpenImageIO. Grey images are
+    repeated to RGB, 16-bit ones shifted to 8 bits, alpha dropped. ``InputError`` names a missing or corrupt file.
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".jpg", ".jpeg"):
+        try:
+            with Image.open(path) as image:
+                size = image.size
+                image.draft("RGB", (width, height))
+                pixels = np.asarray(image if image.mode == "RGB" else image.convert("RGB"))
+        except (OSError, SyntaxError, ValueError) as exc:
+            raise InputError(path, f"corrupt image ({str(exc).strip() or type(exc).__name__})") from None
+    else:
+        pixels = read_image(path)
+        size = (pixels.shape[1], pixels.shape[0])
+        if pixels.ndim == 2:
+            pixels = pixels[..., None]
+        if pixels.shape[2] < 3:
+            pixels = np.repeat(pixels[..., :1], 3, axis=2)
+        pixels = pixels[..., :3]
+        if pixels.dtype != np.uint8:
+            pixels = (pixels >> 8).astype(np.uint8)
+    return np.ascontiguousarray(resize(np.ascontiguousarray(pixels), width, height)), size
+
+
+def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    """(3, 3) intrinsics of an image resized by (sx, sy), pixel centres kept aligned (see ``resize``)."""
+    k = np.array(K, dtype=np.float64)
+    k[0, 0], k[0, 1], k[0, 2] = k[0, 0] * sx, k[0, 1] * sx, (k[0, 2] + 0.5) * sx - 0.5
+    k[1, 1], k[1, 2] = k[1, 1] * sy, (k[1, 2] + 0.5) * sy - 0.5
+    return k

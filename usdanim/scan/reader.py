@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InputError
 from .detections import FrameDetections, prediction_files, read_detections
-from .images import read_image, resize
+from .images import read_color, read_image, scale_intrinsics
 
 _INDEX = re.compile(r"^(?:frame-)?(\d+)$")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -34,6 +34,7 @@ class ReadOptions:
     depth_max: float = 5.0
     depth_min: float = 0.1
     skip_corrupt: bool = False
+    detections: bool = True  # read prediction/ when the scan has it
 
 
 @dataclass
@@ -41,9 +42,10 @@ class Frame:
     """One decoded RGB-D frame.
 
     depth_raw: (h, w) uint16 in units of 1/depth_scale metres, 0 = none (also outside [depth_min, depth_max]).
-    color: (hc, wc, 3) uint8 RGB as stored. K_color: (3, 3) of ``color``: the colour intrinsics, or the depth
-    intrinsics scaled to the colour size when the scan has none. pose: (4, 4) float64 camera-to-world (both
-    cameras share it, as in ScanNet exports).
+    color: (h, w, 3) uint8 RGB resized to the depth image (DESIGN.md's reader contract). K_color: (3, 3) of
+    ``color``. K_color_file: (3, 3) of the colour file at its stored size, the pixel frame of the detections: the
+    colour intrinsics, or the depth intrinsics scaled to that size when the scan has none. pose: (4, 4) float64
+    camera-to-world (both cameras share it, as in ScanNet exports).
     """
 
     index: int
@@ -52,13 +54,9 @@ class Frame:
     depth_scale: float
     color: np.ndarray
     K_color: np.ndarray
+    K_color_file: np.ndarray
     pose: np.ndarray
     detections: FrameDetections | None = None
-
-    def color_at_depth(self) -> np.ndarray:
-        """(h, w, 3) uint8 colour resized to the depth image (DESIGN.md's reader contract)."""
-        h, w = self.depth_raw.shape
-        return resize(self.color, w, h)
 
     @property
     def depth(self) -> np.ndarray:
@@ -154,7 +152,7 @@ class ScanFolder:
         self.K_color = read_intrinsics(color_k) if color_k.exists() else None
         self.skipped = SkipLog()
         self.detection_problems = SkipLog()
-        self.has_predictions = (root / "prediction").is_dir()
+        self.has_predictions = options.detections and (root / "prediction").is_dir()
         depth = _index_files(root / "depth", (".png",))
         color = _index_files(root / "color", IMAGE_SUFFIXES)
         pose = _index_files(root / "pose", (".txt",))
@@ -233,22 +231,20 @@ class ScanFolder:
             path = depth_path if decoded == "depth" else color_path
             self.skipped.add(f"corrupt {'depth' if decoded == 'depth' else 'colour'}", str(path.relative_to(self.root)))
             return None
-        depth, color, dets = decoded
+        depth, color, file_size, dets = decoded
         if isinstance(dets, str):
             self.detection_problems.add("malformed detections", dets)
             dets = None
-        return Frame(index, depth_path.stem, depth, self.options.depth_scale, color,
-                     self._color_intrinsics(depth.shape, color.shape), pose, dets)  # fmt: skip
+        k_file = self._file_intrinsics(depth.shape, file_size)
+        (h, w), (wc, hc) = depth.shape, file_size
+        k_color = scale_intrinsics(k_file, w / wc, h / hc)
+        return Frame(index, depth_path.stem, depth, self.options.depth_scale, color, k_color, k_file, pose, dets)
 
-    def _color_intrinsics(self, depth_shape: tuple[int, ...], color_shape: tuple[int, ...]) -> np.ndarray:
+    def _file_intrinsics(self, depth_shape: tuple[int, ...], file_size: tuple[int, int]) -> np.ndarray:
         if self.K_color is not None:
             return self.K_color
         # No colour intrinsics: the colour image spans the depth camera's view, scaled to its size.
-        sx, sy = color_shape[1] / depth_shape[1], color_shape[0] / depth_shape[0]
-        k = self.K_depth.copy()
-        k[0, 0], k[0, 2] = k[0, 0] * sx, (k[0, 2] + 0.5) * sx - 0.5
-        k[1, 1], k[1, 2] = k[1, 1] * sy, (k[1, 2] + 0.5) * sy - 0.5
-        return k
+        return scale_intrinsics(self.K_depth, file_size[0] / depth_shape[1], file_size[1] / depth_shape[0])
 
     def iter_frames(self, prefetch: int = 6, processes: bool | None = None) -> Iterator[Frame]:
         """Decode frames ahead of the consumer, yielding them in order.
@@ -306,7 +302,7 @@ class ScanFolder:
                     decoded = jobs.pop(0).result()
                     if isinstance(decoded, tuple) and decoded[0] == "slot":
                         offset = (k % prefetch) * slot_bytes
-                        decoded = (*_read_slot(ring.buf, offset, shapes), decoded[1])
+                        decoded = (*_read_slot(ring.buf, offset, shapes), *decoded[1:])
                     nxt = k + len(jobs) + 1
                     if nxt < len(self.frames):
                         jobs.append(submit(nxt))
@@ -339,12 +335,12 @@ def _read_slot(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _decode_into(name: str, offset: int, shapes, *job):
-    """Worker-process side: decode one frame into its ring slot; returns ``("slot", detections)``, a corrupt
-    marker, or everything itself when the images' shapes differ from the ring's."""
+    """Worker-process side: decode one frame into its ring slot; returns ``("slot", file size, detections)``, a
+    corrupt marker, or everything itself when the images' shapes differ from the ring's."""
     decoded = decode_frame(*job)
     if isinstance(decoded, str):
         return decoded
-    depth, color, dets = decoded
+    depth, color, file_size, dets = decoded
     if (depth.shape, color.shape) != shapes:
         return decoded
     shm = _ATTACHED.get(name)
@@ -353,7 +349,7 @@ def _decode_into(name: str, offset: int, shapes, *job):
     d, c = _slot_views(shm.buf, offset, shapes)
     d[...] = depth
     c[...] = color
-    return ("slot", dets)
+    return ("slot", file_size, dets)
 
 
 def read_depth(path: Path) -> np.ndarray:
@@ -376,8 +372,9 @@ def decode_detections(label_path: Path | None, mask_path: Path | None) -> FrameD
 
 def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, mask_path: Path | None,
                  options: ReadOptions) -> tuple | str:  # fmt: skip
-    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB, detections:
-    ``FrameDetections``, None, or the problem of a malformed file as one line).
+    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB at the depth
+    size, the colour file's (width, height), detections: ``FrameDetections``, None, or the problem of a malformed
+    file as one line).
 
     Returns ``"depth"`` or ``"color"`` for a corrupt file when ``options.skip_corrupt``; raises otherwise.
     A plain function, so that it runs in a worker process.
@@ -389,16 +386,11 @@ def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, ma
             return "depth"
         raise
     try:
-        color = read_image(color_path)
+        color, file_size = read_color(color_path, raw.shape[1], raw.shape[0])
     except InputError:
         if options.skip_corrupt:
             return "color"
         raise
-    if color.ndim == 2:
-        color = np.repeat(color[..., None], 3, axis=2)
-    color = np.ascontiguousarray(color[..., :3])
-    if color.dtype != np.uint8:
-        color = (color >> 8).astype(np.uint8)
     lo, hi = options.depth_min * options.depth_scale, options.depth_max * options.depth_scale
     depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
-    return depth, color, decode_detections(label_path, mask_path)
+    return depth, color, file_size, decode_detections(label_path, mask_path)

@@ -50,9 +50,10 @@ class TsdfFusion:
         self.frames = 0
 
     def integrate(self, frame: Frame) -> None:
-        """Integrate one frame: uint16 depth, uint8 RGB colour at its own resolution and intrinsics, pose.
+        """Integrate one frame: uint16 depth, uint8 RGB colour (at the depth size, with its own K), pose.
 
-        Colour is sampled by projecting each voxel with the colour camera's K: no resize, no extra blur.
+        Colour is sampled by projecting each voxel with the colour camera's K, so the colour camera's different
+        field of view and centre are honoured.
         """
         o3d = self.o3d
         depth = o3d.t.geometry.Image(np.ascontiguousarray(frame.depth_raw[..., None])).to(self.device)
