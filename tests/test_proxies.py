@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import manifold3d as m3
 import numpy as np
 import pytest
 import trimesh
@@ -17,18 +18,47 @@ def _is_closed(mesh) -> bool:
     return bool(t.is_watertight and t.is_winding_consistent and t.volume > 0)
 
 
+def _iou(proxy_mesh, truth: trimesh.Trimesh) -> float:
+    a = m3.Manifold(m3.Mesh(np.asarray(proxy_mesh.vertices, np.float32), np.asarray(proxy_mesh.faces, np.uint32)))
+    b = m3.Manifold(m3.Mesh(np.asarray(truth.vertices, np.float32), np.asarray(truth.faces, np.uint32)))
+    inter = (a ^ b).volume()
+    return inter / (a.volume() + b.volume() - inter)
+
+
 def test_box_surface_becomes_a_tight_closed_proxy():
-    box = trimesh.creation.box(extents=(0.8, 0.4, 0.6))
-    box.apply_translation([0.0, 0.2, 0.0])
-    pts = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.02)
-    proxy = make_proxy(pts, ProxyOptions(0.05, 500), [(np.array([0.0, 1.0, 0.0]), 0.0)])
+    # faces off the 5 cm grid, so that the voxels alone are up to a voxel too large on every side
+    box = trimesh.creation.box(extents=(0.73, 0.37, 0.58))
+    box.apply_translation([0.013, 0.185, 0.021])
+    pts, normals = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.02)
+    floor = [(np.array([0.0, 1.0, 0.0]), 0.0)]
+    proxy = make_proxy(pts, ProxyOptions(0.05, 500), floor, normals=normals)
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500 and proxy.genus == 0
     lo, hi = proxy.mesh.vertices.min(axis=0), proxy.mesh.vertices.max(axis=0)
-    # the voxels that hold the surface: never more than one voxel beyond it, never inside it, floor respected
-    assert np.all(lo <= [-0.4, 0.0, -0.3]) and np.all(lo >= [-0.45 - 1e-6, -1e-6, -0.35 - 1e-6])
-    assert np.all(hi >= [0.4, 0.4, 0.3]) and np.all(hi <= [0.45 + 1e-6, 0.45 + 1e-6, 0.35 + 1e-6])
-    # hollow surface, filled inside: the volume is the box's, give or take the voxel rounding
-    assert trimesh.Trimesh(proxy.mesh.vertices, proxy.mesh.faces).volume == pytest.approx(0.8 * 0.4 * 0.6, rel=0.45)
+    # fitted onto the scanned faces (within 1 cm), floor respected; the hollow surface is filled inside
+    assert np.allclose(lo, box.bounds[0], atol=0.01) and np.allclose(hi, box.bounds[1], atol=0.01)
+    assert _iou(proxy.mesh, box) > 0.97  # measured 0.996
+    voxels_only = make_proxy(pts, ProxyOptions(0.05, 500, fit_surface=False), floor, normals=normals)
+    assert _iou(voxels_only.mesh, box) < 0.8  # what the fit buys (measured 0.75)
+
+
+def test_thin_parts_keep_their_thickness():
+    """A 3 cm table top on four 4 cm legs, in 5 cm voxels: fitted, each part is as thick as scanned."""
+    top = trimesh.creation.box(extents=(1.0, 0.03, 0.6))
+    top.apply_translation([0.0, 0.735, 0.0])
+    parts = [top]
+    for x in (-0.45, 0.45):
+        for z in (-0.25, 0.25):
+            leg = trimesh.creation.box(extents=(0.04, 0.72, 0.04))
+            leg.apply_translation([x + 0.007, 0.36, z - 0.011])
+            parts.append(leg)
+    table = trimesh.util.concatenate(parts)
+    pts, normals = sample_faces(np.asarray(table.vertices), np.asarray(table.faces), 0.01)
+    floor = [(np.array([0.0, 1.0, 0.0]), 0.0)]
+    fitted = make_proxy(pts, ProxyOptions(0.05, 500), floor, normals=normals)
+    truth = trimesh.boolean.union(parts, engine="manifold")
+    assert _is_closed(fitted.mesh) and len(fitted.mesh.faces) <= 500
+    voxels_only = make_proxy(pts, ProxyOptions(0.05, 500, fit_surface=False), floor, normals=normals)
+    assert _iou(fitted.mesh, truth) > 0.8 and _iou(voxels_only.mesh, truth) < 0.3  # measured 0.84 and 0.24
 
 
 def test_degenerate_objects_give_a_proxy_or_a_clear_skip():
@@ -65,7 +95,10 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
         assert len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get()) <= 500
     metrics = evaluate(built_scene, synth_scan)["proxies"]
     assert all(m["watertight"] and m["faces"] <= 500 for m in metrics.values())
-    # bulky furniture is approximated (better with 300 frames, see the note); thin parts (legs, table tops) are
-    # not, at 5 cm voxels
-    bulky = [m for m in metrics.values() if m["true_object"].split(" (")[0] in ("sofa", "bed", "cabinet")]
-    assert bulky and all(m["volume_iou"] >= 0.45 and m["p95_distance_voxels"] <= 4 for m in bulky), bulky
+    # 40 frames: boxy furniture solid through (measured sofa 0.79, cabinet 0.56), and thin furniture fitted to its
+    # scanned parts (chairs 0.44-0.50, table 0.54; 0.16-0.24 and 0.17 with plain 5 cm voxels)
+    kind = {name: m["true_object"].split(" (")[0] for name, m in metrics.items()}
+    bulky = [m for name, m in metrics.items() if kind[name] in ("sofa", "bed", "cabinet")]
+    assert bulky and all(m["volume_iou"] >= 0.5 and m["p95_distance_voxels"] <= 4 for m in bulky), bulky
+    thin = [m for name, m in metrics.items() if kind[name] in ("chair", "table")]
+    assert thin and all(m["volume_iou"] >= 0.38 and m["p95_distance_voxels"] <= 2.5 for m in thin), thin

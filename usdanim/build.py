@@ -5,6 +5,7 @@ Each step is a plain-data function; this module only chains them and writes the 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,6 +19,7 @@ from .scan.reader import ReadOptions, ScanFolder
 from .scene.fusion import FusionOptions, TsdfFusion
 from .scene.gravity import Alignment, align
 from .scene.instances import InstanceMap, InstanceOptions
+from .scene.labels import SOLID, normalize
 from .scene.mesh import TriMesh
 from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
@@ -143,9 +145,10 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     out: dict[str, Proxy] = {}
     skipped = []
     for obj in track(model.objects, "build: collision proxies"):
-        points = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
+        points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
         try:
-            out[obj.name] = make_proxy(points, proxy_options, blockers, free)
+            fill = dataclasses.replace(proxy_options, solid_inside=normalize(obj.label) in SOLID)
+            out[obj.name] = make_proxy(points, fill, blockers, free, normals)
         except ProxyError as exc:
             skipped.append(f"{obj.name} ({exc})")
     if skipped:

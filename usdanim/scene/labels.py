@@ -32,6 +32,11 @@ SYNONYMS = {
 }
 # Room structure: never an object (it lives under /World/Room).
 STRUCTURE = {"floor", "wall", "ceiling", "wood floor", "carpet", "ground", "flooring", "tile floor", "walls"}
+# Objects solid all through (boxy furniture, closed containers): their proxies fill every unseen voxel of their box.
+# Other labels (chairs, tables, lamps, shelves, unknown words) fill only unseen space they shut in.
+SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator", "washing machine", "dishwasher",
+         "oven", "stove", "trash can", "backpack", "suitcase", "bathtub", "toilet", "piano", "mattress", "crate",
+         "chest", "dresser", "pillow", "cushion"}  # fmt: skip
 _IRREGULAR = {"shelves": "shelf", "people": "person", "mice": "mouse", "leaves": "leaf", "glasses": "glass"}
 _KEEP_S = {"glass", "bus", "grass", "dress", "class", "lens", "canvas", "mattress", "ottoman"}
 

@@ -5,12 +5,16 @@
    alike), except what lies behind the floor or a wall.
 2. One box per run of voxels along x, exactly on the voxel grid (no half-voxel shift from the scan).
 3. Union of all boxes with manifold3d (boxes overlap by 10 µm so that no two only touch), vertices snapped back to
-   the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers), simplified: first losslessly (coplanar
-   faces merge), then with growing tolerance until within the face budget.
+   the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
+4. Fitted to the scan: each flat facet of that voxel surface moves inward onto the scanned surface facing its way
+   (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again.
+5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
+   only if that fails to stay closed, with growing tolerance.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -28,6 +32,8 @@ class ProxyOptions:
     voxel_size: float = 0.05
     face_budget: int = 500
     voxel_size_limit: float = 0.05  # coarsest retry is 4 × this
+    fit_surface: bool = True  # move the voxel solid's facets onto the scanned surface (sub-voxel fit)
+    solid_inside: bool = False  # every unseen voxel of the box is solid (boxy furniture), not only shut-in space
 
 
 @dataclass
@@ -45,16 +51,21 @@ class ProxyError(ValueError):
     """An object has too little geometry for a proxy (the build logs it and goes on)."""
 
 
-def sample_faces(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> np.ndarray:
-    """Points on triangles: the vertices plus barycentric samples so that no face is sparser than ``spacing``."""
+def sample_faces(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points on triangles and the unit normal of the face each lies on: every face's corners plus barycentric
+    samples, so that no face is sparser than ``spacing``. Returns ((n, 3) points, (n, 3) normals)."""
     tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    n = np.clip(np.ceil(area / (spacing * spacing) * 2), 1, 20000).astype(int)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area2 = np.linalg.norm(cross, axis=1)
+    normal = cross / np.maximum(area2, 1e-20)[:, None]
+    n = np.clip(np.ceil(0.5 * area2 / (spacing * spacing) * 2), 1, 20000).astype(int)
     rng = np.random.default_rng(0)
     reps = np.repeat(np.arange(len(faces)), n)
     w = rng.dirichlet(np.ones(3), size=len(reps))
     samples = np.einsum("nk,nkd->nd", w, tri[reps])
-    return np.vstack([vertices[np.unique(faces)], samples])
+    points = np.vstack([tri.reshape(-1, 3), samples])
+    normals = np.vstack([np.repeat(normal, 3, axis=0), normal[reps]])
+    return points, normals
 
 
 @dataclass
@@ -88,33 +99,41 @@ class FreeSpace:
 
 
 def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
-    """Voxel indices of the 26-connected clusters holding at least ``min_share`` of the points (stray faces
-    that the object subset picked up far from the object are dropped)."""
+    """(n,) bool: the points (voxel indices ``ijk``) in 26-connected clusters holding at least ``min_share`` of
+    them (stray faces that the object subset picked up far from the object are dropped)."""
     lo = ijk.min(axis=0)
     shape = tuple(ijk.max(axis=0) - lo + 1)
     if np.prod(shape) > 50_000_000:
-        return ijk
+        return np.ones(len(ijk), dtype=bool)
     occ = np.zeros(shape, dtype=bool)
     occ[tuple((ijk - lo).T)] = True
     labels, n = ndimage.label(occ, structure=np.ones((3, 3, 3)))
     if n <= 1:
-        return ijk
+        return np.ones(len(ijk), dtype=bool)
     point_label = labels[tuple((ijk - lo).T)]
     share = np.bincount(point_label, minlength=n + 1) / len(ijk)
-    return ijk[share[point_label] >= min_share]
+    return share[point_label] >= min_share
 
 
 def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
-                 free_space: FreeSpace | None = None) -> tuple:  # fmt: skip
-    """Occupancy of the voxels holding ``points`` (n, 3) plus the space inside the object: every voxel of their
-    bounding box that no camera saw through (space carving), except what lies behind the floor or a wall.
+                 free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
+                 solid_inside: bool = False) -> tuple:  # fmt: skip
+    """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels half a voxel
+    behind them (every seen surface has material under it: a table top seen only from above keeps its thickness
+    when its top lies near a voxel's lower face), plus the unseen space shut in by the object (``enclosed``) or,
+    with ``solid_inside``, every voxel of the box no camera saw through (space carving), except what lies behind
+    the floor or a wall.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities enclosed by the occupied voxels are filled. Returns (solid (X, Y, Z) bool, origin (3,) of voxel
     (0, 0, 0)'s corner).
     """
     ijk = np.floor(points / voxel).astype(np.int64)
-    ijk = _main_cluster(ijk)
+    keep = _main_cluster(ijk)
+    ijk = ijk[keep]
+    if normals is not None:
+        behind = np.floor((points[keep] - 0.5 * voxel * normals[keep]) / voxel).astype(np.int64)
+        ijk = np.unique(np.vstack([ijk, behind]), axis=0)
     lo = ijk.min(axis=0) - 1
     idx = ijk - lo
     shape = tuple(idx.max(axis=0) + 2)
@@ -134,10 +153,42 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         free = np.zeros(flat.shape[0], dtype=bool)
         free[candidates] = free_space.seen_free(flat[candidates], max(0.5 * voxel, 0.03))
         unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
-        return (occ | unseen) & ~blocked, origin
+        inside = unseen if solid_inside else unseen & enclosed(unseen, occ | blocked)
+        return (occ | inside) & ~blocked, origin
     labels, _ = ndimage.label(~occ)
     outside_label = labels[0, 0, 0]
     return (occ | ((labels != outside_label) & inbox)) & ~blocked, origin
+
+
+def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) -> np.ndarray:
+    """(X, Y, Z) bool: the unseen voxels whose connected unseen region is shut in by ``surface`` (scanned voxels,
+    floor, walls) over at least ``min_share`` of its boundary; the rest of its boundary is seen-free space or the
+    object box's edge.
+
+    A cabinet's or a box's inside (seen from the front, top and sides, on the floor, perhaps one side missed) is
+    shut in over 80-100 % of its boundary; the space under a chair seat or a table top only above and below
+    (about 40 %), as the sides between the legs are open.
+    """
+    labels, n = ndimage.label(unseen)
+    if n == 0:
+        return unseen
+    total = np.zeros(n + 1)
+    shut = np.zeros(n + 1)
+    for axis in range(3):
+        for step in (1, -1):
+            neighbour_unseen = np.roll(unseen, -step, axis)
+            neighbour_surface = np.roll(surface, -step, axis)
+            edge = [slice(None)] * 3
+            edge[axis] = -1 if step == 1 else 0
+            neighbour_unseen[tuple(edge)] = False  # no wrap-around: the box's edge is open
+            neighbour_surface[tuple(edge)] = False
+            face = unseen & ~neighbour_unseen
+            total += np.bincount(labels[face], minlength=n + 1)
+            shut += np.bincount(labels[face & neighbour_surface], minlength=n + 1)
+    share = shut / np.maximum(total, 1)
+    keep = share >= min_share
+    keep[0] = False
+    return keep[labels]
 
 
 def _boxes(solid: np.ndarray, origin: np.ndarray, voxel: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -154,6 +205,145 @@ def _boxes(solid: np.ndarray, origin: np.ndarray, voxel: float) -> list[tuple[np
             hi = origin + np.array([stop, j + 1, k + 1]) * voxel
             boxes.append((lo, hi))
     return boxes
+
+
+def _group_quantile(values: np.ndarray, groups: np.ndarray, n: int, q: float = 0.5,
+                    min_count: int = 1) -> np.ndarray:  # fmt: skip
+    """(n + 1,) the ``q`` quantile (nearest rank) of ``values`` per group label 1..n, NaN where a group has fewer
+    than ``min_count`` finite values; label 0 is ignored."""
+    out = np.full(n + 1, np.nan)
+    keep = (groups > 0) & np.isfinite(values)
+    if not keep.any():
+        return out
+    g, v = groups[keep], values[keep]
+    order = np.lexsort((v, g))
+    g, v = g[order], v[order]
+    labels, starts, counts = np.unique(g, return_index=True, return_counts=True)
+    ok = counts >= min_count
+    rank = starts + np.round(q * (counts - 1)).astype(np.int64)
+    out[labels[ok]] = v[rank[ok]]
+    return out
+
+
+def _voxel_extents(solid_shape: tuple[int, ...], origin: np.ndarray, voxel: float, points: np.ndarray,
+                   normals: np.ndarray, min_points: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(3, X, Y, Z) each: per voxel and axis, where the scanned surface facing -axis (low) and +axis (high) lies
+    inside the voxel, as a fraction of it (0 = its low face, 1 = its high face): the 10th percentile of the points
+    on faces turned towards -axis, the 90th of those turned towards +axis. NaN where fewer than ``min_points``
+    face that way: a seat scanned only from above has no bottom to fit."""
+    ijk = np.floor((points - origin) / voxel).astype(np.int64)
+    inside = np.all((ijk >= 0) & (ijk < solid_shape), axis=1)
+    ijk, points, normals = ijk[inside], points[inside], normals[inside]
+    rel = (points - origin) / voxel - ijk
+    cell = np.ravel_multi_index(ijk.T, solid_shape) + 1
+    size = int(np.prod(solid_shape))
+    lo = np.full((3, size), np.nan)
+    hi = np.full((3, size), np.nan)
+    for axis in range(3):
+        for out, sign, q in ((lo, -1, 0.1), (hi, 1, 0.9)):
+            facing = sign * normals[:, axis] > 0.5
+            values = _group_quantile(rel[facing, axis], cell[facing], size, q, min_points)
+            out[axis] = values[1:]
+    return lo.reshape(3, *solid_shape), hi.reshape(3, *solid_shape)
+
+
+def facet_offsets(solid: np.ndarray, origin: np.ndarray, voxel: float, points: np.ndarray, normals: np.ndarray,
+                  min_points: int = 5) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """How far each flat facet of the voxel solid's surface moves inward to sit on the scanned surface.
+
+    A facet is a 4-connected region of voxel faces on one grid plane, facing one way. Its offset is the median,
+    over the voxels behind it, of how far inside the voxel the scanned surface facing the same way lies
+    (``_voxel_extents``; 0 for a voxel with fewer than ``min_points`` such points): a facet moves where most of it
+    saw its surface, and unscanned sides (a seat's underside, a filled inside) stay put. At most 0.9 voxel: a
+    3 cm table leg in a 5 cm voxel gets its 3 cm back, and no voxel is emptied.
+
+    Returns, per axis: (labels (.., n_axis + 1, ..) int per face position along that axis (position p lies
+    between voxels p - 1 and p): facet index or 0; offsets (facets + 1,) metres, signed along the axis).
+    """
+    lo, hi = _voxel_extents(solid.shape, origin, voxel, points, normals, min_points)
+    out = []
+    for axis in range(3):
+        pad = [(1, 1) if a == axis else (0, 0) for a in range(3)]
+        s = np.pad(solid, pad)
+        labels = np.zeros(np.take(s, np.arange(s.shape[axis] - 1), axis=axis).shape, dtype=np.int64)
+        offsets = [np.zeros(1)]
+        count = 0
+        for outward in (1, -1):
+            below = np.take(s, np.arange(s.shape[axis] - 1), axis=axis)
+            above = np.take(s, np.arange(1, s.shape[axis]), axis=axis)
+            faces = below & ~above if outward == 1 else ~below & above
+            # depth of the surface inside the voxel behind each face, as a fraction of the voxel
+            extent = np.pad(1.0 - hi[axis] if outward == 1 else lo[axis], pad, constant_values=np.nan)
+            behind = np.take(extent, np.arange(s.shape[axis] - 1) if outward == 1 else np.arange(1, s.shape[axis]),
+                             axis=axis)  # fmt: skip
+            structure = np.zeros((3, 3, 3), dtype=bool)
+            structure[1, 1, 1] = True
+            for a in range(3):
+                if a != axis:
+                    index = [1, 1, 1]
+                    index[a] = 0
+                    structure[tuple(index)] = True
+                    index[a] = 2
+                    structure[tuple(index)] = True
+            comp, n = ndimage.label(faces, structure=structure)  # 4-connected within each plane only
+            # a facet moves only where at least a third of it saw its surface (a seat seen from above keeps its
+            # underside however a few stray points there lie)
+            median = _group_quantile(behind.ravel(), comp.ravel(), n)
+            seen = np.bincount(comp[np.isfinite(behind) & (comp > 0)], minlength=n + 1)
+            size = np.bincount(comp.ravel(), minlength=n + 1)
+            median[seen < size / 3] = 0.0
+            move = np.clip(np.nan_to_num(median[1:], nan=0.0), 0.0, 0.9)
+            offsets.append(-outward * move * voxel)
+            labels[comp > 0] = comp[comp > 0] + count
+            count += n
+        out.append((labels, np.concatenate(offsets)))
+    return out
+
+
+def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float, facets) -> TriMesh:
+    """Move the vertices of a voxel-grid mesh (vertices on grid corners, faces axis-aligned) by their facets'
+    offsets: along each axis, a vertex takes the mean offset of its faces normal to that axis. Facets move as
+    planes, so they stay flat and the simplifier still merges them."""
+    v = mesh.vertices
+    g = (v - origin) / voxel
+    tri = v[mesh.faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    axis = np.argmax(np.abs(normal), axis=1)
+    centroid = (g[mesh.faces]).mean(axis=1)
+    moved = v.copy()
+    for a in range(3):
+        labels, offsets = facets[a]
+        sel = np.nonzero(axis == a)[0]
+        if len(sel) == 0:
+            continue
+        cell = np.floor(centroid[sel]).astype(np.int64)
+        cell[:, a] = np.round(centroid[sel, a]).astype(np.int64)  # the face's plane position
+        cell = np.clip(cell, 0, np.array(labels.shape) - 1)
+        facet = labels[tuple(cell.T)]
+        shift = offsets[facet] * (facet > 0)
+        total = np.zeros(len(v))
+        count = np.zeros(len(v))
+        for corner in range(3):
+            np.add.at(total, mesh.faces[sel, corner], shift)
+            np.add.at(count, mesh.faces[sel, corner], 1)
+        has = count > 0
+        moved[has, a] += total[has] / count[has]
+    return TriMesh(moved, mesh.faces)
+
+
+def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, voxel: float,
+                points: np.ndarray, normals: np.ndarray) -> m3.Manifold:  # fmt: skip
+    """The voxel union with its facets moved onto the scan (``facet_offsets``); the union itself when the moved
+    surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
+    mesh = manifold_to_mesh(manifold)
+    fitted = snap_to_facets(mesh, origin, voxel, facet_offsets(solid, origin, voxel, points, normals))
+    candidate = m3.Mesh(np.array(fitted.vertices, dtype=np.float32, order="C"),
+                        np.array(fitted.faces, dtype=np.uint32, order="C"))  # fmt: skip
+    candidate.merge()
+    result = m3.Manifold(candidate)
+    if result.status() != m3.Error.NoError or result.is_empty() or result.volume() < 0.1 * manifold.volume():
+        return manifold
+    return result
 
 
 def manifold_to_mesh(manifold: m3.Manifold) -> TriMesh:
@@ -186,32 +376,73 @@ def make_proxy(
     options: ProxyOptions = ProxyOptions(),
     blockers: list[tuple[np.ndarray, float]] | None = None,
     free_space: FreeSpace | None = None,
+    normals: np.ndarray | None = None,
 ) -> Proxy:
-    """The collision proxy of an object's surface points (n, 3), stage frame."""
+    """The collision proxy of an object's surface points (n, 3), stage frame; with the points' surface normals
+    (n, 3) its facets are fitted onto the scan (``ProxyOptions.fit_surface``)."""
     start = time.perf_counter()
     if len(points) == 0:
         raise ProxyError("no points")
     v = options.voxel_size
-    solid, origin = solid_voxels(points, v, blockers or [], free_space)
+    solid, origin = solid_voxels(points, v, blockers or [], free_space, normals if options.fit_surface else None,
+                                 options.solid_inside)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
     manifold = union_of_boxes(boxes, v)
+    if options.fit_surface and normals is not None:
+        manifold = fit_to_scan(manifold, solid, origin, v, points, normals)
     chosen, tolerance = None, 0.0
-    for tol in (1e-6, 0.1 * v, 0.25 * v, 0.5 * v, v, 1.5 * v, 2 * v, 3 * v):
+    lossless = manifold.simplify(1e-6)
+    if lossless.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(lossless)):
+        chosen, tolerance = lossless, 0.0
+    else:
+        chosen, tolerance = _decimate(lossless, options.face_budget)
+    for tol in (0.1 * v, 0.25 * v, 0.5 * v, v, 1.5 * v, 2 * v, 3 * v):
+        if chosen is not None:
+            break
         candidate = manifold.simplify(tol)
         if candidate.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(candidate)):
             chosen, tolerance = candidate, tol
-            break
     if chosen is None and v < 4 * options.voxel_size_limit:
         # too detailed for the budget even when simplified: the same object on voxels twice as large
-        coarser = ProxyOptions(2 * v, options.face_budget, options.voxel_size_limit)
-        proxy = make_proxy(points, coarser, blockers, free_space)
+        coarser = dataclasses.replace(options, voxel_size=2 * v)
+        proxy = make_proxy(points, coarser, blockers, free_space, normals)
         proxy.seconds = time.perf_counter() - start
         return proxy
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
     return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
+
+
+def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, float]:
+    """Quadric edge collapse (fast-simplification) to just under ``budget`` triangles, rebuilt as a manifold;
+    (None, 0) when the result is not a closed manifold within budget. Error-ordered collapse keeps thin parts (a
+    table top, a chair leg) that a uniform tolerance large enough for the budget would flatten. The tolerance
+    returned is the largest distance of the result's vertices from the surface before decimation (m)."""
+    import fast_simplification
+
+    mesh = manifold_to_mesh(manifold)
+    target = 1.0 - 0.95 * budget / len(mesh.faces)
+    vertices, faces = fast_simplification.simplify(mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32),
+                                                   target_reduction=target, agg=7)  # fmt: skip
+    candidate = m3.Mesh(np.ascontiguousarray(vertices, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.uint32))
+    candidate.merge()
+    result = m3.Manifold(candidate)
+    if result.status() != m3.Error.NoError or result.is_empty() or result.num_tri() > budget:
+        return None, 0.0
+    out = manifold_to_mesh(result)
+    if not closed_surface(out):
+        return None, 0.0
+    from ..open3d_lib import open3d
+
+    o3d = open3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
+    )
+    deviation = scene.compute_distance(o3d.core.Tensor(out.vertices.astype(np.float32))).numpy()
+    return result, float(deviation.max())
 
 
 def closed_surface(mesh: TriMesh) -> bool:
