@@ -121,8 +121,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels half a voxel
     behind them (every seen surface has material under it: a table top seen only from above keeps its thickness
     when its top lies near a voxel's lower face), plus the unseen space shut in by the object (``enclosed``) or,
-    with ``solid_inside``, every voxel of the box no camera saw through (space carving), except what lies behind
-    the floor or a wall.
+    with ``solid_inside``, every voxel within the points' convex hull that no camera saw through (space carving),
+    except what lies behind the floor or a wall.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities enclosed by the occupied voxels are filled. Returns (solid (X, Y, Z) bool, origin (3,) of voxel
@@ -153,11 +153,33 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         free = np.zeros(flat.shape[0], dtype=bool)
         free[candidates] = free_space.seen_free(flat[candidates], max(0.5 * voxel, 0.03))
         unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
-        inside = unseen if solid_inside else unseen & enclosed(unseen, occ | blocked)
+        if solid_inside:  # the hull of the points and their shadows on the floor and on walls within 0.6 m
+            ext = [points]
+            for normal, offset in blockers:
+                d = points @ normal - offset
+                near = d < 0.6
+                ext.append(points[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
+            inside = unseen & within_hull(centres, np.vstack(ext), 0.5 * voxel)
+        else:
+            inside = unseen & enclosed(unseen, occ | blocked)
         return (occ | inside) & ~blocked, origin
     labels, _ = ndimage.label(~occ)
     outside_label = labels[0, 0, 0]
     return (occ | ((labels != outside_label) & inbox)) & ~blocked, origin
+
+
+def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
+    """(X, Y, Z) bool: the voxel centres (X, Y, Z, 3) inside the convex hull of ``points`` (n, 3), so that a box
+    turned 45° to the grid does not fill the corners of its axis-aligned box; all True when the points span no
+    volume."""
+    from scipy.spatial import Delaunay, QhullError
+
+    try:
+        cells = np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]
+        hull = Delaunay(points[cells])
+    except (QhullError, ValueError):
+        return np.ones(centres.shape[:3], dtype=bool)
+    return (hull.find_simplex(centres.reshape(-1, 3)) >= 0).reshape(centres.shape[:3])
 
 
 def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) -> np.ndarray:
