@@ -287,27 +287,21 @@ def facet_offsets(solid: np.ndarray, origin: np.ndarray, voxel: float, points: n
     for axis in range(3):
         pad = [(1, 1) if a == axis else (0, 0) for a in range(3)]
         s = np.pad(solid, pad)
-        labels = np.zeros(np.take(s, np.arange(s.shape[axis] - 1), axis=axis).shape, dtype=np.int64)
+        below = np.take(s, np.arange(s.shape[axis] - 1), axis=axis)
+        above = np.take(s, np.arange(1, s.shape[axis]), axis=axis)
+        labels = np.zeros(below.shape, dtype=np.int64)
         offsets = [np.zeros(1)]
         count = 0
+        structure = ndimage.generate_binary_structure(3, 1)
+        structure[tuple(0 if a == axis else 1 for a in range(3))] = False  # 4-connected within each plane only
+        structure[tuple(2 if a == axis else 1 for a in range(3))] = False
         for outward in (1, -1):
-            below = np.take(s, np.arange(s.shape[axis] - 1), axis=axis)
-            above = np.take(s, np.arange(1, s.shape[axis]), axis=axis)
             faces = below & ~above if outward == 1 else ~below & above
             # depth of the surface inside the voxel behind each face, as a fraction of the voxel
             extent = np.pad(1.0 - hi[axis] if outward == 1 else lo[axis], pad, constant_values=np.nan)
             behind = np.take(extent, np.arange(s.shape[axis] - 1) if outward == 1 else np.arange(1, s.shape[axis]),
                              axis=axis)  # fmt: skip
-            structure = np.zeros((3, 3, 3), dtype=bool)
-            structure[1, 1, 1] = True
-            for a in range(3):
-                if a != axis:
-                    index = [1, 1, 1]
-                    index[a] = 0
-                    structure[tuple(index)] = True
-                    index[a] = 2
-                    structure[tuple(index)] = True
-            comp, n = ndimage.label(faces, structure=structure)  # 4-connected within each plane only
+            comp, n = ndimage.label(faces, structure=structure)
             # a facet moves only where at least a third of it saw its surface (a seat seen from above keeps its
             # underside however a few stray points there lie)
             median = _group_quantile(behind.ravel(), comp.ravel(), n)
