@@ -95,10 +95,36 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
         assert len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get()) <= 500
     metrics = evaluate(built_scene, synth_scan)["proxies"]
     assert all(m["watertight"] and m["faces"] <= 500 for m in metrics.values())
-    # 40 frames: boxy furniture solid through (measured sofa 0.79, cabinet 0.56), and thin furniture fitted to its
-    # scanned parts (chairs 0.44-0.50, table 0.54; 0.16-0.24 and 0.17 with plain 5 cm voxels)
+    # 40 frames: boxy furniture solid through (measured sofa 0.77, cabinet 0.60), and thin furniture fitted to its
+    # scanned parts (chairs 0.39-0.60, table 0.69; 0.16-0.24 and 0.17 with plain 5 cm voxels)
     kind = {name: m["true_object"].split(" (")[0] for name, m in metrics.items()}
     bulky = [m for name, m in metrics.items() if kind[name] in ("sofa", "bed", "cabinet")]
     assert bulky and all(m["volume_iou"] >= 0.5 and m["p95_distance_voxels"] <= 4 for m in bulky), bulky
     thin = [m for name, m in metrics.items() if kind[name] in ("chair", "table")]
-    assert thin and all(m["volume_iou"] >= 0.38 and m["p95_distance_voxels"] <= 2.5 for m in thin), thin
+    assert thin and all(m["volume_iou"] >= 0.35 and m["p95_distance_voxels"] <= 2 for m in thin), thin
+
+
+def test_turned_box_gets_a_turned_grid():
+    """A box standing at 30° to the room's axes is voxelized along its own faces, not as a staircase."""
+    box = trimesh.creation.box(extents=(0.9, 0.5, 0.4))
+    box.apply_transform(trimesh.transformations.rotation_matrix(np.radians(30), [0, 1, 0]))
+    box.apply_translation([0.31, 0.25, -0.17])
+    pts, normals = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.02)
+    floor = [(np.array([0.0, 1.0, 0.0]), 0.0)]
+    proxy = make_proxy(pts, ProxyOptions(0.05, 500), floor, normals=normals)
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    assert _iou(proxy.mesh, box) > 0.95
+
+
+def test_top_seen_from_above_only_keeps_a_plausible_thickness():
+    """A 4 cm slab whose underside was never scanned: its bottom goes one assumed part thickness (4 cm) below the
+    scanned top, not down to the next voxel face."""
+    slab = trimesh.creation.box(extents=(0.8, 0.04, 0.6))
+    slab.apply_translation([0.0, 0.743, 0.0])  # top at 0.763: just above a 5 cm grid plane
+    pts, normals = sample_faces(np.asarray(slab.vertices), np.asarray(slab.faces), 0.01)
+    seen = normals[:, 1] > -0.5  # no underside
+    proxy = make_proxy(pts[seen], ProxyOptions(0.05, 500), normals=normals[seen])
+    lo, hi = proxy.mesh.vertices.min(axis=0), proxy.mesh.vertices.max(axis=0)
+    assert hi[1] == pytest.approx(0.763, abs=0.006) and lo[1] == pytest.approx(0.723, abs=0.006)
+    no_prior = make_proxy(pts[seen], ProxyOptions(0.05, 500, one_sided_thickness=None), normals=normals[seen])
+    assert no_prior.mesh.vertices[:, 1].min() < 0.71

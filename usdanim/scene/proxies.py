@@ -1,13 +1,15 @@
 """Collision proxies: every object's scan surface → voxels → one watertight manifold → a face budget.
 
-1. Voxelize the object's surface points (stage frame) at ``voxel`` (default 5 cm); fill the inside: every voxel of
-   the object's box that no depth frame saw through is solid (space carving: internal cavities and unseen backs
-   alike), except what lies behind the floor or a wall.
+0. The voxel grid turns about the vertical to square with the object's sides (``object_yaw``).
+1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
+   them; fill the inside: unseen space that the object shuts in (``enclosed``), or for boxy furniture every voxel
+   of its hull that no depth frame saw through (space carving); nothing behind the floor or a wall.
 2. One box per run of voxels along x, exactly on the voxel grid (no half-voxel shift from the scan).
 3. Union of all boxes with manifold3d (boxes overlap by 10 µm so that no two only touch), vertices snapped back to
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
 4. Fitted to the scan: each flat facet of that voxel surface moves inward onto the scanned surface facing its way
-   (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again.
+   (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again; an unseen underside sits a part's
+   thickness below the seen top.
 5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
    only if that fails to stay closed, with growing tolerance.
 """
@@ -25,6 +27,7 @@ from scipy import ndimage
 from .mesh import TriMesh
 
 EPS = 1e-5
+STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,9 @@ class ProxyOptions:
     voxel_size_limit: float = 0.05  # coarsest retry is 4 × this
     fit_surface: bool = True  # move the voxel solid's facets onto the scanned surface (sub-voxel fit)
     solid_inside: bool = False  # every unseen voxel of the box is solid (boxy furniture), not only shut-in space
+    # assumed thickness (m) of a part scanned from one side only: table tops, seats, shelves are 2-6 cm; None keeps
+    # such a part's unseen side on the voxel face
+    one_sided_thickness: float | None = 0.04
 
 
 @dataclass
@@ -117,22 +123,31 @@ def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
 
 def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
-                 solid_inside: bool = False) -> tuple:  # fmt: skip
-    """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels half a voxel
-    behind them (every seen surface has material under it: a table top seen only from above keeps its thickness
-    when its top lies near a voxel's lower face), plus the unseen space shut in by the object (``enclosed``) or,
-    with ``solid_inside``, every voxel within the points' convex hull that no camera saw through (space carving),
-    except what lies behind the floor or a wall.
+                 solid_inside: bool = False, depth_behind: float | None = None) -> tuple:  # fmt: skip
+    """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
+    ``depth_behind`` (default half a voxel) behind them (every seen surface has material under it: a table top
+    seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen space
+    shut in by the object (``enclosed``) or, with ``solid_inside``, every voxel within the hull of the points and
+    their shadows on the floor and near walls that no camera saw through (space carving), except what lies behind
+    the floor or a wall. Points within ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities enclosed by the occupied voxels are filled. Returns (solid (X, Y, Z) bool, origin (3,) of voxel
     (0, 0, 0)'s corner).
     """
+    on_structure = np.zeros(len(points), dtype=bool)  # faces of the floor or a wall that the object picked up
+    for normal, offset in blockers:
+        on_structure |= points @ normal - offset < STRUCTURE_MARGIN
+    if on_structure.all():
+        on_structure[:] = False
+    points = points[~on_structure]
+    normals = None if normals is None else normals[~on_structure]
     ijk = np.floor(points / voxel).astype(np.int64)
     keep = _main_cluster(ijk)
     ijk = ijk[keep]
     if normals is not None:
-        behind = np.floor((points[keep] - 0.5 * voxel * normals[keep]) / voxel).astype(np.int64)
+        depth = 0.5 * voxel if depth_behind is None else depth_behind
+        behind = np.floor((points[keep] - depth * normals[keep]) / voxel).astype(np.int64)
         ijk = np.unique(np.vstack([ijk, behind]), axis=0)
     lo = ijk.min(axis=0) - 1
     idx = ijk - lo
@@ -154,18 +169,21 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         free[candidates] = free_space.seen_free(flat[candidates], max(0.5 * voxel, 0.03))
         unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
         if solid_inside:  # the hull of the points and their shadows on the floor and on walls within 0.6 m
-            ext = [points]
+            body = points
+            ext = [body]
             for normal, offset in blockers:
-                d = points @ normal - offset
+                d = body @ normal - offset
                 near = d < 0.6
-                ext.append(points[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
+                ext.append(body[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
             inside = unseen & within_hull(centres, np.vstack(ext), 0.5 * voxel)
         else:
             inside = unseen & enclosed(unseen, occ | blocked)
         return (occ | inside) & ~blocked, origin
-    labels, _ = ndimage.label(~occ)
-    outside_label = labels[0, 0, 0]
-    return (occ | ((labels != outside_label) & inbox)) & ~blocked, origin
+    # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
+    labels, _ = ndimage.label(~(occ | blocked))
+    edge = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
+    cavity = (labels > 0) & ~np.isin(labels, np.unique(edge))
+    return (occ | (cavity & inbox)) & ~blocked, origin
 
 
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
@@ -269,20 +287,30 @@ def _voxel_extents(solid_shape: tuple[int, ...], origin: np.ndarray, voxel: floa
     return lo.reshape(3, *solid_shape), hi.reshape(3, *solid_shape)
 
 
-def facet_offsets(solid: np.ndarray, origin: np.ndarray, voxel: float, points: np.ndarray, normals: np.ndarray,
-                  min_points: int = 5) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+def facet_offsets(
+    solid: np.ndarray,
+    origin: np.ndarray,
+    voxel: float,
+    points: np.ndarray,
+    normals: np.ndarray,
+    thickness: float | None = None,
+    min_points: int = 5,
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """How far each flat facet of the voxel solid's surface moves inward to sit on the scanned surface.
 
     A facet is a 4-connected region of voxel faces on one grid plane, facing one way. Its offset is the median,
     over the voxels behind it, of how far inside the voxel the scanned surface facing the same way lies
-    (``_voxel_extents``; 0 for a voxel with fewer than ``min_points`` such points): a facet moves where most of it
-    saw its surface, and unscanned sides (a seat's underside, a filled inside) stay put. At most 0.9 voxel: a
-    3 cm table leg in a 5 cm voxel gets its 3 cm back, and no voxel is emptied.
+    (``_voxel_extents``), if at least a third of those voxels hold ``min_points`` such points. A facet that saw
+    no surface of its own (a seat's or a table top's underside) takes, given ``thickness``, the surface seen from
+    the other side pushed back by that thickness; otherwise it stays (a filled inside). At most 0.9 voxel: a 3 cm
+    table leg in a 5 cm voxel gets its 3 cm back, and no voxel is emptied.
 
     Returns, per axis: (labels (.., n_axis + 1, ..) int per face position along that axis (position p lies
     between voxels p - 1 and p): facet index or 0; offsets (facets + 1,) metres, signed along the axis).
     """
-    lo, hi = _voxel_extents(solid.shape, origin, voxel, points, normals, min_points)
+    evidence = [_voxel_extents(solid.shape, origin, voxel, points, normals, min_points)]
+    if thickness is not None:  # the far side of one-sided thin parts, facing away from the seen side
+        evidence.append(_voxel_extents(solid.shape, origin, voxel, points - thickness * normals, -normals, min_points))
     out = []
     for axis in range(3):
         pad = [(1, 1) if a == axis else (0, 0) for a in range(3)]
@@ -295,20 +323,21 @@ def facet_offsets(solid: np.ndarray, origin: np.ndarray, voxel: float, points: n
         structure = ndimage.generate_binary_structure(3, 1)
         structure[tuple(0 if a == axis else 1 for a in range(3))] = False  # 4-connected within each plane only
         structure[tuple(2 if a == axis else 1 for a in range(3))] = False
+        behind_index = {1: np.arange(s.shape[axis] - 1), -1: np.arange(1, s.shape[axis])}
         for outward in (1, -1):
             faces = below & ~above if outward == 1 else ~below & above
-            # depth of the surface inside the voxel behind each face, as a fraction of the voxel
-            extent = np.pad(1.0 - hi[axis] if outward == 1 else lo[axis], pad, constant_values=np.nan)
-            behind = np.take(extent, np.arange(s.shape[axis] - 1) if outward == 1 else np.arange(1, s.shape[axis]),
-                             axis=axis)  # fmt: skip
             comp, n = ndimage.label(faces, structure=structure)
-            # a facet moves only where at least a third of it saw its surface (a seat seen from above keeps its
-            # underside however a few stray points there lie)
-            median = _group_quantile(behind.ravel(), comp.ravel(), n)
-            seen = np.bincount(comp[np.isfinite(behind) & (comp > 0)], minlength=n + 1)
             size = np.bincount(comp.ravel(), minlength=n + 1)
-            median[seen < size / 3] = 0.0
-            move = np.clip(np.nan_to_num(median[1:], nan=0.0), 0.0, 0.9)
+            move = np.full(n + 1, np.nan)
+            for lo, hi in evidence:  # real surface first, then the thickness prior where it saw none
+                # depth of the surface inside the voxel behind each face, as a fraction of the voxel
+                extent = np.pad(1.0 - hi[axis] if outward == 1 else lo[axis], pad, constant_values=np.nan)
+                behind = np.take(extent, behind_index[outward], axis=axis)
+                median = _group_quantile(behind.ravel(), comp.ravel(), n)
+                seen = np.bincount(comp[np.isfinite(behind) & (comp > 0)], minlength=n + 1)
+                median[seen < size / 3] = np.nan
+                move = np.where(np.isnan(move), median, move)
+            move = np.clip(np.nan_to_num(move[1:], nan=0.0), 0.0, 0.9)
             offsets.append(-outward * move * voxel)
             labels[comp > 0] = comp[comp > 0] + count
             count += n
@@ -348,11 +377,11 @@ def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float, facets) -> T
 
 
 def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, voxel: float,
-                points: np.ndarray, normals: np.ndarray) -> m3.Manifold:  # fmt: skip
+                points: np.ndarray, normals: np.ndarray, thickness: float | None) -> m3.Manifold:  # fmt: skip
     """The voxel union with its facets moved onto the scan (``facet_offsets``); the union itself when the moved
     surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
     mesh = manifold_to_mesh(manifold)
-    fitted = snap_to_facets(mesh, origin, voxel, facet_offsets(solid, origin, voxel, points, normals))
+    fitted = snap_to_facets(mesh, origin, voxel, facet_offsets(solid, origin, voxel, points, normals, thickness))
     candidate = m3.Mesh(np.array(fitted.vertices, dtype=np.float32, order="C"),
                         np.array(fitted.faces, dtype=np.uint32, order="C"))  # fmt: skip
     candidate.merge()
@@ -387,6 +416,26 @@ def union_of_boxes(boxes: list[tuple[np.ndarray, np.ndarray]], quantum: float) -
     return rebuilt
 
 
+def object_yaw(normals: np.ndarray, min_concentration: float = 0.3) -> float:
+    """The turn about the vertical (stage +Y, radians in (-π/4, π/4]) that squares an object's sides with the
+    grid: the 4-fold circular mean of its near-horizontal surface normals' headings. 0 when the headings do not
+    agree (round things: a vase, a lamp), so those stay on the room's axes."""
+    horizontal = np.abs(normals[:, 1]) < 0.5
+    if horizontal.sum() < 20:
+        return 0.0
+    heading = np.arctan2(normals[horizontal, 2], normals[horizontal, 0])
+    mean = np.exp(4j * heading).mean()
+    if abs(mean) < min_concentration:
+        return 0.0
+    return float(np.angle(mean) / 4)
+
+
+def _yaw_matrix(theta: float) -> np.ndarray:
+    """(3, 3) rotation about +Y by ``theta`` that takes a heading theta (in the X-Z plane, atan2(z, x)) to 0."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
 def make_proxy(
     points: np.ndarray,
     options: ProxyOptions = ProxyOptions(),
@@ -395,19 +444,43 @@ def make_proxy(
     normals: np.ndarray | None = None,
 ) -> Proxy:
     """The collision proxy of an object's surface points (n, 3), stage frame; with the points' surface normals
-    (n, 3) its facets are fitted onto the scan (``ProxyOptions.fit_surface``)."""
+    (n, 3) its facets are fitted onto the scan (``ProxyOptions.fit_surface``) and its voxel grid is turned about
+    the vertical to square with the object's sides (``object_yaw``): a monitor or a box standing at 30° to the walls
+    is voxelized along its own faces, not as a staircase."""
+    theta = object_yaw(normals) if normals is not None and options.fit_surface else 0.0
+    if theta == 0.0:
+        return _make_proxy(points, options, blockers, free_space, normals)
+    r = _yaw_matrix(theta)  # stage -> object frame: p_obj = r @ p
+    turn = np.eye(4)
+    turn[:3, :3] = r.T  # object frame -> stage, for the cameras
+    free = None
+    if free_space is not None:
+        free = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ turn)
+    turned = [(r @ n, d) for n, d in (blockers or [])]
+    proxy = _make_proxy(points @ r.T, options, turned, free, normals @ r.T)
+    proxy.mesh = TriMesh(proxy.mesh.vertices @ r, proxy.mesh.faces)
+    return proxy
+
+
+def _make_proxy(
+    points: np.ndarray,
+    options: ProxyOptions,
+    blockers: list[tuple[np.ndarray, float]] | None,
+    free_space: FreeSpace | None,
+    normals: np.ndarray | None,
+) -> Proxy:
     start = time.perf_counter()
     if len(points) == 0:
         raise ProxyError("no points")
     v = options.voxel_size
     solid, origin = solid_voxels(points, v, blockers or [], free_space, normals if options.fit_surface else None,
-                                 options.solid_inside)  # fmt: skip
+                                 options.solid_inside, options.one_sided_thickness)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
     manifold = union_of_boxes(boxes, v)
     if options.fit_surface and normals is not None:
-        manifold = fit_to_scan(manifold, solid, origin, v, points, normals)
+        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, options.one_sided_thickness)
     chosen, tolerance = None, 0.0
     lossless = manifold.simplify(1e-6)
     if lossless.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(lossless)):
@@ -423,7 +496,7 @@ def make_proxy(
     if chosen is None and v < 4 * options.voxel_size_limit:
         # too detailed for the budget even when simplified: the same object on voxels twice as large
         coarser = dataclasses.replace(options, voxel_size=2 * v)
-        proxy = make_proxy(points, coarser, blockers, free_space, normals)
+        proxy = _make_proxy(points, coarser, blockers, free_space, normals)
         proxy.seconds = time.perf_counter() - start
         return proxy
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
