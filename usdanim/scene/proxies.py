@@ -268,8 +268,9 @@ def _group_quantile(values: np.ndarray, groups: np.ndarray, n: int, q: float = 0
 def _voxel_extents(solid_shape: tuple[int, ...], origin: np.ndarray, voxel: float, points: np.ndarray,
                    normals: np.ndarray, min_points: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """(3, X, Y, Z) each: per voxel and axis, where the scanned surface facing -axis (low) and +axis (high) lies
-    inside the voxel, as a fraction of it (0 = its low face, 1 = its high face): the 10th percentile of the points
-    on faces turned towards -axis, the 90th of those turned towards +axis. NaN where fewer than ``min_points``
+    inside the voxel, as a fraction of it (0 = its low face, 1 = its high face): the median position of the points
+    on faces turned towards -axis, and of those turned towards +axis (an outer percentile would carry the fused
+    surface's noise outward: chairs and tables fitted 1-2 IoU points worse). NaN where fewer than ``min_points``
     face that way: a seat scanned only from above has no bottom to fit."""
     ijk = np.floor((points - origin) / voxel).astype(np.int64)
     inside = np.all((ijk >= 0) & (ijk < solid_shape), axis=1)
@@ -280,9 +281,9 @@ def _voxel_extents(solid_shape: tuple[int, ...], origin: np.ndarray, voxel: floa
     lo = np.full((3, size), np.nan)
     hi = np.full((3, size), np.nan)
     for axis in range(3):
-        for out, sign, q in ((lo, -1, 0.1), (hi, 1, 0.9)):
+        for out, sign in ((lo, -1), (hi, 1)):
             facing = sign * normals[:, axis] > 0.5
-            values = _group_quantile(rel[facing, axis], cell[facing], size, q, min_points)
+            values = _group_quantile(rel[facing, axis], cell[facing], size, 0.5, min_points)
             out[axis] = values[1:]
     return lo.reshape(3, *solid_shape), hi.reshape(3, *solid_shape)
 
@@ -299,7 +300,7 @@ def facet_offsets(
     """How far each flat facet of the voxel solid's surface moves inward to sit on the scanned surface.
 
     A facet is a 4-connected region of voxel faces on one grid plane, facing one way. Its offset is the median,
-    over the voxels behind it, of how far inside the voxel the scanned surface facing the same way lies
+    over the voxels behind it, of how deep inside the voxel the scanned surface facing the same way lies
     (``_voxel_extents``), if at least a third of those voxels hold ``min_points`` such points. A facet that saw
     no surface of its own (a seat's or a table top's underside) takes, given ``thickness``, the surface seen from
     the other side pushed back by that thickness; otherwise it stays (a filled inside). At most 0.9 voxel: a 3 cm
