@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from conftest import shared_data
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom
 
+import usdanim.build as build_module
 from usdanim.build import BuildOptions, build
 from usdanim.evaluation import evaluate
+from usdanim.scene.fusion import face_components
 from usdanim.scene.mesh import TriMesh
 from usdanim.scene.plane_classes import classify_planes
 from usdanim.scene.planes import segment_planes
+from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
 from usdanim.usd.read import open_stage, scan_to_stage, subsets
 
 
@@ -126,11 +130,34 @@ def test_plane_segmentation_handles_empty_and_tiny_meshes():
 
 
 @pytest.mark.slow
-def test_real_scan_up_axis_matches_gravity(tmp_path):
+def test_real_scan_up_axis_matches_gravity_and_its_parts_get_proxies(tmp_path, monkeypatch):
     scan = shared_data("rgbd/7scenes_redkitchen_0-299")
+    captured = {}
+    real_object_proxies = build_module.object_proxies
+
+    def capture(model, options, free):
+        captured.update(model=model, free=free)
+        return real_object_proxies(model, options, free)
+
+    monkeypatch.setattr(build_module, "object_proxies", capture)
     build(scan, tmp_path / "kitchen", BuildOptions())
     m = scan_to_stage(open_stage(tmp_path / "kitchen" / "scene.usda"))
     gravity = np.loadtxt(scan / "gravity-direction.txt")
     up = m[:3, :3].T @ np.array([0.0, 1.0, 0.0])
     angle = np.degrees(np.arccos(np.clip(up @ (-gravity / np.linalg.norm(gravity)), -1, 1)))
     assert angle < 3.0
+    # The scan has no detections: the largest connected parts off the floor and walls (counters, appliances,
+    # clutter) stand in for objects. Real noise, holes and odd shapes: every proxy closed and within budget.
+    model, free = captured["model"], captured["free"]
+    seg = model.segmentation
+    structure = np.array([p.label in ("floor", "wall", "ceiling") for p in seg.planes] + [False])
+    faces = np.nonzero(~structure[seg.face_plane])[0]
+    part = face_components(model.mesh.faces[faces], len(model.mesh.vertices))
+    ids, counts = np.unique(part, return_counts=True)
+    blockers = [(np.array([0.0, 1.0, 0.0]), 0.0)] + [(p.normal, p.offset) for p in seg.planes if p.label == "wall"]
+    for c in ids[np.argsort(-counts)][:6]:
+        points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[faces[part == c]], 0.02)
+        for solid in (False, True):
+            proxy = make_proxy(points, ProxyOptions(solid_inside=solid), blockers, free, normals)
+            t = trimesh.Trimesh(proxy.mesh.vertices, proxy.mesh.faces, process=False)
+            assert t.is_watertight and t.is_winding_consistent and t.volume > 0 and len(t.faces) <= 500
