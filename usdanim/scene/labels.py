@@ -34,9 +34,11 @@ SYNONYMS = {
 STRUCTURE = {"floor", "wall", "ceiling", "wood floor", "carpet", "ground", "flooring", "tile floor", "walls"}
 # Objects solid all through (boxy furniture, closed containers): their proxies fill every unseen voxel of their box.
 # Other labels (chairs, tables, lamps, shelves, unknown words) fill only unseen space they shut in.
-SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator", "washing machine", "dishwasher",
-         "oven", "stove", "trash can", "backpack", "suitcase", "bathtub", "toilet", "piano", "mattress", "crate",
-         "chest", "dresser", "pillow", "cushion"}  # fmt: skip
+SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator", "fridge", "washing machine",
+         "dishwasher", "oven", "stove", "microwave", "printer", "trash can", "backpack", "suitcase", "bathtub",
+         "toilet", "piano", "mattress", "crate", "chest", "pillow", "cushion", "counter", "kitchen counter",
+         "kitchen cabinet", "file cabinet", "chest of drawers", "drawer", "cardboard box", "storage box",
+         "tv stand"}  # fmt: skip
 _IRREGULAR = {"shelves": "shelf", "people": "person", "mice": "mouse", "leaves": "leaf", "glasses": "glass"}
 _KEEP_S = {"glass", "bus", "grass", "dress", "class", "lens", "canvas", "mattress", "ottoman"}
 
