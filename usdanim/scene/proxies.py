@@ -346,7 +346,8 @@ def facet_offsets(
     return out
 
 
-def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float, facets) -> TriMesh:
+def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float,
+                   facets: list[tuple[np.ndarray, np.ndarray]]) -> TriMesh:  # fmt: skip
     """Move the vertices of a voxel-grid mesh (vertices on grid corners, faces axis-aligned) by their facets'
     offsets: along each axis, a vertex takes the mean offset of its faces normal to that axis. Facets move as
     planes, so they stay flat and the simplifier still merges them."""
