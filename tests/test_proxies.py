@@ -117,14 +117,15 @@ def test_turned_box_gets_a_turned_grid():
 
 
 def test_top_seen_from_above_only_keeps_a_plausible_thickness():
-    """A 4 cm slab whose underside was never scanned: its bottom goes one assumed part thickness (4 cm) below the
-    scanned top, not down to the next voxel face."""
+    """A slab of which only the top was scanned: its bottom goes one assumed part thickness (4 cm) below the
+    scanned top, not down to the next voxel face (0.70) and not up to a sliver."""
     slab = trimesh.creation.box(extents=(0.8, 0.04, 0.6))
     slab.apply_translation([0.0, 0.743, 0.0])  # top at 0.763: just above a 5 cm grid plane
     pts, normals = sample_faces(np.asarray(slab.vertices), np.asarray(slab.faces), 0.01)
-    seen = normals[:, 1] > -0.5  # no underside
+    seen = normals[:, 1] > 0.5  # the top face only
     proxy = make_proxy(pts[seen], ProxyOptions(0.05, 500), normals=normals[seen])
     lo, hi = proxy.mesh.vertices.min(axis=0), proxy.mesh.vertices.max(axis=0)
     assert hi[1] == pytest.approx(0.763, abs=0.006) and lo[1] == pytest.approx(0.723, abs=0.006)
+    assert _is_closed(proxy.mesh)
     no_prior = make_proxy(pts[seen], ProxyOptions(0.05, 500, one_sided_thickness=None), normals=normals[seen])
-    assert no_prior.mesh.vertices[:, 1].min() < 0.71
+    assert no_prior.mesh.vertices[:, 1].min() > 0.73  # half a voxel under the top: the prior is what gives 4 cm

@@ -9,7 +9,7 @@
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
 4. Fitted to the scan: each flat facet of that voxel surface moves inward onto the scanned surface facing its way
    (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again; an unseen underside sits a part's
-   thickness below the seen top.
+   thickness below the seen top. Then cut to the convex hull of what is known to be the object (``trim_to_hull``).
 5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
    only if that fails to stay closed, with growing tolerance.
 """
@@ -393,6 +393,32 @@ def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, vo
     return result
 
 
+def trim_to_hull(
+    manifold: m3.Manifold,
+    points: np.ndarray,
+    normals: np.ndarray,
+    blockers: list[tuple[np.ndarray, float]],
+    options: ProxyOptions,
+) -> m3.Manifold:
+    """The proxy cut to the convex hull of what is known to be the object: its points, the material a part's
+    thickness behind them, and (boxy furniture) their shadows on the floor and near walls. Voxel corners that stick
+    out past a round object's sides go; nothing scanned is lost. The proxy itself when the cut loses too much."""
+    t = options.one_sided_thickness or 0.5 * options.voxel_size
+    known = [points, points - t * normals]
+    if options.solid_inside:
+        for normal, offset in blockers:
+            d = points @ normal - offset
+            near = d < 0.6
+            known.append(points[near] - (d[near] - 0.25 * options.voxel_size)[:, None] * normal)
+    known = np.vstack(known)
+    known = known[np.unique(np.round(known / 0.01).astype(np.int64), axis=0, return_index=True)[1]]
+    hull = m3.Manifold.hull_points(np.ascontiguousarray(known, dtype=np.float64))
+    cut = manifold ^ hull
+    if cut.status() != m3.Error.NoError or cut.is_empty() or cut.volume() < 0.3 * manifold.volume():
+        return manifold
+    return cut
+
+
 def manifold_to_mesh(manifold: m3.Manifold) -> TriMesh:
     """A manifold3d solid as a plain triangle mesh (float64 vertices)."""
     mesh = manifold.to_mesh()
@@ -483,6 +509,7 @@ def _make_proxy(
     manifold = union_of_boxes(boxes, v)
     if options.fit_surface and normals is not None:
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, options.one_sided_thickness)
+        manifold = trim_to_hull(manifold, points, normals, blockers or [], options)
     chosen, tolerance = None, 0.0
     lossless = manifold.simplify(1e-6)
     if lossless.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(lossless)):
