@@ -95,8 +95,8 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
         assert len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get()) <= 500
     metrics = evaluate(built_scene, synth_scan)["proxies"]
     assert all(m["watertight"] and m["faces"] <= 500 for m in metrics.values())
-    # 40 frames: boxy furniture solid through (measured sofa 0.77, cabinet 0.60), and thin furniture fitted to its
-    # scanned parts (chairs 0.39-0.60, table 0.69; 0.16-0.24 and 0.17 with plain 5 cm voxels)
+    # 40 frames: boxy furniture solid through (measured sofa 0.78, cabinet 0.59), and thin furniture fitted to its
+    # scanned parts (chairs 0.44-0.60, table 0.71; 0.16-0.24 and 0.17 with plain 5 cm voxels)
     kind = {name: m["true_object"].split(" (")[0] for name, m in metrics.items()}
     bulky = [m for name, m in metrics.items() if kind[name] in ("sofa", "bed", "cabinet")]
     assert bulky and all(m["volume_iou"] >= 0.5 and m["p95_distance_voxels"] <= 4 for m in bulky), bulky
