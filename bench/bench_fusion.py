@@ -3,7 +3,8 @@
     python bench/bench_fusion.py [SCAN] [--voxel-size 0.02] [--threads N]
 
 Without SCAN a 300-frame `usdanim synth` scan (seed 3) is made in a temporary folder first. Prints ms per frame
-of both, their ratio (goal ≤ 1.3) and the peak resident memory of our step. ``--threads N`` caps Open3D's
+of both, their ratio (goal ≤ 1.3), the floor that the machine's cores set (the bare loop's CPU time plus decoding's,
+spread over all cores) and the peak resident memory of our step. ``--threads N`` caps Open3D's
 worker threads in both runs: with fewer integration threads than cores, the decoding process has a core of its own,
 as it has on any machine with more cores than Open3D keeps busy.
 """
@@ -11,6 +12,7 @@ as it has on any machine with more cores than Open3D keeps busy.
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import threading
 import time
@@ -21,7 +23,7 @@ from _machine import describe, rss_mib
 
 from usdanim.open3d_lib import open3d
 from usdanim.scan.images import read_image
-from usdanim.scan.reader import ReadOptions, ScanFolder
+from usdanim.scan.reader import ReadOptions, ScanFolder, decode_frame
 from usdanim.scene.fusion import FusionOptions, TsdfFusion
 
 
@@ -56,7 +58,7 @@ def ours(scan_dir: Path, options: FusionOptions, detections: bool = False) -> tu
     return time.perf_counter() - start, len(mesh.faces), len(scan)
 
 
-def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tuple[float, int, int]:
+def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tuple[float, int, float]:
     """The plain Open3D loop of its own examples, on frames already decoded in memory.
 
     ``stored_colour``: the colour images as the files hold them (1296×968 for ScanNet) with their K, which is what
@@ -76,7 +78,7 @@ def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tup
         color = [o3d.t.geometry.Image(np.ascontiguousarray(f.color)) for f in frames]
         k_color = [o3d.core.Tensor(f.K_color) for f in frames]
     extrinsics = [o3d.core.Tensor(np.linalg.inv(f.pose)) for f in frames]
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     grid = o3d.t.geometry.VoxelBlockGrid(
         attr_names=("tsdf", "weight", "color"),
         attr_dtypes=(o3d.core.float32, o3d.core.float32, o3d.core.float32),
@@ -90,7 +92,17 @@ def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tup
         blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max)
         grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max)
     mesh = grid.extract_triangle_mesh(weight_threshold=3.0)
-    return time.perf_counter() - start, len(mesh.triangle.indices), len(frames)
+    return time.perf_counter() - start, len(mesh.triangle.indices), time.process_time() - cpu
+
+
+def decode_cpu(scan_dir: Path, frames: int = 40) -> float:
+    """CPU seconds per frame that decoding a frame (depth + colour, as our fusion step reads them) takes."""
+    scan = ScanFolder(scan_dir, ReadOptions(detections=False))
+    k = min(frames, len(scan))
+    cpu = time.process_time()
+    for i in range(k):
+        decode_frame(*scan._job(i))
+    return (time.process_time() - cpu) / k
 
 
 def main() -> None:
@@ -112,7 +124,8 @@ def main() -> None:
             synthesize(scan, SynthOptions(seed=3, frames=300))
         with PeakRss() as rss:
             t_ours, faces_ours, n = ours(scan, options)
-        t_base, faces_base, _ = baseline(scan, options, stored_colour=True)
+        t_base, faces_base, cpu_base = baseline(scan, options, stored_colour=True)
+        cpu_decode = decode_cpu(scan)
         t_same, _, _ = baseline(scan, options, stored_colour=False)
         has_detections = (scan / "prediction").is_dir()
         t_dets = ours(scan, options, detections=True)[0] if has_detections else None
@@ -137,9 +150,12 @@ def main() -> None:
             f"ours also decoding the detections (as build does): {1000 * t_dets / n:.1f} ms/frame, "
             f"ratio {t_dets / t_base:.2f}"
         )
+    cores = os.cpu_count() or 1
+    floor = max(t_base / n, (cpu_base / n + cpu_decode) / cores)
     print(
-        "(our step = decode in a worker process while integrating + mesh clean-up; the decoder needs ~11 ms CPU a "
-        "frame: where Open3D's threads already fill every core it can only share them)"
+        f"CPU a frame: the bare loop {1000 * cpu_base / n:.1f} ms (all its threads), decoding "
+        f"{1000 * cpu_decode:.1f} ms; on {cores} cores no files -> mesh step can beat {1000 * floor:.1f} ms/frame: "
+        f"ratio >= {floor * n / t_base:.2f}"
     )
     print(f"peak resident memory during our fusion: {rss.peak:.0f} MiB ({rss.peak - rss.base:.0f} MiB above start)")
 
