@@ -1,0 +1,183 @@
+"""Sub-voxel fit of a voxel proxy: its flat facets moved onto the scanned surface, then cut to the hull of what is
+known to be the object. Stage frame, metres."""
+
+from __future__ import annotations
+
+import manifold3d as m3
+import numpy as np
+from scipy import ndimage
+
+from .mesh import TriMesh
+from .voxel_fill import shadows
+
+
+def _group_quantile(values: np.ndarray, groups: np.ndarray, n: int, q: float = 0.5,
+                    min_count: int = 1) -> np.ndarray:  # fmt: skip
+    """(n + 1,) the ``q`` quantile (nearest rank) of ``values`` per group label 1..n, NaN where a group has fewer
+    than ``min_count`` finite values; label 0 is ignored."""
+    out = np.full(n + 1, np.nan)
+    keep = (groups > 0) & np.isfinite(values)
+    if not keep.any():
+        return out
+    g, v = groups[keep], values[keep]
+    order = np.lexsort((v, g))
+    g, v = g[order], v[order]
+    labels, starts, counts = np.unique(g, return_index=True, return_counts=True)
+    ok = counts >= min_count
+    rank = starts + np.round(q * (counts - 1)).astype(np.int64)
+    out[labels[ok]] = v[rank[ok]]
+    return out
+
+
+def _voxel_extents(solid_shape: tuple[int, ...], origin: np.ndarray, voxel: float, points: np.ndarray,
+                   normals: np.ndarray, min_points: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(3, X, Y, Z) each: per voxel and axis, where the scanned surface facing -axis (low) and +axis (high) lies
+    inside the voxel, as a fraction of it (0 = its low face, 1 = its high face): the median position of the points
+    on faces turned towards -axis, and of those turned towards +axis (an outer percentile would carry the fused
+    surface's noise outward: chairs and tables fitted 1-2 IoU points worse). NaN where fewer than ``min_points``
+    face that way: a seat scanned only from above has no bottom to fit."""
+    ijk = np.floor((points - origin) / voxel).astype(np.int64)
+    inside = np.all((ijk >= 0) & (ijk < solid_shape), axis=1)
+    ijk, points, normals = ijk[inside], points[inside], normals[inside]
+    rel = (points - origin) / voxel - ijk
+    cell = np.ravel_multi_index(ijk.T, solid_shape) + 1
+    size = int(np.prod(solid_shape))
+    lo = np.full((3, size), np.nan)
+    hi = np.full((3, size), np.nan)
+    for axis in range(3):
+        for out, sign in ((lo, -1), (hi, 1)):
+            facing = sign * normals[:, axis] > 0.5
+            values = _group_quantile(rel[facing, axis], cell[facing], size, 0.5, min_points)
+            out[axis] = values[1:]
+    return lo.reshape(3, *solid_shape), hi.reshape(3, *solid_shape)
+
+
+def facet_offsets(
+    solid: np.ndarray,
+    origin: np.ndarray,
+    voxel: float,
+    points: np.ndarray,
+    normals: np.ndarray,
+    thickness: float | None = None,
+    min_points: int = 5,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """How far each flat facet of the voxel solid's surface moves inward to sit on the scanned surface.
+
+    A facet is a 4-connected region of voxel faces on one grid plane, facing one way. Its offset is the median,
+    over the voxels behind it, of how deep inside the voxel the scanned surface facing the same way lies
+    (``_voxel_extents``), if at least a third of those voxels hold ``min_points`` such points. A facet that saw
+    no surface of its own (a seat's or a table top's underside) takes, given ``thickness``, the surface seen from
+    the other side pushed back by that thickness; otherwise it stays (a filled inside). At most 0.9 voxel: a 3 cm
+    table leg in a 5 cm voxel gets its 3 cm back, and no voxel is emptied.
+
+    Returns, per axis: (labels (.., n_axis + 1, ..) int per face position along that axis (position p lies
+    between voxels p - 1 and p): facet index or 0; offsets (facets + 1,) metres, signed along the axis).
+    """
+    evidence = [_voxel_extents(solid.shape, origin, voxel, points, normals, min_points)]
+    if thickness is not None:  # the far side of one-sided thin parts, facing away from the seen side
+        evidence.append(_voxel_extents(solid.shape, origin, voxel, points - thickness * normals, -normals, min_points))
+    out = []
+    for axis in range(3):
+        pad = [(1, 1) if a == axis else (0, 0) for a in range(3)]
+        s = np.pad(solid, pad)
+        below = np.take(s, np.arange(s.shape[axis] - 1), axis=axis)
+        above = np.take(s, np.arange(1, s.shape[axis]), axis=axis)
+        labels = np.zeros(below.shape, dtype=np.int64)
+        offsets = [np.zeros(1)]
+        count = 0
+        structure = ndimage.generate_binary_structure(3, 1)
+        structure[tuple(0 if a == axis else 1 for a in range(3))] = False  # 4-connected within each plane only
+        structure[tuple(2 if a == axis else 1 for a in range(3))] = False
+        behind_index = {1: np.arange(s.shape[axis] - 1), -1: np.arange(1, s.shape[axis])}
+        for outward in (1, -1):
+            faces = below & ~above if outward == 1 else ~below & above
+            comp, n = ndimage.label(faces, structure=structure)
+            size = np.bincount(comp.ravel(), minlength=n + 1)
+            move = np.full(n + 1, np.nan)
+            for lo, hi in evidence:  # real surface first, then the thickness prior where it saw none
+                # depth of the surface inside the voxel behind each face, as a fraction of the voxel
+                extent = np.pad(1.0 - hi[axis] if outward == 1 else lo[axis], pad, constant_values=np.nan)
+                behind = np.take(extent, behind_index[outward], axis=axis)
+                median = _group_quantile(behind.ravel(), comp.ravel(), n)
+                seen = np.bincount(comp[np.isfinite(behind) & (comp > 0)], minlength=n + 1)
+                median[seen < size / 3] = np.nan
+                move = np.where(np.isnan(move), median, move)
+            move = np.clip(np.nan_to_num(move[1:], nan=0.0), 0.0, 0.9)
+            offsets.append(-outward * move * voxel)
+            labels[comp > 0] = comp[comp > 0] + count
+            count += n
+        out.append((labels, np.concatenate(offsets)))
+    return out
+
+
+def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float,
+                   facets: list[tuple[np.ndarray, np.ndarray]]) -> TriMesh:  # fmt: skip
+    """Move the vertices of a voxel-grid mesh (vertices on grid corners, faces axis-aligned) by their facets'
+    offsets: along each axis, a vertex takes the mean offset of its faces normal to that axis. Facets move as
+    planes, so they stay flat and the simplifier still merges them."""
+    v = mesh.vertices
+    g = (v - origin) / voxel
+    tri = v[mesh.faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    axis = np.argmax(np.abs(normal), axis=1)
+    centroid = (g[mesh.faces]).mean(axis=1)
+    moved = v.copy()
+    for a in range(3):
+        labels, offsets = facets[a]
+        sel = np.nonzero(axis == a)[0]
+        if len(sel) == 0:
+            continue
+        cell = np.floor(centroid[sel]).astype(np.int64)
+        cell[:, a] = np.round(centroid[sel, a]).astype(np.int64)  # the face's plane position
+        cell = np.clip(cell, 0, np.array(labels.shape) - 1)
+        facet = labels[tuple(cell.T)]
+        shift = offsets[facet] * (facet > 0)
+        total = np.zeros(len(v))
+        count = np.zeros(len(v))
+        for corner in range(3):
+            np.add.at(total, mesh.faces[sel, corner], shift)
+            np.add.at(count, mesh.faces[sel, corner], 1)
+        has = count > 0
+        moved[has, a] += total[has] / count[has]
+    return TriMesh(moved, mesh.faces)
+
+
+def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, voxel: float,
+                points: np.ndarray, normals: np.ndarray, thickness: float | None) -> m3.Manifold:  # fmt: skip
+    """The voxel union with its facets moved onto the scan (``facet_offsets``); the union itself when the moved
+    surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
+    mesh = manifold_to_mesh(manifold)
+    fitted = snap_to_facets(mesh, origin, voxel, facet_offsets(solid, origin, voxel, points, normals, thickness))
+    candidate = m3.Mesh(np.array(fitted.vertices, dtype=np.float32, order="C"),
+                        np.array(fitted.faces, dtype=np.uint32, order="C"))  # fmt: skip
+    candidate.merge()
+    result = m3.Manifold(candidate)
+    if result.status() != m3.Error.NoError or result.is_empty() or result.volume() < 0.1 * manifold.volume():
+        return manifold
+    return result
+
+
+def trim_to_hull(manifold: m3.Manifold, points: np.ndarray, normals: np.ndarray, thickness: float,
+                 blockers: list[tuple[np.ndarray, float]], solid_inside: bool,
+                 voxel: float) -> m3.Manifold:  # fmt: skip
+    """The proxy cut to the convex hull of what is known to be the object: its points, the material a part's
+    thickness behind them, and (boxy furniture) their shadows on the floor and near walls. Voxel corners that stick
+    out past a round object's sides go; nothing scanned is lost. The proxy itself when the cut loses too much."""
+    known = [points, points - thickness * normals]
+    if solid_inside:
+        known.append(shadows(points, blockers, voxel))
+    known = np.vstack(known)
+    known = known[np.unique(np.round(known / 0.01).astype(np.int64), axis=0, return_index=True)[1]]
+    hull = m3.Manifold.hull_points(np.ascontiguousarray(known, dtype=np.float64))
+    cut = manifold ^ hull
+    if cut.status() != m3.Error.NoError or cut.is_empty() or cut.volume() < 0.3 * manifold.volume():
+        return manifold
+    return cut
+
+
+def manifold_to_mesh(manifold: m3.Manifold) -> TriMesh:
+    """A manifold3d solid as a plain triangle mesh (float64 vertices)."""
+    mesh = manifold.to_mesh()
+    return TriMesh(
+        np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3], np.asarray(mesh.tri_verts, dtype=np.int64)
+    )

@@ -1,0 +1,175 @@
+"""Which voxels of an object are solid: its scanned surface, the material behind it, and the unseen space it shuts
+in (or, for boxy furniture, all of its hull that no depth frame saw through); never what lies behind the floor or a
+wall. Stage frame, metres."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
+
+
+@dataclass
+class FreeSpace:
+    """What the depth camera saw through: a subset of the scan's frames, to tell empty space from unseen space.
+
+    depths: (n, h, w) uint16 in 1/depth_scale metres (0 none). world_to_cam: (n, 4, 4) from the stage frame.
+    K: (3, 3) of the depth camera.
+    """
+
+    depths: np.ndarray
+    world_to_cam: np.ndarray
+    K: np.ndarray
+    depth_scale: float = 1000.0
+
+    def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
+        """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
+        free = np.zeros(len(points), dtype=bool)
+        h, w = self.depths.shape[1:]
+        for depth, m in zip(self.depths, self.world_to_cam, strict=True):
+            p = points @ m[:3, :3].T + m[:3, 3]
+            z = p[:, 2]
+            ok = z > 0.1
+            u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
+            v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
+            ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            d = np.zeros(len(points), dtype=np.float32)
+            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
+            free |= ok & (d > 0) & (z < d - margin)
+        return free
+
+
+def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float,
+            reach: float = 0.6) -> np.ndarray:  # fmt: skip
+    """The points projected onto each blocker (floor, walls) they are within ``reach`` of, a quarter voxel in front
+    of it: where boxy furniture that stands on the floor or against a wall extends unseen."""
+    out = [np.zeros((0, 3))]
+    for normal, offset in blockers:
+        d = points @ normal - offset
+        near = d < reach
+        out.append(points[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
+    return np.vstack(out)
+
+
+def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
+    """(n,) bool: the points (voxel indices ``ijk``) in 26-connected clusters holding at least ``min_share`` of
+    them (stray faces that the object subset picked up far from the object are dropped)."""
+    lo = ijk.min(axis=0)
+    shape = tuple(ijk.max(axis=0) - lo + 1)
+    if np.prod(shape) > 50_000_000:
+        return np.ones(len(ijk), dtype=bool)
+    occ = np.zeros(shape, dtype=bool)
+    occ[tuple((ijk - lo).T)] = True
+    labels, n = ndimage.label(occ, structure=np.ones((3, 3, 3)))
+    if n <= 1:
+        return np.ones(len(ijk), dtype=bool)
+    point_label = labels[tuple((ijk - lo).T)]
+    share = np.bincount(point_label, minlength=n + 1) / len(ijk)
+    return share[point_label] >= min_share
+
+
+def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
+                 free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
+                 solid_inside: bool = False, depth_behind: float | None = None) -> tuple:  # fmt: skip
+    """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
+    ``depth_behind`` (default half a voxel) behind them (every seen surface has material under it: a table top
+    seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen space
+    shut in by the object (``enclosed``) or, with ``solid_inside``, every voxel within the hull of the points and
+    their shadows on the floor and near walls that no camera saw through (space carving), except what lies behind
+    the floor or a wall. Points within ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
+
+    blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
+    cavities enclosed by the occupied voxels are filled. Returns (solid (X, Y, Z) bool, origin (3,) of voxel
+    (0, 0, 0)'s corner).
+    """
+    on_structure = np.zeros(len(points), dtype=bool)  # faces of the floor or a wall that the object picked up
+    for normal, offset in blockers:
+        on_structure |= points @ normal - offset < STRUCTURE_MARGIN
+    if on_structure.all():
+        on_structure[:] = False
+    points = points[~on_structure]
+    normals = None if normals is None else normals[~on_structure]
+    ijk = np.floor(points / voxel).astype(np.int64)
+    keep = _main_cluster(ijk)
+    ijk = ijk[keep]
+    if normals is not None:
+        depth = 0.5 * voxel if depth_behind is None else depth_behind
+        behind = np.floor((points[keep] - depth * normals[keep]) / voxel).astype(np.int64)
+        ijk = np.unique(np.vstack([ijk, behind]), axis=0)
+    lo = ijk.min(axis=0) - 1
+    idx = ijk - lo
+    shape = tuple(idx.max(axis=0) + 2)
+    occ = np.zeros(shape, dtype=bool)
+    occ[tuple(idx.T)] = True
+    origin = lo * voxel
+    centres = np.stack(np.meshgrid(*[origin[a] + (np.arange(shape[a]) + 0.5) * voxel for a in range(3)],
+                                   indexing="ij"), -1)  # fmt: skip
+    blocked = np.zeros(shape, dtype=bool)
+    for normal, offset in blockers:
+        blocked |= centres @ normal < offset + 0.25 * voxel
+    inbox = np.zeros(shape, dtype=bool)
+    inbox[1:-1, 1:-1, 1:-1] = True
+    if free_space is not None:
+        flat = centres.reshape(-1, 3)
+        candidates = (inbox & ~occ & ~blocked).ravel()
+        free = np.zeros(flat.shape[0], dtype=bool)
+        free[candidates] = free_space.seen_free(flat[candidates], max(0.5 * voxel, 0.03))
+        unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
+        if solid_inside:  # the hull of the points and their shadows on the floor and on walls within 0.6 m
+            inside = unseen & within_hull(centres, np.vstack([points, shadows(points, blockers, voxel)]), 0.5 * voxel)
+        else:
+            inside = unseen & enclosed(unseen, occ | blocked)
+        return (occ | inside) & ~blocked, origin
+    # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
+    labels, _ = ndimage.label(~(occ | blocked))
+    edge = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
+    cavity = (labels > 0) & ~np.isin(labels, np.unique(edge))
+    return (occ | (cavity & inbox)) & ~blocked, origin
+
+
+def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
+    """(X, Y, Z) bool: the voxel centres (X, Y, Z, 3) inside the convex hull of ``points`` (n, 3), so that a box
+    turned 45° to the grid does not fill the corners of its axis-aligned box; all True when the points span no
+    volume."""
+    from scipy.spatial import Delaunay, QhullError
+
+    try:
+        cells = np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]
+        hull = Delaunay(points[cells])
+    except (QhullError, ValueError):
+        return np.ones(centres.shape[:3], dtype=bool)
+    return (hull.find_simplex(centres.reshape(-1, 3)) >= 0).reshape(centres.shape[:3])
+
+
+def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) -> np.ndarray:
+    """(X, Y, Z) bool: the unseen voxels whose connected unseen region is shut in by ``surface`` (scanned voxels,
+    floor, walls) over at least ``min_share`` of its boundary; the rest of its boundary is seen-free space or the
+    object box's edge.
+
+    A cabinet's or a box's inside (seen from the front, top and sides, on the floor, perhaps one side missed) is
+    shut in over 80-100 % of its boundary; the space under a chair seat or a table top only above and below
+    (about 40 %), as the sides between the legs are open.
+    """
+    labels, n = ndimage.label(unseen)
+    if n == 0:
+        return unseen
+    total = np.zeros(n + 1)
+    shut = np.zeros(n + 1)
+    for axis in range(3):
+        for step in (1, -1):
+            neighbour_unseen = np.roll(unseen, -step, axis)
+            neighbour_surface = np.roll(surface, -step, axis)
+            edge = [slice(None)] * 3
+            edge[axis] = -1 if step == 1 else 0
+            neighbour_unseen[tuple(edge)] = False  # no wrap-around: the box's edge is open
+            neighbour_surface[tuple(edge)] = False
+            face = unseen & ~neighbour_unseen
+            total += np.bincount(labels[face], minlength=n + 1)
+            shut += np.bincount(labels[face & neighbour_surface], minlength=n + 1)
+    share = shut / np.maximum(total, 1)
+    keep = share >= min_share
+    keep[0] = False
+    return keep[labels]
