@@ -15,6 +15,7 @@ import numpy as np
 from .errors import InputError
 from .open3d_lib import open3d
 from .scene.mesh import TriMesh
+from .scene.raycast import distances_to_mesh, raycasting_scene
 from .synth.ply import read_ply
 
 
@@ -29,16 +30,6 @@ def load_ground_truth(scan: str | Path) -> tuple[dict, TriMesh, np.ndarray, np.n
     mesh = read_ply(gt_dir / "mesh.ply")
     observed = read_ply(gt_dir / "observed_points.ply")["vertices"]
     return summary, TriMesh(mesh["vertices"], mesh["faces"]), observed, mesh["instance"]
-
-
-def distances_to_mesh(points: np.ndarray, mesh: TriMesh) -> np.ndarray:
-    """(n,) unsigned distance (m) from each point to the surface of ``mesh`` (Open3D ray-casting scene)."""
-    o3d = open3d()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
-    )
-    return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy().astype(np.float64)
 
 
 def mesh_metrics(recon: TriMesh, truth: TriMesh, observed: np.ndarray, tau: float = 0.05) -> dict[str, float]:
@@ -73,11 +64,8 @@ def transfer_instances(recon_scan: TriMesh, truth: TriMesh, truth_instance: np.n
                        max_distance: float = 0.03) -> np.ndarray:  # fmt: skip
     """(m,) ground-truth instance per reconstructed face (0 structure or too far, k object k): the instance of
     the nearest true face to the face's centroid, both in the pose frame."""
-    o3d = open3d()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(truth.vertices.astype(np.float32)),
-                        o3d.core.Tensor(truth.faces.astype(np.uint32)))  # fmt: skip
-    query = o3d.core.Tensor(recon_scan.face_centroids().astype(np.float32))
+    scene = raycasting_scene([truth])
+    query = open3d().core.Tensor(recon_scan.face_centroids().astype(np.float32))
     closest = scene.compute_closest_points(query)
     ids = closest["primitive_ids"].numpy().astype(np.int64)
     dist = np.linalg.norm(closest["points"].numpy() - recon_scan.face_centroids(), axis=1)
@@ -128,12 +116,8 @@ def object_metrics(predicted: dict[str, tuple[str, np.ndarray]], truth_faces: np
 
 def _occupancy(mesh: TriMesh, points: np.ndarray) -> np.ndarray:
     """(n,) bool inside a closed mesh (Open3D ray parity)."""
-    o3d = open3d()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
-    )
-    return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32))).numpy() > 0.5
+    scene = raycasting_scene([mesh])
+    return scene.compute_occupancy(open3d().core.Tensor(points.astype(np.float32))).numpy() > 0.5
 
 
 def _parts(mesh: TriMesh) -> list[TriMesh]:

@@ -27,6 +27,7 @@ import numpy as np
 
 from .facet_fit import fit_to_scan, manifold_to_mesh, trim_to_hull
 from .mesh import TriMesh
+from .raycast import distances_to_mesh
 from .voxel_fill import FreeSpace, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
@@ -220,15 +221,7 @@ def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, f
     out = manifold_to_mesh(result)
     if not closed_surface(out):
         return None, 0.0
-    from ..open3d_lib import open3d
-
-    o3d = open3d()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
-    )
-    deviation = scene.compute_distance(o3d.core.Tensor(out.vertices.astype(np.float32))).numpy()
-    return result, float(deviation.max())
+    return result, float(distances_to_mesh(out.vertices, mesh).max())
 
 
 def closed_surface(mesh: TriMesh) -> bool:

@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import UsdanimError
 from ..open3d_lib import open3d
 from ..scene.mesh import TriMesh
+from ..scene.raycast import raycasting_scene
 from .dollar import resample
 from .strokes import Camera
 
@@ -32,13 +33,8 @@ class SceneRays:
     """Ray casting against the scene's meshes (scan mesh and collision proxies), stage frame."""
 
     def __init__(self, meshes: list[TriMesh]) -> None:
-        o3d = open3d()
-        self._o3d = o3d
-        self.scene = o3d.t.geometry.RaycastingScene()
-        for m in meshes:
-            if len(m.faces):
-                self.scene.add_triangles(o3d.core.Tensor(m.vertices.astype(np.float32)),
-                                         o3d.core.Tensor(m.faces.astype(np.uint32)))  # fmt: skip
+        self._o3d = open3d()
+        self.scene = raycasting_scene(meshes)
 
     def cast(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hit points (n, 3), unit normals facing the ray (n, 3) and a hit mask (n,) for rays (n, 3) + (n, 3)."""

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..open3d_lib import open3d
+from ..scene.raycast import raycasting_scene
 from .layout import FABRIC, PAINT, PLANKS, WOOD, Material
 from .mesh import RoomMesh
 
@@ -76,10 +77,7 @@ class RoomRenderer:
         self.mesh = mesh
         self.size = size
         self._o3d = o3d
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(
-            o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
-        )
+        self.scene = raycasting_scene([mesh])
         self.albedo = np.array([m.rgb for m in materials], dtype=np.float32)
         self.texture = np.array([m.texture for m in materials], dtype=np.int32)
         W, H, D = size
