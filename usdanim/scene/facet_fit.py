@@ -148,11 +148,8 @@ def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, vo
     surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
     mesh = manifold_to_mesh(manifold)
     fitted = snap_to_facets(mesh, origin, voxel, facet_offsets(solid, origin, voxel, points, normals, thickness))
-    candidate = m3.Mesh(np.array(fitted.vertices, dtype=np.float32, order="C"),
-                        np.array(fitted.faces, dtype=np.uint32, order="C"))  # fmt: skip
-    candidate.merge()
-    result = m3.Manifold(candidate)
-    if result.status() != m3.Error.NoError or result.is_empty() or result.volume() < 0.1 * manifold.volume():
+    result = mesh_to_manifold(fitted.vertices, fitted.faces)
+    if result is None or result.volume() < 0.1 * manifold.volume():
         return manifold
     return result
 
@@ -173,6 +170,17 @@ def trim_to_hull(manifold: m3.Manifold, points: np.ndarray, normals: np.ndarray,
     if cut.status() != m3.Error.NoError or cut.is_empty() or cut.volume() < 0.3 * manifold.volume():
         return manifold
     return cut
+
+
+def mesh_to_manifold(vertices: np.ndarray, faces: np.ndarray) -> m3.Manifold | None:
+    """A manifold3d solid from vertices (n, 3) and triangles (m, 3), coincident vertices merged first; None when
+    they do not make a non-empty manifold."""
+    mesh = m3.Mesh(np.ascontiguousarray(vertices, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.uint32))
+    mesh.merge()
+    result = m3.Manifold(mesh)
+    if result.status() != m3.Error.NoError or result.is_empty():
+        return None
+    return result
 
 
 def manifold_to_mesh(manifold: m3.Manifold) -> TriMesh:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import manifold3d as m3
 import numpy as np
 
-from .facet_fit import fit_to_scan, manifold_to_mesh, trim_to_hull
+from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
 from .voxel_fill import FreeSpace, solid_voxels
@@ -100,16 +100,9 @@ def union_of_boxes(boxes: list[tuple[np.ndarray, np.ndarray]], quantum: float) -
     Box corners must lie on that grid."""
     cubes = [m3.Manifold.cube((hi - lo + 2 * EPS).tolist()).translate((lo - EPS).tolist()) for lo, hi in boxes]
     union = m3.Manifold.batch_boolean(cubes, m3.OpType.Add)
-    mesh = union.to_mesh()
-    vertices = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
-    snapped = np.round(vertices / quantum) * quantum
-    faces = np.array(mesh.tri_verts, dtype=np.uint32, order="C", copy=True)
-    snapped_mesh = m3.Mesh(np.array(snapped, dtype=np.float32, order="C"), faces)
-    snapped_mesh.merge()  # coincident vertices after snapping become one
-    rebuilt = m3.Manifold(snapped_mesh)
-    if rebuilt.status() != m3.Error.NoError or rebuilt.is_empty():
-        return union  # snapping made it non-manifold (rare): keep the exact union
-    return rebuilt
+    mesh = manifold_to_mesh(union)
+    rebuilt = mesh_to_manifold(np.round(mesh.vertices / quantum) * quantum, mesh.faces)  # snapped vertices merge
+    return union if rebuilt is None else rebuilt  # snapping made it non-manifold (rare): keep the exact union
 
 
 def object_yaw(normals: np.ndarray, min_concentration: float = 0.3) -> float:
@@ -213,10 +206,8 @@ def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, f
     target = 1.0 - 0.95 * budget / len(mesh.faces)
     vertices, faces = fast_simplification.simplify(mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32),
                                                    target_reduction=target, agg=7)  # fmt: skip
-    candidate = m3.Mesh(np.ascontiguousarray(vertices, dtype=np.float32), np.ascontiguousarray(faces, dtype=np.uint32))
-    candidate.merge()
-    result = m3.Manifold(candidate)
-    if result.status() != m3.Error.NoError or result.is_empty() or result.num_tri() > budget:
+    result = mesh_to_manifold(vertices, faces)
+    if result is None or result.num_tri() > budget:
         return None, 0.0
     out = manifold_to_mesh(result)
     if not closed_surface(out):
