@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 
 from .mesh import TriMesh
-from .voxel_fill import shadows
+from .voxel_fill import shadows, thin_out
 
 
 def _group_quantile(values: np.ndarray, groups: np.ndarray, n: int, q: float = 0.5,
@@ -163,8 +163,7 @@ def trim_to_hull(manifold: m3.Manifold, points: np.ndarray, normals: np.ndarray,
     known = [points, points - thickness * normals]
     if solid_inside:
         known.append(shadows(points, blockers, voxel))
-    known = np.vstack(known)
-    known = known[np.unique(np.round(known / 0.01).astype(np.int64), axis=0, return_index=True)[1]]
+    known = thin_out(np.vstack(known), 0.01)
     hull = m3.Manifold.hull_points(np.ascontiguousarray(known, dtype=np.float64))
     cut = manifold ^ hull
     if cut.status() != m3.Error.NoError or cut.is_empty() or cut.volume() < 0.3 * manifold.volume():

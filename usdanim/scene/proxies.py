@@ -162,16 +162,16 @@ def _make_proxy(
     if len(points) == 0:
         raise ProxyError("no points")
     v = options.voxel_size
+    behind = options.one_sided_thickness or 0.5 * v  # material assumed behind every seen surface (m)
     solid, origin = solid_voxels(points, v, blockers or [], free_space, normals if options.fit_surface else None,
-                                 options.solid_inside, options.one_sided_thickness)  # fmt: skip
+                                 options.solid_inside, behind)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
     manifold = union_of_boxes(boxes, v)
     if options.fit_surface and normals is not None:
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, options.one_sided_thickness)
-        thickness = options.one_sided_thickness or 0.5 * v
-        manifold = trim_to_hull(manifold, points, normals, thickness, blockers or [], options.solid_inside, v)
+        manifold = trim_to_hull(manifold, points, normals, behind, blockers or [], options.solid_inside, v)
     chosen, tolerance = None, 0.0
     lossless = manifold.simplify(1e-6)
     if lossless.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(lossless)):

@@ -73,17 +73,17 @@ def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
 
 def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
-                 solid_inside: bool = False, depth_behind: float | None = None) -> tuple:  # fmt: skip
+                 solid_inside: bool = False, depth_behind: float = 0.0) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
-    ``depth_behind`` (default half a voxel) behind them (every seen surface has material under it: a table top
+    ``depth_behind`` (m) behind them (every seen surface has material under it: a table top
     seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen space
     shut in by the object (``enclosed``) or, with ``solid_inside``, every voxel within the hull of the points and
     their shadows on the floor and near walls that no camera saw through (space carving), except what lies behind
     the floor or a wall. Points within ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
-    cavities enclosed by the occupied voxels are filled. Returns (solid (X, Y, Z) bool, origin (3,) of voxel
-    (0, 0, 0)'s corner).
+    cavities that the occupied voxels, the floor and the walls close off are filled. Returns (solid (X, Y, Z) bool,
+    origin (3,) of voxel (0, 0, 0)'s corner).
     """
     on_structure = np.zeros(len(points), dtype=bool)  # faces of the floor or a wall that the object picked up
     for normal, offset in blockers:
@@ -96,8 +96,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     keep = _main_cluster(ijk)
     ijk = ijk[keep]
     if normals is not None:
-        depth = 0.5 * voxel if depth_behind is None else depth_behind
-        behind = np.floor((points[keep] - depth * normals[keep]) / voxel).astype(np.int64)
+        behind = np.floor((points[keep] - depth_behind * normals[keep]) / voxel).astype(np.int64)
         ijk = np.unique(np.vstack([ijk, behind]), axis=0)
     lo = ijk.min(axis=0) - 1
     idx = ijk - lo
@@ -130,6 +129,12 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     return (occ | (cavity & inbox)) & ~blocked, origin
 
 
+def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
+    """The first of the points (n, 3) in each cell of a ``spacing`` grid (rounded), in their order: enough for a
+    hull, a fraction of the work."""
+    return points[np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]]
+
+
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
     """(X, Y, Z) bool: the voxel centres (X, Y, Z, 3) inside the convex hull of ``points`` (n, 3), so that a box
     turned 45° to the grid does not fill the corners of its axis-aligned box; all True when the points span no
@@ -137,8 +142,7 @@ def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.n
     from scipy.spatial import Delaunay, QhullError
 
     try:
-        cells = np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]
-        hull = Delaunay(points[cells])
+        hull = Delaunay(thin_out(points, spacing))
     except (QhullError, ValueError):
         return np.ones(centres.shape[:3], dtype=bool)
     return (hull.find_simplex(centres.reshape(-1, 3)) >= 0).reshape(centres.shape[:3])
