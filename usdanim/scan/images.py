@@ -112,7 +112,7 @@ def read_color(path: str | Path, width: int, height: int) -> tuple[np.ndarray, t
         pixels = pixels[..., :3]
         if pixels.dtype != np.uint8:
             pixels = (pixels >> 8).astype(np.uint8)
-    return np.ascontiguousarray(resize(np.ascontiguousarray(pixels), width, height)), size
+    return resize(np.ascontiguousarray(pixels), width, height), size
 
 
 def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:

@@ -149,7 +149,7 @@ class ScanFolder:
         self.options = options
         self.K_depth = read_intrinsics(root / "intrinsic" / "intrinsic_depth.txt")
         color_k = root / "intrinsic" / "intrinsic_color.txt"
-        self.K_color = read_intrinsics(color_k) if color_k.exists() else None
+        self.K_color_file = read_intrinsics(color_k) if color_k.exists() else None  # stored colour's K, or None
         self.skipped = SkipLog()
         self.detection_problems = SkipLog()
         self.has_predictions = options.detections and (root / "prediction").is_dir()
@@ -241,8 +241,8 @@ class ScanFolder:
         return Frame(index, depth_path.stem, depth, self.options.depth_scale, color, k_color, k_file, pose, dets)
 
     def _file_intrinsics(self, depth_shape: tuple[int, ...], file_size: tuple[int, int]) -> np.ndarray:
-        if self.K_color is not None:
-            return self.K_color
+        if self.K_color_file is not None:
+            return self.K_color_file
         # No colour intrinsics: the colour image spans the depth camera's view, scaled to its size.
         return scale_intrinsics(self.K_depth, file_size[0] / depth_shape[1], file_size[1] / depth_shape[0])
 

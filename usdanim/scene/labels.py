@@ -32,7 +32,7 @@ SYNONYMS = {
 }
 # Room structure: never an object (it lives under /World/Room).
 STRUCTURE = {"floor", "wall", "ceiling", "wood floor", "carpet", "ground", "flooring", "tile floor", "walls"}
-# Objects solid all through (boxy furniture, closed containers): their proxies fill every unseen voxel of their box.
+# Objects solid all through (boxy furniture, closed containers): their proxies fill every unseen voxel of their hull.
 # Other labels (chairs, tables, lamps, shelves, unknown words) fill only unseen space they shut in.
 SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator", "fridge", "washing machine",
          "dishwasher", "oven", "stove", "microwave", "printer", "trash can", "backpack", "suitcase", "bathtub",
