@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from pxr import Usd, UsdGeom
@@ -11,6 +13,8 @@ from ..errors import InputError
 from ..scene.mesh import TriMesh
 from .layout import OBJECT_FAMILY, OBJECTS, ROOM, SCAN_MESH, SCAN_TO_STAGE_KEY
 
+T = TypeVar("T")
+
 
 def usd_error_text(exc: Exception) -> str:
     """The human part of a pxr error ("Error in '...' at line N in file F : 'what'") → what."""
@@ -18,18 +22,25 @@ def usd_error_text(exc: Exception) -> str:
     return text.rsplit(" : ", 1)[-1].strip("'") if " : " in text else text
 
 
-def open_stage(path: str | Path) -> Usd.Stage:
-    """Open a stage; ``InputError`` naming the file when it is missing or not USD."""
+def open_usd(path: str | Path, opener: Callable[[str], T | None], missing: str, unreadable: str) -> T:
+    """``opener(path)`` (``Usd.Stage.Open``, ``Sdf.Layer.FindOrOpen``); ``InputError`` naming the file with
+    ``missing`` when it does not exist, with ``unreadable`` (and pxr's reason) when ``opener`` fails or finds
+    nothing."""
     path = Path(path)
     if not path.exists():
-        raise InputError(path, "stage does not exist")
+        raise InputError(path, missing)
     try:
-        stage = Usd.Stage.Open(str(path))
+        opened = opener(str(path))
     except Exception as exc:  # pxr raises Tf.ErrorException
-        raise InputError(path, f"not a readable USD stage ({usd_error_text(exc)})") from None
-    if stage is None:
-        raise InputError(path, "not a readable USD stage")
-    return stage
+        raise InputError(path, f"{unreadable} ({usd_error_text(exc)})") from None
+    if opened is None:
+        raise InputError(path, unreadable)
+    return opened
+
+
+def open_stage(path: str | Path) -> Usd.Stage:
+    """Open a stage; ``InputError`` naming the file when it is missing or not USD."""
+    return open_usd(path, Usd.Stage.Open, "stage does not exist", "not a readable USD stage")
 
 
 def scan_to_stage(stage: Usd.Stage) -> np.ndarray:

@@ -10,23 +10,14 @@ from pathlib import Path
 from pxr import Sdf
 
 from ..errors import InputError
-from .read import usd_error_text
+from .read import open_usd
 
 _LONG = re.compile(r"^(\s*.*?= )(\[.*\]|\{.*\})(.*)$")
 
 
 def layer_text(path: str | Path) -> str:
     """Any layer (usda, usdc) rendered as usda text."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(path, "layer does not exist")
-    try:
-        layer = Sdf.Layer.FindOrOpen(str(path))
-    except Exception as exc:  # pxr raises Tf.ErrorException
-        raise InputError(path, f"not a USD layer ({usd_error_text(exc)})") from None
-    if layer is None:
-        raise InputError(path, "not a USD layer")
-    return layer.ExportToString()
+    return open_usd(path, Sdf.Layer.FindOrOpen, "layer does not exist", "not a USD layer").ExportToString()
 
 
 def summarise(text: str, limit: int = 240) -> str:
