@@ -89,8 +89,8 @@ def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tup
         device=device,
     )
     for d, c, kc, e in zip(depth, color, k_color, extrinsics, strict=True):
-        blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max)
-        grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max)
+        blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max, options.trunc_voxels)
+        grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max, options.trunc_voxels)
     mesh = grid.extract_triangle_mesh(weight_threshold=3.0)
     return time.perf_counter() - start, len(mesh.triangle.indices), time.process_time() - cpu
 

@@ -20,6 +20,11 @@ class FusionOptions:
     block_resolution: int = 8
     block_count: int = 60000
     depth_max: float = 5.0
+    # TSDF truncation (voxels): 3 × 2 cm = 6 cm, over twice the depth noise at 4 m. Beyond a board's thickness,
+    # the views of one side write 'behind the surface' into the space past its other side: a 4 cm board seen from
+    # both sides fuses 5.6 cm thick at 3, 8 cm at 4, 13 cm at Open3D's default 8 (tests/test_fusion.py). Synth
+    # seed 3, 300 frames: mesh accuracy 7.2 → 3.4 mm and F-score 0.978 → 0.998 from 8 to 3.
+    trunc_voxels: float = 3.0
     device: str = "CPU:0"
     min_component_fraction: float = 0.002  # components smaller than this share of all faces are dropped
     min_component_faces: int = 200
@@ -61,9 +66,10 @@ class TsdfFusion:
         extrinsic = o3d.core.Tensor(np.linalg.inv(frame.pose))
         depth_max = self.options.depth_max
         scale = float(frame.depth_scale)
-        blocks = self.grid.compute_unique_block_coordinates(depth, self.K, extrinsic, scale, depth_max)
+        trunc = float(self.options.trunc_voxels)
+        blocks = self.grid.compute_unique_block_coordinates(depth, self.K, extrinsic, scale, depth_max, trunc)
         k_color = self.o3d.core.Tensor(np.asarray(frame.K_color, dtype=np.float64))
-        self.grid.integrate(blocks, depth, color, self.K, k_color, extrinsic, scale, depth_max)
+        self.grid.integrate(blocks, depth, color, self.K, k_color, extrinsic, scale, depth_max, trunc)
         self.frames += 1
 
     def extract(self) -> TriMesh:
