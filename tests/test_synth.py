@@ -114,6 +114,34 @@ def test_depth_of_known_walls_matches_the_noise_model(synth_scan):
     assert abs(np.median(e)) < 0.3
 
 
+def _measured_room_points(scan, stride: int = 4) -> np.ndarray:
+    """(n, 3) room-frame points of every frame's valid depth pixels (every ``stride``-th pixel)."""
+    gt = _gt(scan)
+    kd = _K(scan, "depth")
+    out = []
+    for i, pose in _valid_poses(scan).items():
+        cam = _room_frame_camera(gt, pose)
+        depth = read_image(scan / "depth" / f"{i}.png").astype(np.float64) / 1000.0
+        v, u = np.mgrid[0:480:stride, 0:640:stride]
+        z = depth[v, u]
+        ok = z > 0
+        p = np.stack([(u - kd[0, 2]) / kd[0, 0] * z, (v - kd[1, 2]) / kd[1, 1] * z, z], -1)[ok]
+        out.append(p @ cam[:3, :3].T + cam[:3, 3])
+    return np.vstack(out)
+
+
+def test_camera_walk_sees_the_walls_high_up_and_the_tops_of_tall_things(synth_scan):
+    """As a scanner's operator does, the walk looks down at the floor and up along the walls: the monitor's screen
+    (its top at 1.3 m) is in the scan. (A walk that always looked 35° down saw nothing above 1.32 m in 300
+    frames, and 4 points of that screen's top.)"""
+    points = _measured_room_points(synth_scan)
+    assert np.mean(points[:, 1] > 1.6) > 0.01 and points[:, 1].max() > 2.0  # measured 3 %, 2.17 m
+    monitor = next(o for o in _gt(synth_scan)["objects"] if o["label"] == "monitor")
+    lo, hi = np.array(monitor["bounds_room"][0]), np.array(monitor["bounds_room"][1])
+    inside = np.all((points[:, [0, 2]] >= lo[[0, 2]]) & (points[:, [0, 2]] <= hi[[0, 2]]), axis=1)
+    assert np.count_nonzero(inside & (np.abs(points[:, 1] - hi[1] + 0.01) < 0.02)) > 30  # measured 111
+
+
 def test_depth_has_sensor_artifacts(synth_scan):
     depth = np.stack([read_image(synth_scan / "depth" / f"{i}.png") for i in range(0, 40, 4)])
     holes = np.mean(depth == 0)

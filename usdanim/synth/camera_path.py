@@ -51,7 +51,8 @@ def camera_walk(size: tuple[float, float, float], frames: int, seed: int) -> np.
     z = centre[1] + axes[1] * wobble * np.sin(s)
     y = 1.6 + 0.1 * _smooth_noise(rng, frames, 5)
     yaw_sweep = 1.2 * _smooth_noise(rng, frames, 9)
-    pitch = -0.62 + 0.16 * _smooth_noise(rng, frames, 6)
+    # looking down at the floor and up at the tops of walls and furniture, sweeping several times a loop
+    pitch = -0.47 + 0.27 * _smooth_noise(rng, frames, 15)
     poses = np.empty((frames, 4, 4))
     for i in range(frames):
         heading = s[i] + np.pi + yaw_sweep[i]  # across the room, swept left and right
