@@ -6,9 +6,10 @@ import manifold3d as m3
 import numpy as np
 import pytest
 import trimesh
+from depth_views import depth_view, free_space, ring_of_views, visible
 from pxr import UsdGeom, UsdPhysics
 
-from usdanim.evaluation import evaluate
+from usdanim.evaluation import _occupancy, evaluate
 from usdanim.scene.proxies import ProxyError, ProxyOptions, make_proxy, sample_faces
 from usdanim.usd.read import open_stage
 
@@ -129,3 +130,74 @@ def test_top_seen_from_above_only_keeps_a_plausible_thickness():
     assert _is_closed(proxy.mesh)
     no_prior = make_proxy(pts[seen], ProxyOptions(0.05, 500, one_sided_thickness=None), normals=normals[seen])
     assert no_prior.mesh.vertices[:, 1].min() > 0.73  # half a voxel under the top: the prior is what gives 4 cm
+
+
+FLOOR = (np.array([0.0, 1.0, 0.0]), 0.0)
+
+
+def _box(lo, hi) -> trimesh.Trimesh:
+    box = trimesh.creation.box(extents=np.subtract(hi, lo))
+    box.apply_translation(np.add(lo, hi) / 2)
+    return box
+
+
+def test_unseen_back_reaches_the_wall_only_for_furniture_that_stands_against_one():
+    """A sofa 2 cm from the wall, whose back's top was not scanned: boxy furniture that stands against a wall
+    (``against_wall``) fills its unseen back up to the wall; other boxy objects only down to the floor."""
+    seat, back = _box([-0.9, 0.0, 0.4], [0.9, 0.42, 0.8]), _box([-0.9, 0.0, 0.8], [0.9, 0.84, 0.98])
+    sofa = trimesh.util.concatenate([seat, back])
+    wall, floor = _box([-3, 0, 1.0], [3, 2.5, 1.1]), _box([-3, -0.1, -3], [3, 0.0, 1.1])
+    views = [depth_view([sofa, wall, floor], [x, 1.6, -2.0], [0.0, 0.4, 0.6]) for x in (-1.5, 0.0, 1.5)]
+    pts, normals = sample_faces(np.asarray(sofa.vertices), np.asarray(sofa.faces), 0.01)
+    keep = visible(pts, views) & (pts[:, 2] < 0.86)  # the back's top not scanned (as from 4 m, grazing)
+    blockers = [FLOOR, (np.array([0.0, 0.0, -1.0]), -1.0)]
+    free = free_space(views)
+    against = make_proxy(pts[keep], ProxyOptions(solid_inside=True, against_wall=True), blockers, free, normals[keep])
+    standing = make_proxy(pts[keep], ProxyOptions(solid_inside=True), blockers, free, normals[keep])
+    truth = trimesh.boolean.union([seat, back], engine="manifold")
+    # a sofa's hidden back goes to the wall (measured IoU 0.97); a box's hidden gap to the wall stays empty (0.68)
+    assert 0.96 <= against.mesh.vertices[:, 2].max() <= 1.0 and _iou(against.mesh, truth) > 0.93
+    assert standing.mesh.vertices[:, 2].max() < 0.92 and _iou(standing.mesh, truth) < 0.75
+
+
+def _table(quarter: bool) -> list[trimesh.Trimesh]:
+    top = [_box([-0.4, 0.73, -0.3], [0.4, 0.77, 0.3])]
+    if not quarter:  # an L-shaped top
+        top = [_box([-0.4, 0.73, -0.3], [0.0, 0.77, 0.3]), _box([0.0, 0.73, -0.3], [0.4, 0.77, 0.0])]
+    legs = [_box([x - 0.02, 0.0, z - 0.02], [x + 0.02, 0.73, z + 0.02]) for x in (-0.35, 0.35) for z in (-0.25, 0.25)]
+    if not quarter:
+        legs = legs[:3]
+    return top + legs
+
+
+@pytest.mark.parametrize("shape", ["hidden quarter", "L-shaped"])
+def test_board_hidden_in_part_is_completed_to_its_rectangle(shape):
+    """A table top with a quarter hidden from every camera (a seat under a table) is completed to its rectangle;
+    an L-shaped top, whose missing quarter the cameras saw through to the floor, is not."""
+    parts = _table(shape == "hidden quarter")
+    mesh = trimesh.util.concatenate(parts)
+    views = ring_of_views([mesh, _box([-3, -0.1, -3], [3, 0.0, 3])], [0.0, 0.5, 0.0], 2.0, 1.6, 12)
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    keep = visible(pts, views)
+    if shape == "hidden quarter":  # as if a shelf above had hidden it: nothing scanned there
+        keep &= ~((pts[:, 0] > 0.05) & (pts[:, 2] > 0.05))
+    proxy = make_proxy(pts[keep], ProxyOptions(), [FLOOR], free_space(views), normals[keep])
+    corner = _occupancy(proxy.mesh, np.array([[0.2, 0.75, 0.15]]))[0]
+    truth = trimesh.boolean.union(parts, engine="manifold")
+    assert corner == (shape == "hidden quarter")
+    assert _iou(proxy.mesh, truth) > (0.82 if shape == "hidden quarter" else 0.9)  # measured 0.85, 0.95
+
+
+def test_surfaces_on_grid_planes_are_fitted_and_the_floor_is_met():
+    """A stool-high box whose top lies on a 5 cm grid plane (0.45 m) and whose bottom is on the floor: noise spills
+    its top into the next voxel layer; the grid is shifted so that the fit still finds it, and the bottom stays on
+    the floor."""
+    box = _box([-0.3, 0.0, -0.2], [0.3, 0.45, 0.2])
+    pts, normals = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.01)
+    pts = pts + np.random.default_rng(1).normal(0.0, 0.002, pts.shape)
+    above = pts[:, 1] > 0.005  # the floor under it is not scanned
+    proxy = make_proxy(pts[above], ProxyOptions(), [FLOOR], normals=normals[above])
+    lo, hi = proxy.mesh.vertices.min(axis=0), proxy.mesh.vertices.max(axis=0)
+    # without the shift the top stays 5.3 mm high (the fit moves a facet at most 0.9 voxel)
+    assert hi[1] == pytest.approx(0.45, abs=0.002) and lo[1] == pytest.approx(0.0, abs=0.002)
+    assert _iou(proxy.mesh, box) > 0.95

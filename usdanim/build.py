@@ -19,7 +19,7 @@ from .scan.reader import ReadOptions, ScanFolder
 from .scene.fusion import FusionOptions, TsdfFusion
 from .scene.gravity import Alignment, align
 from .scene.instances import InstanceMap, InstanceOptions
-from .scene.labels import SOLID, normalize
+from .scene.labels import AGAINST_WALL, SOLID, normalize
 from .scene.mesh import TriMesh
 from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
@@ -147,7 +147,8 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     for obj in track(model.objects, "build: collision proxies"):
         points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
         try:
-            fill = dataclasses.replace(proxy_options, solid_inside=normalize(obj.label) in SOLID)
+            label = normalize(obj.label)
+            fill = dataclasses.replace(proxy_options, solid_inside=label in SOLID, against_wall=label in AGAINST_WALL)
             out[obj.name] = make_proxy(points, fill, blockers, free, normals)
         except ProxyError as exc:
             skipped.append(f"{obj.name} ({exc})")

@@ -10,6 +10,10 @@ from scipy import ndimage
 from .mesh import TriMesh
 from .voxel_fill import shadows, thin_out
 
+# A facet moves when this share of it saw the surface. At 1/3, half-seen facets (a chair's back, a bin's side) stayed
+# on the voxel face: mean volume IoU over 33 synth objects 0.663 at 1/3, 0.669 at 1/5, 0.665 at 1/8.
+SEEN_SHARE = 0.2
+
 
 def _group_quantile(values: np.ndarray, groups: np.ndarray, n: int, q: float = 0.5,
                     min_count: int = 1) -> np.ndarray:  # fmt: skip
@@ -100,7 +104,7 @@ def facet_offsets(
                 behind = np.take(extent, behind_index[outward], axis=axis)
                 median = _group_quantile(behind.ravel(), comp.ravel(), n)
                 seen = np.bincount(comp[np.isfinite(behind) & (comp > 0)], minlength=n + 1)
-                median[seen < size / 3] = np.nan
+                median[seen < size * SEEN_SHARE] = np.nan
                 move = np.where(np.isnan(move), median, move)
             move = np.clip(np.nan_to_num(move[1:], nan=0.0), 0.0, 0.9)
             offsets.append(-outward * move * voxel)
@@ -154,15 +158,19 @@ def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, vo
     return result
 
 
-def trim_to_hull(manifold: m3.Manifold, points: np.ndarray, normals: np.ndarray, thickness: float,
-                 blockers: list[tuple[np.ndarray, float]], solid_inside: bool,
-                 voxel: float) -> m3.Manifold:  # fmt: skip
+def trim_to_hull(
+    manifold: m3.Manifold,
+    points: np.ndarray,
+    normals: np.ndarray,
+    thickness: float,
+    cast_on: list[tuple[np.ndarray, float]],
+    voxel: float,
+) -> m3.Manifold:
     """The proxy cut to the convex hull of what is known to be the object: its points, the material a part's
-    thickness behind them, and (boxy furniture) their shadows on the floor and near walls. Voxel corners that stick
-    out past a round object's sides go; nothing scanned is lost. The proxy itself when the cut loses too much."""
-    known = [points, points - thickness * normals]
-    if solid_inside:
-        known.append(shadows(points, blockers, voxel))
+    thickness behind them, and (boxy furniture) their shadows on the planes ``cast_on`` (floor, walls it stands
+    against; none for other objects). Voxel corners that stick out past a round object's sides go; nothing scanned
+    is lost. The proxy itself when the cut loses too much."""
+    known = [points, points - thickness * normals, shadows(points, cast_on, voxel)]
     known = thin_out(np.vstack(known), 0.01)
     hull = m3.Manifold.hull_points(np.ascontiguousarray(known, dtype=np.float64))
     cut = manifold ^ hull

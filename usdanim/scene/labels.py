@@ -39,6 +39,11 @@ SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator
          "toilet", "piano", "mattress", "crate", "chest", "pillow", "cushion", "counter", "kitchen counter",
          "kitchen cabinet", "file cabinet", "chest of drawers", "drawer", "cardboard box", "storage box",
          "tv stand"}  # fmt: skip
+# Boxy furniture that stands against a wall: its unseen back is taken to reach a wall within 0.6 m. A box, a bin or
+# a backpack stands free: the unseen gap behind it stays empty.
+AGAINST_WALL = {"sofa", "bed", "cabinet", "nightstand", "refrigerator", "fridge", "washing machine", "dishwasher",
+                "oven", "stove", "piano", "counter", "kitchen counter", "kitchen cabinet", "file cabinet",
+                "chest of drawers", "tv stand", "bathtub", "toilet"}  # fmt: skip
 _IRREGULAR = {"shelves": "shelf", "people": "person", "mice": "mouse", "leaves": "leaf", "glasses": "glass"}
 _KEEP_S = {"glass", "bus", "grass", "dress", "class", "lens", "canvas", "mattress", "ottoman"}
 

@@ -1,15 +1,18 @@
 """Collision proxies: every object's scan surface → voxels → one watertight manifold → a face budget.
 
-0. The voxel grid turns about the vertical to square with the object's sides (``object_yaw``).
+0. The voxel grid turns about the vertical to square with the object's sides (``object_yaw``) and shifts so that
+   few flat surfaces lie near a voxel boundary (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
-   them; fill the inside: unseen space that the object shuts in (``enclosed``), or for boxy furniture every voxel
-   of its hull that no depth frame saw through (space carving); nothing behind the floor or a wall.
+   them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
+   (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
+   it stands against) that no depth frame saw through (space carving); nothing behind the floor or a wall.
 2. One box per run of voxels along x, exactly on the voxel grid (no half-voxel shift from the scan).
 3. Union of all boxes with manifold3d (boxes overlap by 10 µm so that no two only touch), vertices snapped back to
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
 4. Fitted to the scan: each flat facet of that voxel surface moves inward onto the scanned surface facing its way
    (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again; an unseen underside sits a part's
-   thickness below the seen top. Then cut to the convex hull of what is known to be the object (``trim_to_hull``).
+   thickness below the seen top. Then cut to the convex hull of what is known to be the object (``trim_to_hull``)
+   and set down on the floor (``onto_floor``).
 5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
    only if that fails to stay closed, with growing tolerance.
 
@@ -42,6 +45,9 @@ class ProxyOptions:
     voxel_size_limit: float = 0.05  # coarsest retry is 4 × this
     fit_surface: bool = True  # move the voxel solid's facets onto the scanned surface (sub-voxel fit)
     solid_inside: bool = False  # every unseen voxel of the box is solid (boxy furniture), not only shut-in space
+    # with solid_inside: the unseen back reaches a wall within 0.6 m (a sofa, a bed, a cabinet stand against one),
+    # not only the floor under the object
+    against_wall: bool = False
     # assumed thickness (m) of a part scanned from one side only: table tops, seats, shelves are 2-6 cm; None keeps
     # such a part's unseen side on the voxel face
     one_sided_thickness: float | None = 0.04
@@ -125,6 +131,26 @@ def _yaw_matrix(theta: float) -> np.ndarray:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
+def grid_offset(points: np.ndarray, normals: np.ndarray, voxel: float, steps: int = 10,
+                margin: float = 0.2) -> np.ndarray:  # fmt: skip
+    """(3,) where to start the voxel grid (a shift in [0, voxel) per axis) so that few flat surfaces lie near a
+    voxel boundary: a seat top at 0.45 m on a 5 cm grid spills its noise into a layer of voxels above it that the
+    facet fit can pull back by at most 0.9 voxel. For each axis, the shift (in ``steps``) that puts fewest surface
+    points (n, 3) facing along that axis (normals (n, 3)) within ``margin`` (of a voxel) of a boundary."""
+    shift = np.zeros(3)
+    candidates = np.arange(steps) * voxel / steps
+    for axis in range(3):
+        facing = points[np.abs(normals[:, axis]) > 0.8, axis]
+        if len(facing) == 0:
+            continue
+        bad = []
+        for c in candidates:
+            frac = np.mod((facing - c) / voxel, 1.0)
+            bad.append(np.count_nonzero(np.minimum(frac, 1.0 - frac) < margin))
+        shift[axis] = candidates[int(np.argmin(bad))]
+    return shift
+
+
 def make_proxy(
     points: np.ndarray,
     options: ProxyOptions = ProxyOptions(),
@@ -133,21 +159,23 @@ def make_proxy(
     normals: np.ndarray | None = None,
 ) -> Proxy:
     """The collision proxy of an object's surface points (n, 3), stage frame; with the points' surface normals
-    (n, 3) its facets are fitted onto the scan (``ProxyOptions.fit_surface``) and its voxel grid is turned about
+    (n, 3) its facets are fitted onto the scan (``ProxyOptions.fit_surface``), its voxel grid is turned about
     the vertical to square with the object's sides (``object_yaw``): a monitor or a box standing at 30° to the walls
-    is voxelized along its own faces, not as a staircase."""
-    theta = object_yaw(normals) if normals is not None and options.fit_surface else 0.0
-    if theta == 0.0:
+    is voxelized along its own faces, not as a staircase; and shifted so that its flat surfaces do not lie just past
+    a voxel boundary (``grid_offset``)."""
+    if normals is None or not options.fit_surface:
         return _make_proxy(points, options, blockers, free_space, normals)
-    r = _yaw_matrix(theta)  # stage -> object frame: p_obj = r @ p
-    turn = np.eye(4)
-    turn[:3, :3] = r.T  # object frame -> stage, for the cameras
+    r = _yaw_matrix(object_yaw(normals))  # stage -> object frame: p_obj = r @ p - shift
+    shift = grid_offset(points @ r.T, normals @ r.T, options.voxel_size)
+    to_stage = np.eye(4)
+    to_stage[:3, :3] = r.T
+    to_stage[:3, 3] = r.T @ shift
     free = None
     if free_space is not None:
-        free = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ turn)
-    turned = [(r @ n, d) for n, d in (blockers or [])]
-    proxy = _make_proxy(points @ r.T, options, turned, free, normals @ r.T)
-    proxy.mesh = TriMesh(proxy.mesh.vertices @ r, proxy.mesh.faces)
+        free = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ to_stage)
+    turned = [(r @ n, d - (r @ n) @ shift) for n, d in (blockers or [])]
+    proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T)
+    proxy.mesh = TriMesh((proxy.mesh.vertices + shift) @ r, proxy.mesh.faces)
     return proxy
 
 
@@ -163,15 +191,22 @@ def _make_proxy(
         raise ProxyError("no points")
     v = options.voxel_size
     behind = options.one_sided_thickness or 0.5 * v  # material assumed behind every seen surface (m)
-    solid, origin = solid_voxels(points, v, blockers or [], free_space, normals if options.fit_surface else None,
-                                 options.solid_inside, behind)  # fmt: skip
+    blockers = blockers or []
+    floors = [(n, d) for n, d in blockers if n[1] > 0.9]  # turning the grid about +Y keeps a normal's y
+    cast_on = (blockers if options.against_wall else floors) if options.solid_inside else []
+    solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
+                                 options.solid_inside, behind, cast_on)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
     manifold = union_of_boxes(boxes, v)
     if options.fit_surface and normals is not None:
-        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, options.one_sided_thickness)
-        manifold = trim_to_hull(manifold, points, normals, behind, blockers or [], options.solid_inside, v)
+        # boxy furniture is solid through to its hull and shadows: an unseen side is where they end, not a part's
+        # thickness behind the seen one (a sofa's back against the wall)
+        thickness = None if options.solid_inside else options.one_sided_thickness
+        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness)
+        manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
+        manifold = onto_floor(manifold, floors, v)
     chosen, tolerance = None, 0.0
     lossless = manifold.simplify(1e-6)
     if lossless.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(lossless)):
@@ -193,6 +228,25 @@ def _make_proxy(
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
     return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
+
+
+def onto_floor(manifold: m3.Manifold, floors: list[tuple[np.ndarray, float]], voxel: float) -> m3.Manifold:
+    """The proxy's lowest vertices moved onto the floor when they lie within (-0.5, 0.8) voxel of it: a grid that
+    does not start at the floor (``grid_offset``) leaves what stands on the floor up to 4 cm short of it, or 1 cm
+    into it. Floors: (normal (3,) ≈ +Y, offset). The proxy itself when the moved surface is not a manifold."""
+    if not floors:
+        return manifold
+    normal, offset = floors[0]
+    mesh = manifold_to_mesh(manifold)
+    height = mesh.vertices @ normal - offset
+    low = height.min()
+    if not -0.5 * voxel < low < 0.8 * voxel:
+        return manifold
+    lowest = height < low + 1e-4
+    vertices = mesh.vertices.copy()
+    vertices[lowest] -= height[lowest, None] * normal
+    moved = mesh_to_manifold(vertices, mesh.faces)
+    return manifold if moved is None else moved
 
 
 def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, float]:

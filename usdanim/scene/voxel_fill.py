@@ -73,13 +73,16 @@ def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
 
 def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
-                 solid_inside: bool = False, depth_behind: float = 0.0) -> tuple:  # fmt: skip
+                 solid_inside: bool = False, depth_behind: float = 0.0,
+                 cast_on: list[tuple[np.ndarray, float]] | None = None) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
-    ``depth_behind`` (m) behind them (every seen surface has material under it: a table top
-    seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen space
-    shut in by the object (``enclosed``) or, with ``solid_inside``, every voxel within the hull of the points and
-    their shadows on the floor and near walls that no camera saw through (space carving), except what lies behind
-    the floor or a wall. Points within ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
+    ``depth_behind`` (m) behind them (every seen surface has material under it: a table top seen only from above
+    keeps its thickness when its top lies near a voxel's lower face), plus the unseen space shut in by the object
+    (``enclosed``) and the unseen rest of its seen horizontal boards (``slab_rectangles``: a seat half under a
+    table) or, with ``solid_inside``, every voxel within the hull of the points and their shadows on the planes
+    ``cast_on`` (default: the blockers; the floor, and the walls for furniture that stands against one) that no
+    camera saw through (space carving); never what lies behind the floor or a wall. Points within
+    ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities that the occupied voxels, the floor and the walls close off are filled. Returns (solid (X, Y, Z) bool,
@@ -98,9 +101,13 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     if normals is not None:
         behind = np.floor((points[keep] - depth_behind * normals[keep]) / voxel).astype(np.int64)
         ijk = np.unique(np.vstack([ijk, behind]), axis=0)
-    lo = ijk.min(axis=0) - 1
+    reach = ijk
+    if solid_inside and free_space is not None:  # the grid reaches the shadows: a sofa's unseen back to the wall
+        cast = shadows(points[keep], blockers if cast_on is None else cast_on, voxel)
+        reach = np.vstack([ijk, np.floor(cast / voxel).astype(np.int64)])
+    lo = reach.min(axis=0) - 1
     idx = ijk - lo
-    shape = tuple(idx.max(axis=0) + 2)
+    shape = tuple(reach.max(axis=0) - lo + 2)
     occ = np.zeros(shape, dtype=bool)
     occ[tuple(idx.T)] = True
     origin = lo * voxel
@@ -117,16 +124,43 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         free = np.zeros(flat.shape[0], dtype=bool)
         free[candidates] = free_space.seen_free(flat[candidates], max(0.5 * voxel, 0.03))
         unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
-        if solid_inside:  # the hull of the points and their shadows on the floor and on walls within 0.6 m
-            inside = unseen & within_hull(centres, np.vstack([points, shadows(points, blockers, voxel)]), 0.5 * voxel)
+        if solid_inside:  # the hull of the points and their shadows (on the floor; near walls it stands against)
+            inside = unseen & within_hull(centres, np.vstack([points[keep], cast]), 0.5 * voxel)
         else:
             inside = unseen & enclosed(unseen, occ | blocked)
+            if normals is not None:  # a seat half under a table top: its hidden part completes its rectangle
+                tops = np.zeros(shape, dtype=np.int64)
+                up = normals[keep, 1] > 0.8
+                np.add.at(tops, tuple((np.floor(points[keep][up] / voxel).astype(np.int64) - lo).T), 1)
+                inside |= unseen & slab_rectangles(tops >= 3, occ)
         return (occ | inside) & ~blocked, origin
     # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
     labels, _ = ndimage.label(~(occ | blocked))
     edge = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
     cavity = (labels > 0) & ~np.isin(labels, np.unique(edge))
     return (occ | (cavity & inbox)) & ~blocked, origin
+
+
+def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, min_voxels: int = 6) -> np.ndarray:
+    """(X, Y, Z) bool: per horizontal layer (Y), the bounding rectangle in X-Z of each 8-connected group of at
+    least ``min_voxels`` voxels holding an upward-facing surface (``tops``): a seat, a table top, a shelf board is
+    a rectangle in the object's own (grid-squared) frame, so its unseen part lies within the rectangle of its seen
+    part. The rectangle goes as deep as the seen part (the layers under it that ``occupied`` fills under most of
+    its tops). Callers keep only unseen voxels of it: a round top's corners, seen through from above, stay empty."""
+    out = np.zeros(tops.shape, dtype=bool)
+    for j in np.nonzero(tops.any(axis=(0, 2)))[0]:
+        labels, n = ndimage.label(tops[:, j, :], structure=np.ones((3, 3)))
+        for region, box in enumerate(ndimage.find_objects(labels), start=1):
+            if box is None:
+                continue
+            seen = labels[box] == region
+            if np.count_nonzero(seen) < min_voxels:
+                continue
+            depth = j
+            while depth > 0 and occupied[box[0], depth - 1, box[1]][seen].mean() > 0.5:
+                depth -= 1
+            out[box[0], depth : j + 1, box[1]] = True
+    return out
 
 
 def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
