@@ -280,3 +280,35 @@ def test_layouts_differ_between_seeds():
     assert [o.label for o in a.objects] != [o.label for o in b.objects] or not np.allclose(
         a.objects[0].parts[0].vertices, b.objects[0].parts[0].vertices
     )
+
+
+@pytest.mark.parametrize("seed", range(0, 40, 3))
+def test_furniture_stands_inside_the_room_facing_it_and_small_things_stand_on_their_tops(seed):
+    """Nothing pokes through a wall; a sofa's or a bed's back is towards the wall it stands against (sides 2 and 3
+    of the room used to face theirs); a vase, books or a monitor stand wholly on the table or cabinet top under
+    them (a monitor used to hang over a cabinet's edge into the wall)."""
+    from scipy.spatial import Delaunay
+
+    room = make_room(seed)
+    W, _, D = room.size
+
+    def to_wall(p):
+        return min(p[0], W - p[0], p[2], D - p[2])
+
+    for obj in room.objects:
+        v = np.vstack([part.vertices for part in obj.parts])
+        assert v[:, [0, 2]].min() >= -1e-9 and np.all(v[:, [0, 2]].max(axis=0) <= np.array([W, D]) + 1e-9), obj.label
+        if obj.label in ("sofa", "bed"):
+            seat, back = obj.parts[0].vertices.mean(axis=0), obj.parts[1 if obj.label == "sofa" else 2].vertices.mean(0)
+            assert to_wall(back) < to_wall(seat), obj.label
+    for obj in room.objects:
+        if obj.label not in ("vase", "book", "monitor"):
+            continue
+        v = np.vstack([part.vertices for part in obj.parts])
+        support = [
+            o for o in room.objects if o is not obj and abs(o.parts[0].vertices[:, 1].max() - v[:, 1].min()) < 1e-6
+        ]
+        assert support, obj.label
+        top = support[0].parts[0].vertices
+        hull = Delaunay(top[np.isclose(top[:, 1], top[:, 1].max())][:, [0, 2]])
+        assert np.all(hull.find_simplex(v[:, [0, 2]]) >= 0), obj.label

@@ -169,10 +169,35 @@ def _platform(rng, room: Room, center, yaw, size) -> SceneObject:
     return obj
 
 
-def _small(rng, room: Room, kind: str, base: np.ndarray) -> SceneObject:
-    """A small object standing on the surface point ``base`` (x, y, z)."""
+# (x, z) size of each small object's footprint at yaw 0 (books: the largest of a turned stack)
+SMALL_FOOTPRINT = {"vase": (0.2, 0.2), "books": (0.3, 0.24), "monitor": (0.56, 0.17)}
+
+
+def _place_on(rng, top: tuple[np.ndarray, float, float, float], kind: str,
+              taken: list[np.ndarray]) -> tuple[np.ndarray, float] | None:  # fmt: skip
+    """A base point (x, y, z) and yaw for a small object of ``kind`` standing wholly on ``top`` (centre (x, y, z),
+    width, depth, yaw), 2 cm in from its edges and clear of the footprints already ``taken`` (which it joins);
+    None when 50 tries find no room."""
+    centre, w, d, top_yaw = top
+    c, s = np.cos(top_yaw), np.sin(top_yaw)
+    to_local = np.array([[c, -s], [s, c]])  # inverse of footprint's rotation
+    for _ in range(50):
+        lx, lz = rng.uniform(-w / 2, w / 2), rng.uniform(-d / 2, d / 2)
+        base = centre + np.array([c * lx + s * lz, 0.0, -s * lx + c * lz])
+        yaw = float(rng.uniform(0, np.pi))
+        quad = footprint(base[[0, 2]], SMALL_FOOTPRINT[kind], yaw)
+        local = (quad - centre[[0, 2]]) @ to_local.T
+        inside = np.all(np.abs(local) <= np.array([w / 2 - 0.02, d / 2 - 0.02]))
+        if inside and not any(rectangles_overlap(quad, other, 0.02) for other in taken):
+            taken.append(quad)
+            return base, yaw
+    return None
+
+
+def _small(rng, room: Room, kind: str, base: np.ndarray, yaw: float | None = None) -> SceneObject:
+    """A small object standing on the surface point ``base`` (x, y, z), turned by ``yaw`` (random if None)."""
     x, y, z = base
-    yaw = float(rng.uniform(0, np.pi))
+    yaw = float(rng.uniform(0, np.pi)) if yaw is None else yaw
     if kind == "vase":
         mat = room.add_material(_jitter_rgb(rng, (0.7, 0.3, 0.2), 0.2), PLAIN)
         r = float(rng.uniform(0.07, 0.1))
@@ -260,9 +285,9 @@ def _against_wall(rng, plan: _Floorplan, w: float, d: float, tries: int = 200, t
         elif side == 1:  # back to z = D
             cx, cz, yaw = rng.uniform(w / 2, plan.W - w / 2), plan.D - d / 2 - gap, np.pi
         elif side == 2:  # back to x = 0, facing +x
-            cx, cz, yaw = w / 2 * 0 + d / 2 + gap, rng.uniform(w / 2, plan.D - w / 2), -np.pi / 2
-        else:
-            cx, cz, yaw = plan.W - d / 2 - gap, rng.uniform(w / 2, plan.D - w / 2), np.pi / 2
+            cx, cz, yaw = d / 2 + gap, rng.uniform(w / 2, plan.D - w / 2), np.pi / 2
+        else:  # back to x = W, facing -x
+            cx, cz, yaw = plan.W - d / 2 - gap, rng.uniform(w / 2, plan.D - w / 2), -np.pi / 2
         quad = footprint(np.array([cx, cz]), (w, d), yaw)
         if plan.fits(quad, tall=tall):
             plan.add(quad)
@@ -309,7 +334,7 @@ def make_room(seed: int) -> Room:
         spot = _against_wall(rng, plan, w, d)
         if spot:
             room.objects.append(_bed(rng, room, spot[0], spot[1], (w, d)))
-    tops: list[tuple[np.ndarray, float, float]] = []  # surfaces for small objects: centre (x,y,z), half w, half d
+    tops: list[tuple[np.ndarray, float, float, float]] = []  # for small objects: centre (x, y, z), w, d, yaw
     if rng.random() < 0.5:
         size = (float(rng.uniform(0.8, 1.2)), 0.35, float(rng.uniform(1.6, 1.9)))
         spot = _against_wall(rng, plan, size[0], size[1], tall=True)
@@ -320,7 +345,7 @@ def make_room(seed: int) -> Room:
         spot = _against_wall(rng, plan, size[0], size[1])
         if spot:
             room.objects.append(_cabinet(rng, room, spot[0], spot[1], size))
-            tops.append((np.array([spot[0][0], size[2], spot[0][1]]), 0.15, 0.08))
+            tops.append((np.array([spot[0][0], size[2], spot[0][1]]), size[0], size[1], spot[1]))
 
     # Table with chairs: placed beside the camera walk, chairs pulled out around it.
     chair_mat = room.add_material(_jitter_rgb(rng, (0.35, 0.22, 0.12)), WOOD)
@@ -333,7 +358,7 @@ def make_room(seed: int) -> Room:
         if plan.fits(quad, margin=0.05):
             plan.add(quad)
             room.objects.append(_table(rng, room, c, yaw, (tw, td, th)))
-            tops.append((np.array([c[0], th, c[1]]), tw / 2 - 0.2, td / 2 - 0.15))
+            tops.append((np.array([c[0], th, c[1]]), tw, td, yaw))
             cs, sn = np.cos(yaw), np.sin(yaw)
             slots = [(0, td / 2 + 0.32, np.pi), (0, -td / 2 - 0.32, 0.0),
                      (tw / 2 + 0.32, 0, -np.pi / 2), (-tw / 2 - 0.32, 0, np.pi / 2)]  # fmt: skip
@@ -350,10 +375,12 @@ def make_room(seed: int) -> Room:
 
     # Small objects: on the table / cabinet and on the floor.
     kinds_on_top = list(rng.permutation(["vase", "books", "monitor"]))
-    for centre3, hw, hd in tops:
+    for top in tops:
+        taken: list[np.ndarray] = []
         for kind in kinds_on_top[: int(rng.integers(1, 3))]:
-            base = centre3 + np.array([rng.uniform(-hw, hw) * 0.8, 0.0, rng.uniform(-hd, hd) * 0.8])
-            room.objects.append(_small(rng, room, kind, base))
+            placed = _place_on(rng, top, kind, taken)
+            if placed:
+                room.objects.append(_small(rng, room, kind, *placed))
         kinds_on_top = kinds_on_top[1:] + kinds_on_top[:1]
     for kind in list(rng.permutation(["bin", "lamp", "backpack"]))[: int(rng.integers(1, 3))]:
         spot = _free_spot(rng, plan, 0.45, 0.45, tall=kind == "lamp")
