@@ -201,3 +201,46 @@ def test_surfaces_on_grid_planes_are_fitted_and_the_floor_is_met():
     # without the shift the top stays 5.3 mm high (the fit moves a facet at most 0.9 voxel)
     assert hi[1] == pytest.approx(0.45, abs=0.002) and lo[1] == pytest.approx(0.0, abs=0.002)
     assert _iou(proxy.mesh, box) > 0.95
+
+
+def _vase() -> trimesh.Trimesh:
+    """A tapered round vase on a table top at 0.75 m: radius 9 cm at its foot, 5.5 cm at its top 28 cm up."""
+    ring = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    foot = np.stack([0.09 * np.cos(ring), np.full(32, 0.75), 0.09 * np.sin(ring)], 1)
+    rim = np.stack([0.055 * np.cos(ring), np.full(32, 1.03), 0.055 * np.sin(ring)], 1)
+    return trimesh.convex.convex_hull(np.vstack([foot, rim]) + [0.013, 0.0, -0.021])
+
+
+def test_round_thing_seen_from_one_side_is_completed_all_round_and_not_sunk_into_its_table():
+    vase = _vase()
+    table = _box([-0.5, 0.71, -0.5], [0.5, 0.75, 0.5])
+    views = [depth_view([vase, table], [x, 1.3, -1.6], [0.0, 0.85, 0.0]) for x in (-0.2, 0.0, 0.2)]
+    pts, normals = sample_faces(np.asarray(vase.vertices), np.asarray(vase.faces), 0.01)
+    keep = visible(pts, views)
+    # the object's mask also took in the table top round its foot
+    rim = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 41), [0.75], np.linspace(-0.2, 0.2, 41)), -1).reshape(-1, 3)
+    rim = rim[np.linalg.norm(rim[:, [0, 2]] - [0.013, -0.021], axis=1) > 0.095]
+    rim = rim[visible(rim, views)]
+    points = np.vstack([pts[keep], rim])
+    up = np.tile([0.0, 1.0, 0.0], (len(rim), 1))
+    normals = np.vstack([normals[keep], up])
+    free = free_space(views)
+    blockers = [FLOOR]
+    proxy = make_proxy(points, ProxyOptions(), blockers, free, normals)
+    half = make_proxy(points, ProxyOptions(complete_round=False), blockers, free, normals)
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    # seen from the front only (42 % of its surface): measured 0.86 all round, 0.64 without the completion
+    assert _iou(proxy.mesh, vase) > 0.8 and _iou(half.mesh, vase) < 0.7
+    assert proxy.mesh.vertices[:, 1].min() > 0.745  # not down into the table (it went 4 cm into it)
+
+
+def test_only_round_things_get_an_axis():
+    from usdanim.scene.revolve import vertical_axis
+
+    vase = _vase()
+    pts, normals = sample_faces(np.asarray(vase.vertices), np.asarray(vase.faces), 0.01)
+    front = pts[:, 2] < -0.03  # the front half and a bit
+    assert np.allclose(vertical_axis(pts[front], normals[front]), [0.013, -0.021], atol=0.005)
+    box = _box([0.0, 0.0, 0.0], [0.4, 0.4, 0.3])
+    bp, bn = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.01)
+    assert vertical_axis(bp, bn) is None and vertical_axis(bp[bp[:, 2] < 0.05], bn[bp[:, 2] < 0.05]) is None

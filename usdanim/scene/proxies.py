@@ -1,7 +1,9 @@
 """Collision proxies: every object's scan surface → voxels → one watertight manifold → a face budget.
 
-0. The voxel grid turns about the vertical to square with the object's sides (``object_yaw``) and shifts so that
-   few flat surfaces lie near a voxel boundary (``grid_offset``).
+0. What the object stands on is dropped from its points (``resting_on``); a round thing seen from one side gets
+   its hidden side as a surface of revolution (``revolve``). The voxel grid turns about the vertical to square
+   with the object's sides (``object_yaw``) and shifts so that few flat surfaces lie near a voxel boundary
+   (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
    them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
    (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
@@ -31,7 +33,8 @@ import numpy as np
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
-from .voxel_fill import FreeSpace, solid_voxels
+from .revolve import revolved_side, vertical_axis
+from .voxel_fill import FreeSpace, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
@@ -51,6 +54,8 @@ class ProxyOptions:
     # assumed thickness (m) of a part scanned from one side only: table tops, seats, shelves are 2-6 cm; None keeps
     # such a part's unseen side on the voxel face
     one_sided_thickness: float | None = 0.04
+    # a round object (``revolve.vertical_axis``) seen from one side is completed all round as a surface of revolution
+    complete_round: bool = True
 
 
 @dataclass
@@ -162,9 +167,16 @@ def make_proxy(
     (n, 3) its facets are fitted onto the scan (``ProxyOptions.fit_surface``), its voxel grid is turned about
     the vertical to square with the object's sides (``object_yaw``): a monitor or a box standing at 30° to the walls
     is voxelized along its own faces, not as a staircase; and shifted so that its flat surfaces do not lie just past
-    a voxel boundary (``grid_offset``)."""
+    a voxel boundary (``grid_offset``). Upward faces at the object's foot are what it stands on and go
+    (``resting_on``); a round object is completed all round (``ProxyOptions.complete_round``)."""
     if normals is None or not options.fit_surface:
         return _make_proxy(points, options, blockers, free_space, normals)
+    support = resting_on(points, normals)  # the table top round a vase's foot
+    points, normals = points[~support], normals[~support]
+    centre = vertical_axis(points, normals) if options.complete_round else None
+    if centre is not None:  # a vase seen from the front: its back mirrors it all round
+        ring, ring_normals = revolved_side(points, normals, centre, 0.4 * options.voxel_size, free_space)
+        points, normals = np.vstack([points, ring]), np.vstack([normals, ring_normals])
     r = _yaw_matrix(object_yaw(normals))  # stage -> object frame: p_obj = r @ p - shift
     shift = grid_offset(points @ r.T, normals @ r.T, options.voxel_size)
     to_stage = np.eye(4)

@@ -10,6 +10,7 @@ import numpy as np
 from scipy import ndimage
 
 STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
+SUPPORT_MARGIN = 0.01  # m: upward faces this close to an object's bottom are what it stands on (``resting_on``)
 
 
 @dataclass
@@ -52,6 +53,17 @@ def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel:
         near = d < reach
         out.append(points[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
     return np.vstack(out)
+
+
+def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_MARGIN) -> np.ndarray:
+    """(n,) bool: upward-facing points (n, 3; normals (n, 3), +Y up) within ``margin`` of the object's lowest
+    point: the table top around a vase's foot, which the object's mask took in (an object's own underside faces
+    down, and its lowest upward faces, a monitor's 2 cm foot, lie higher). None for objects under 3 margins tall."""
+    low = points[:, 1].min() if len(points) else 0.0
+    if len(points) == 0 or points[:, 1].max() - low < 3 * margin:
+        return np.zeros(len(points), dtype=bool)
+    support = (normals[:, 1] > 0.8) & (points[:, 1] < low + margin)
+    return support if not support.all() else np.zeros(len(points), dtype=bool)
 
 
 def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:

@@ -1,0 +1,69 @@
+"""Round objects (a vase, a bin, a pot) completed as surfaces of revolution about a vertical axis: a depth camera
+sees such a thing from one side, and its hidden side mirrors the seen one all round. Stage frame (+Y up), metres."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .voxel_fill import FreeSpace
+
+
+def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0.8,
+                  min_span: float = np.radians(120)) -> np.ndarray | None:  # fmt: skip
+    """(2,) x, z of the vertical axis that the side of a round object turns about, or None when the object is not
+    round: the point nearest (least squares) to every side point's normal line in the X-Z plane, accepted when at
+    least ``min_radial`` of the side normals point away from it (cos > 0.9; boxes, chairs, tables: 0.1-0.57; bins and
+    vases: 0.89-0.99 on synth scans) and the side points span at least ``min_span`` around it.
+
+    points, normals: (n, 3); side points are those whose normal is within 60° of horizontal.
+    """
+    side = np.abs(normals[:, 1]) < 0.5
+    if side.sum() < 30:
+        return None
+    p = points[side][:, [0, 2]]
+    n = normals[side][:, [0, 2]]
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    across = np.eye(2)[None] - n[:, :, None] * n[:, None, :]  # (m, 2, 2) projectors across each normal line
+    a, b = across.sum(axis=0), np.einsum("mij,mj->i", across, p)
+    if np.linalg.eigvalsh(a)[0] < 0.1 * len(p):  # normals nearly parallel: a flat side, no axis
+        return None
+    centre = np.linalg.solve(a, b)
+    out = p - centre
+    radius = np.linalg.norm(out, axis=1)
+    if np.mean(np.einsum("ij,ij->i", n, out / np.maximum(radius, 1e-9)[:, None]) > 0.9) < min_radial:
+        return None
+    angle = np.sort(np.arctan2(out[:, 1], out[:, 0]))
+    largest_gap = np.max(np.diff(np.concatenate([angle, angle[:1] + 2 * np.pi])))
+    if 2 * np.pi - largest_gap < min_span:
+        return None
+    return centre
+
+
+def revolved_side(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, spacing: float,
+                  free_space: FreeSpace | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Points and normals ((k, 3) each) on the whole surface of revolution about the vertical axis through
+    ``centre`` (x, z): per height band of ``spacing``, a ring at the median radius of the band's side points, its
+    normals tilted as theirs (a tapered vase). Ring points that a depth frame saw through (``free_space``) are left
+    out: the hidden side is only completed where nothing says it is empty."""
+    side = np.abs(normals[:, 1]) < 0.5
+    p, n = points[side], normals[side]
+    radius = np.linalg.norm(p[:, [0, 2]] - centre, axis=1)
+    band = np.floor(p[:, 1] / spacing).astype(np.int64)
+    out_p, out_n = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    for b in np.unique(band):
+        here = band == b
+        if here.sum() < 3:
+            continue
+        r = float(np.median(radius[here]))
+        tilt = float(np.clip(np.median(n[here, 1]), -0.5, 0.5))
+        steps = max(16, int(np.ceil(2 * np.pi * r / spacing)))
+        a = np.arange(steps) * (2 * np.pi / steps)
+        y = np.full(steps, (b + 0.5) * spacing)
+        out_p.append(np.stack([centre[0] + r * np.cos(a), y, centre[1] + r * np.sin(a)], axis=1))
+        h = np.sqrt(1.0 - tilt * tilt)
+        out_n.append(np.stack([h * np.cos(a), np.full(steps, tilt), h * np.sin(a)], axis=1))
+    ring_p, ring_n = np.vstack(out_p), np.vstack(out_n)
+    if free_space is not None and len(ring_p):
+        empty = free_space.seen_free(ring_p, max(spacing, 0.03))
+        ring_p, ring_n = ring_p[~empty], ring_n[~empty]
+    return ring_p, ring_n
