@@ -161,3 +161,24 @@ def test_real_scan_up_axis_matches_gravity_and_its_parts_get_proxies(tmp_path, m
             proxy = make_proxy(points, ProxyOptions(solid_inside=solid), blockers, free, normals)
             t = trimesh.Trimesh(proxy.mesh.vertices, proxy.mesh.faces, process=False)
             assert t.is_watertight and t.is_winding_consistent and t.volume > 0 and len(t.faces) <= 500
+
+
+def test_up_axis_when_walls_outweigh_the_floor():
+    """Walls scanned up high outweigh a floor half hidden by furniture, so a wall's axis scores best by plane
+    area alone (41 against 34 here); the cameras, held upright and pitched down, tell the vertical apart."""
+    from usdanim.scene.gravity import estimate_up
+    from usdanim.scene.planes import Plane
+    from usdanim.synth.camera_path import look_at
+
+    turn = trimesh.transformations.random_rotation_matrix(np.random.default_rng(4).random(3))[:3, :3]  # scan frame
+    room = [([0, 1, 0], 10.0), ([1, 0, 0], 12.0), ([-1, 0, 0], 12.0), ([0, 0, 1], 12.0), ([0, 0, -1], 12.0)]
+    planes = [Plane(turn @ np.array(n, float), 0.0, np.zeros(3), area) for n, area in room]
+    poses = []
+    for a in np.linspace(0, 2 * np.pi, 24, endpoint=False):  # a loop looking across the room, 30 degrees down
+        eye = np.array([np.cos(a), 1.6, np.sin(a)])
+        pose = look_at(eye, eye + [-np.cos(a) * np.cos(0.5), -np.sin(0.5), -np.sin(a) * np.cos(0.5)])
+        pose[:3, :3] = turn @ pose[:3, :3]
+        pose[:3, 3] = turn @ eye
+        poses.append(pose)
+    up = estimate_up(planes, np.array(poses))
+    assert np.degrees(np.arccos(np.clip(up @ (turn @ [0.0, 1.0, 0.0]), -1, 1))) < 0.5

@@ -15,6 +15,7 @@ from .mesh import TriMesh
 from .planes import Plane, PlaneSegmentation
 
 HORIZONTAL_DEG = 10.0
+CLOSE = 0.6  # proposals scoring at least this share of the best are told apart by the cameras
 
 
 @dataclass
@@ -32,9 +33,10 @@ def estimate_up(planes: list[Plane], camera_poses: np.ndarray, min_area: float =
     """(3,) unit up vector in the scan frame.
 
     Each large plane proposes its normal as the vertical; a proposal is scored by the area of planes parallel
-    (horizontal surfaces) plus perpendicular (walls) to it. The winner is refined by least squares over those
-    planes; its sign makes the cameras' own up axes (−y in OpenCV) point up on average, as a handheld scan holds
-    the camera upright.
+    (horizontal surfaces) plus half that of planes perpendicular (walls) to it. Of the proposals scoring within
+    ``CLOSE`` of the best, the one most along the cameras' mean up axis (−y in OpenCV) wins, and is refined by
+    least squares over its parallel and perpendicular planes; its sign makes the cameras' up axes point up on
+    average, as a handheld scan holds the camera upright.
     """
     big = [p for p in planes if p.area >= min_area] or planes
     if not big:
@@ -42,13 +44,15 @@ def estimate_up(planes: list[Plane], camera_poses: np.ndarray, min_area: float =
     normals = np.array([p.normal for p in big])
     areas = np.array([p.area for p in big])
     tol = np.sin(np.deg2rad(HORIZONTAL_DEG))
-    best, best_score = None, -1.0
-    for cand in normals:
-        dots = np.abs(normals @ cand)
-        score = areas[dots > np.cos(np.deg2rad(HORIZONTAL_DEG))].sum() + 0.5 * areas[dots < tol].sum()
-        if score > best_score:
-            best, best_score = cand, score
-    assert best is not None
+    scores = np.array([areas[np.abs(normals @ c) > np.cos(np.deg2rad(HORIZONTAL_DEG))].sum()
+                       + 0.5 * areas[np.abs(normals @ c) < tol].sum() for c in normals])  # fmt: skip
+    # A room's three axes can score alike (walls seen up high outweigh a floor half hidden by furniture): among
+    # the axes scoring within CLOSE of the best, the one the cameras' up axes lean along, as a handheld scan holds
+    # the camera upright (a loop pitched 10-45 degrees down: about 0.9 on up, 0-0.5 on a horizontal axis).
+    camera_up = -camera_poses[:, :3, 1]  # OpenCV y is down
+    lean = np.abs(normals @ camera_up.mean(axis=0))
+    close = scores >= CLOSE * scores.max()
+    best = normals[np.flatnonzero(close)[np.argmax(lean[close])]]
     dots = np.abs(normals @ best)
     par, perp = dots > np.cos(np.deg2rad(HORIZONTAL_DEG)), dots < tol
     matrix = np.zeros((3, 3))
@@ -58,7 +62,6 @@ def estimate_up(planes: list[Plane], camera_poses: np.ndarray, min_area: float =
         matrix += area * (np.eye(3) - np.outer(nrm, nrm))
     _, vecs = np.linalg.eigh(matrix)
     up = vecs[:, 0]
-    camera_up = -camera_poses[:, :3, 1]  # OpenCV y is down
     if np.sum(camera_up @ up) < 0:
         up = -up
     return up / np.linalg.norm(up)
