@@ -135,11 +135,11 @@ def test_camera_walk_sees_the_walls_high_up_and_the_tops_of_tall_things(synth_sc
     (its top at 1.3 m) is in the scan. (A walk that always looked 35° down saw nothing above 1.32 m in 300
     frames, and 4 points of that screen's top.)"""
     points = _measured_room_points(synth_scan)
-    assert np.mean(points[:, 1] > 1.6) > 0.01 and points[:, 1].max() > 2.0  # measured 3 %, 2.17 m
+    assert np.mean(points[:, 1] > 1.6) > 0.01 and points[:, 1].max() > 2.0  # measured 5.5 %, 2.53 m
     monitor = next(o for o in _gt(synth_scan)["objects"] if o["label"] == "monitor")
     lo, hi = np.array(monitor["bounds_room"][0]), np.array(monitor["bounds_room"][1])
     inside = np.all((points[:, [0, 2]] >= lo[[0, 2]]) & (points[:, [0, 2]] <= hi[[0, 2]]), axis=1)
-    assert np.count_nonzero(inside & (np.abs(points[:, 1] - hi[1] + 0.01) < 0.02)) > 30  # measured 111
+    assert np.count_nonzero(inside & (np.abs(points[:, 1] - hi[1] + 0.01) < 0.02)) > 30  # measured 146
 
 
 def test_depth_has_sensor_artifacts(synth_scan):

@@ -52,7 +52,7 @@ def camera_walk(size: tuple[float, float, float], frames: int, seed: int) -> np.
     y = 1.6 + 0.1 * _smooth_noise(rng, frames, 5)
     yaw_sweep = 1.2 * _smooth_noise(rng, frames, 9)
     # looking down at the floor and up at the tops of walls and furniture, sweeping several times a loop
-    pitch = -0.47 + 0.27 * _smooth_noise(rng, frames, 15)
+    pitch = -0.45 + 0.3 * _smooth_noise(rng, frames, 30)
     poses = np.empty((frames, 4, 4))
     for i in range(frames):
         heading = s[i] + np.pi + yaw_sweep[i]  # across the room, swept left and right
