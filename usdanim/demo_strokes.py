@@ -46,9 +46,17 @@ class _Caster:
         o, d = self.camera.rays(np.atleast_2d(uv))
         return self.rays.cast(np.repeat(o[None], len(d), 0), d)
 
-    def on_floor(self, uv: np.ndarray) -> bool:
+    def on_floor(self, uv: np.ndarray, headroom: float = 0.0) -> bool:
+        """Every screen point's ray lands on the floor, with nothing above it lower than ``headroom`` (m): the
+        floor seen between a chair's legs is no place to walk."""
         p, n, ok = self.hit(uv)
-        return bool(np.all(ok) and np.all(np.abs(p[:, 1]) < 0.06) and np.all(n[:, 1] > 0.9))
+        if not (np.all(ok) and np.all(np.abs(p[:, 1]) < 0.06) and np.all(n[:, 1] > 0.9)):
+            return False
+        if headroom <= 0.0:
+            return True
+        up = np.tile([0.0, 1.0, 0.0], (len(p), 1))
+        roof, _, blocked = self.rays.cast(p + [0.0, 0.1, 0.0], up)  # above the floor mesh's noise
+        return not np.any(blocked & (roof[:, 1] < headroom))
 
 
 def _line(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
@@ -114,7 +122,8 @@ def demo_strokes(rays: SceneRays, floor_lo: np.ndarray, floor_hi: np.ndarray, se
     if start is None:
         raise ValueError("no visible free floor for the demo strokes")
 
-    def next_floor(a: np.ndarray, lo: float, hi: float, straight_check: int) -> np.ndarray:
+    def next_floor(a: np.ndarray, lo: float, hi: float, drawn, headroom: float) -> np.ndarray:
+        """A floor point b at lo..hi m from a such that the stroke ``drawn(ua, ub)`` lands on free floor."""
         for _ in range(600):
             ang = rng.uniform(0, 2 * np.pi)
             b = a + np.array([np.cos(ang), 0.0, np.sin(ang)]) * rng.uniform(lo, hi)
@@ -122,17 +131,20 @@ def demo_strokes(rays: SceneRays, floor_lo: np.ndarray, floor_hi: np.ndarray, se
             du, dv = abs(ub[0] - ua[0]), abs(ub[1] - ua[1])
             if not (40 < ub[0] < WIDTH - 40 and 60 < ub[1] < HEIGHT - 40) or du < 140 or du < 1.5 * dv:
                 continue  # drawn across the screen, as a person sketches a motion
-            if cast.on_floor(_line(ua, ub, straight_check)) and np.linalg.norm(cast.hit(ub)[0][0] - b) < 0.05:
+            if cast.on_floor(drawn(ua, ub), headroom) and np.linalg.norm(cast.hit(ub)[0][0] - b) < 0.05:
                 return b
         raise ValueError("no free floor path for the demo strokes")
 
+    def ends(ua: np.ndarray, ub: np.ndarray) -> np.ndarray:  # in-air motions touch the floor at their ends
+        return _line(ua, ub, 3)
+
     a = start
-    b = next_floor(a, 1.2, 1.8, 12)
+    b = next_floor(a, 1.2, 1.8, lambda ua, ub: _line(ua, ub, 12), 1.9)
     strokes.append(_line(*project(camera, np.vstack([a, b])), 60))  # walk
-    a, b = b, next_floor(b, 1.6, 2.4, 12)
+    a, b = b, next_floor(b, 1.6, 2.4, lambda ua, ub: _zigzag(ua, ub, 5)[::4], 1.9)
     strokes.append(_zigzag(*project(camera, np.vstack([a, b])), 5))  # run
     for motion, apex in (("jump", 0.7), ("frontflip", 1.0), ("backflip", 1.0)):
-        a, b = b, next_floor(b, 1.3, 2.0, 3)
+        a, b = b, next_floor(b, 1.3, 2.0, ends, 0.0)
         uv = project(camera, _arc3d(a, b, apex))
         strokes.append(uv if motion == "jump" else _with_loop(uv, motion))
     # climb: a straight stroke up the wall the camera looks at
