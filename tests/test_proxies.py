@@ -71,6 +71,15 @@ def test_degenerate_objects_give_a_proxy_or_a_clear_skip():
         make_proxy(np.zeros((0, 3)))
     with pytest.raises(ProxyError):  # entirely below the floor
         make_proxy(np.array([[0.0, -0.3, 0.0]]), blockers=[(np.array([0.0, 1.0, 0.0]), 0.0)])
+    # the same with normals (grid turn and shift, support, round completion): a point, a flat patch, a thin ring
+    up = np.array([[0.0, 1.0, 0.0]])
+    assert _is_closed(make_proxy(np.array([[0.01, 0.3, 0.02]]), normals=up).mesh)
+    assert _is_closed(make_proxy(flat, normals=np.repeat(up, len(flat), axis=0)).mesh)
+    a = np.linspace(0, 6, 200)
+    ring = np.stack([0.1 * np.cos(a), np.full(200, 0.5), 0.1 * np.sin(a)], 1)
+    outward = np.stack([np.cos(a), np.zeros(200), np.sin(a)], 1)
+    for solid in (False, True):
+        assert _is_closed(make_proxy(ring, ProxyOptions(solid_inside=solid), normals=outward).mesh)
 
 
 def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
@@ -96,13 +105,14 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
         assert len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get()) <= 500
     metrics = evaluate(built_scene, synth_scan)["proxies"]
     assert all(m["watertight"] and m["faces"] <= 500 for m in metrics.values())
-    # 40 frames: boxy furniture solid through (measured sofa 0.78, cabinet 0.59), and thin furniture fitted to its
-    # scanned parts (chairs 0.44-0.60, table 0.71; 0.16-0.24 and 0.17 with plain 5 cm voxels)
+    # 40 frames: boxy furniture solid through (measured sofa 0.69, cabinet 0.90, box 0.94), round things completed
+    # all round (vase 0.70, bin 0.81), thin furniture fitted to its scanned parts (chairs 0.50-0.61, table 0.82;
+    # 0.16-0.24 and 0.17 with plain 5 cm voxels). The lamp's shade is not in 40 frames' reconstruction at all.
     kind = {name: m["true_object"].split(" (")[0] for name, m in metrics.items()}
-    bulky = [m for name, m in metrics.items() if kind[name] in ("sofa", "bed", "cabinet")]
-    assert bulky and all(m["volume_iou"] >= 0.5 and m["p95_distance_voxels"] <= 4 for m in bulky), bulky
+    bulky = [m for name, m in metrics.items() if kind[name] in ("sofa", "bed", "cabinet", "box", "vase", "trash can")]
+    assert len(bulky) >= 4 and all(m["volume_iou"] >= 0.6 and m["p95_distance_voxels"] <= 2 for m in bulky), bulky
     thin = [m for name, m in metrics.items() if kind[name] in ("chair", "table")]
-    assert thin and all(m["volume_iou"] >= 0.35 and m["p95_distance_voxels"] <= 2 for m in thin), thin
+    assert thin and all(m["volume_iou"] >= 0.45 and m["p95_distance_voxels"] <= 2 for m in thin), thin
 
 
 def test_turned_box_gets_a_turned_grid():
