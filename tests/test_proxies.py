@@ -254,3 +254,22 @@ def test_only_round_things_get_an_axis():
     box = _box([0.0, 0.0, 0.0], [0.4, 0.4, 0.3])
     bp, bn = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.01)
     assert vertical_axis(bp, bn) is None and vertical_axis(bp[bp[:, 2] < 0.05], bn[bp[:, 2] < 0.05]) is None
+
+
+def test_only_boards_are_completed_as_slabs():
+    """The top edge of a chair back (a strip 2 voxels wide) is no board; a seat (6 × 6 voxels) is, down as deep as
+    its seen part and at most two layers more (a chair back's full height under its top edge was filled as a slab:
+    14 cm thick on synth seed 3)."""
+    from usdanim.scene.voxel_fill import slab_rectangles
+
+    tops = np.zeros((12, 20, 12), dtype=bool)
+    occupied = np.zeros_like(tops)
+    tops[1:10, 18, 1:3] = True  # the back's top edge, 9 × 2
+    occupied[1:10, 8:19, 1:3] = True  # the back under it, 11 layers
+    tops[2:8, 8, 4:10] = True  # a seat in an L: its corner (5..7, 7..9) hidden
+    tops[5:8, 8, 7:10] = False
+    occupied[2:8, 7:9, 4:10] = True
+    occupied[5:8, 7:9, 7:10] = False
+    out = slab_rectangles(tops, occupied)
+    assert not out[:, 9:, :].any()  # nothing from the back's edge
+    assert out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2  # the seat's rectangle, its two layers

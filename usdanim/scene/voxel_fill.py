@@ -153,23 +153,26 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     return (occ | (cavity & inbox)) & ~blocked, origin
 
 
-def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, min_voxels: int = 6) -> np.ndarray:
+def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, min_voxels: int = 6, min_side: int = 3,
+                    max_layers: int = 2) -> np.ndarray:  # fmt: skip
     """(X, Y, Z) bool: per horizontal layer (Y), the bounding rectangle in X-Z of each 8-connected group of at
-    least ``min_voxels`` voxels holding an upward-facing surface (``tops``): a seat, a table top, a shelf board is
-    a rectangle in the object's own (grid-squared) frame, so its unseen part lies within the rectangle of its seen
-    part. The rectangle goes as deep as the seen part (the layers under it that ``occupied`` fills under most of
-    its tops). Callers keep only unseen voxels of it: a round top's corners, seen through from above, stay empty."""
+    least ``min_voxels`` voxels holding an upward-facing surface (``tops``), at least ``min_side`` voxels across
+    both ways: a seat, a table top, a shelf board is a rectangle in the object's own (grid-squared) frame, so its
+    unseen part lies within the rectangle of its seen part. The rectangle goes as deep as the seen part (the layers
+    under it that ``occupied`` fills under most of its tops), at most ``max_layers`` more: a board, not the chair
+    back under its top edge. Callers keep only unseen voxels of it: a round top's corners, seen through from above,
+    stay empty."""
     out = np.zeros(tops.shape, dtype=bool)
     for j in np.nonzero(tops.any(axis=(0, 2)))[0]:
         labels, n = ndimage.label(tops[:, j, :], structure=np.ones((3, 3)))
         for region, box in enumerate(ndimage.find_objects(labels), start=1):
-            if box is None:
+            if box is None or min(sl.stop - sl.start for sl in box) < min_side:
                 continue
             seen = labels[box] == region
             if np.count_nonzero(seen) < min_voxels:
                 continue
             depth = j
-            while depth > 0 and occupied[box[0], depth - 1, box[1]][seen].mean() > 0.5:
+            while depth > max(0, j - max_layers) and occupied[box[0], depth - 1, box[1]][seen].mean() > 0.5:
                 depth -= 1
             out[box[0], depth : j + 1, box[1]] = True
     return out
