@@ -273,3 +273,14 @@ def test_only_boards_are_completed_as_slabs():
     out = slab_rectangles(tops, occupied)
     assert not out[:, 9:, :].any()  # nothing from the back's edge
     assert out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2  # the seat's rectangle, its two layers
+
+
+def test_shadows_reach_the_corner_of_the_wall_and_the_floor():
+    """A point seen on a sofa's back, 10 cm from the wall and 50 cm up: its shadows lie on the wall, on the floor,
+    and in the corner between them, so that the hull of what is known fills the sofa's back down to the floor."""
+    from usdanim.scene.voxel_fill import shadows
+
+    wall = (np.array([0.0, 0.0, -1.0]), -1.0)  # z = 1
+    cast = shadows(np.array([[0.5, 0.5, 0.9]]), [FLOOR, wall], 0.05)
+    expected = np.array([[0.5, 0.0125, 0.9], [0.5, 0.5, 0.9875], [0.5, 0.0125, 0.9875]])
+    assert all(np.min(np.linalg.norm(cast - e, axis=1)) < 1e-9 for e in expected)

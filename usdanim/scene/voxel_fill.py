@@ -46,13 +46,22 @@ class FreeSpace:
 def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float,
             reach: float = 0.6) -> np.ndarray:  # fmt: skip
     """The points projected onto each blocker (floor, walls) they are within ``reach`` of, a quarter voxel in front
-    of it: where boxy furniture that stands on the floor or against a wall extends unseen."""
-    out = [np.zeros((0, 3))]
-    for normal, offset in blockers:
-        d = points @ normal - offset
-        near = d < reach
-        out.append(points[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
-    return np.vstack(out)
+    of it, and those shadows onto the other blockers in reach (a sofa's back fills the corner of the wall and the
+    floor behind it, not a wedge from its seen back down to the floor): where boxy furniture that stands on the
+    floor or against a wall extends unseen."""
+
+    def cast(p: np.ndarray, skip: int | None) -> list[np.ndarray]:
+        out = []
+        for k, (normal, offset) in enumerate(blockers):
+            if k != skip:
+                d = p @ normal - offset
+                near = d < reach
+                out.append(p[near] - (d[near] - 0.25 * voxel)[:, None] * normal)
+        return out
+
+    first = cast(points, None)
+    second = [q for k, p in enumerate(first) for q in cast(p, k)] if len(blockers) > 1 else []
+    return np.vstack([np.zeros((0, 3)), *first, *second])
 
 
 def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_MARGIN) -> np.ndarray:
