@@ -241,7 +241,8 @@ def test_round_thing_seen_from_one_side_is_completed_all_round_and_not_sunk_into
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
     # seen from the front only (42 % of its surface): measured 0.86 all round, 0.64 without the completion
     assert _iou(proxy.mesh, vase) > 0.8 and _iou(half.mesh, vase) < 0.7
-    assert proxy.mesh.vertices[:, 1].min() > 0.745  # not down into the table (it went 4 cm into it)
+    # standing on the table top: not down into it (it went 4 cm into it), its foot on it
+    assert proxy.mesh.vertices[:, 1].min() == pytest.approx(0.75, abs=0.002)
 
 
 def test_only_round_things_get_an_axis():
@@ -284,3 +285,23 @@ def test_shadows_reach_the_corner_of_the_wall_and_the_floor():
     cast = shadows(np.array([[0.5, 0.5, 0.9]]), [FLOOR, wall], 0.05)
     expected = np.array([[0.5, 0.0125, 0.9], [0.5, 0.5, 0.9875], [0.5, 0.0125, 0.9875]])
     assert all(np.min(np.linalg.norm(cast - e, axis=1)) < 1e-9 for e in expected)
+
+
+def test_a_thin_foot_stands_on_its_table_not_a_part_thickness_into_it():
+    """A monitor's 2 cm foot, seen from above only: the part-thickness prior (4 cm) would sink it into the table;
+    the table top the object's mask took in round the foot is what it stands on."""
+    parts = [_box([-0.1, 0.75, -0.08], [0.1, 0.77, 0.08]), _box([-0.02, 0.77, -0.02], [0.02, 0.91, 0.02]),
+             _box([-0.275, 0.91, -0.04], [0.275, 1.23, 0.0])]  # fmt: skip
+    monitor = trimesh.util.concatenate(parts)
+    table = _box([-0.6, 0.71, -0.5], [0.6, 0.75, 0.5])
+    views = [depth_view([monitor, table], [x, 1.5, -1.4], [0.0, 0.9, 0.0]) for x in (-0.5, 0.0, 0.5)]
+    pts, normals = sample_faces(np.asarray(monitor.vertices), np.asarray(monitor.faces), 0.01)
+    keep = visible(pts, views)
+    rim = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 41), [0.75], np.linspace(-0.15, 0.15, 31)), -1).reshape(-1, 3)
+    rim = rim[(np.abs(rim[:, 0]) > 0.105) | (np.abs(rim[:, 2]) > 0.085)]
+    rim = rim[visible(rim, views)]
+    points = np.vstack([pts[keep], rim])
+    normals = np.vstack([normals[keep], np.tile([0.0, 1.0, 0.0], (len(rim), 1))])
+    proxy = make_proxy(points, ProxyOptions(), [FLOOR], free_space(views), normals)
+    assert proxy.mesh.vertices[:, 1].min() == pytest.approx(0.75, abs=0.002)
+    assert _is_closed(proxy.mesh)

@@ -34,7 +34,7 @@ from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
 from .revolve import revolved_side, vertical_axis
-from .voxel_fill import FreeSpace, resting_on, solid_voxels
+from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
@@ -171,7 +171,8 @@ def make_proxy(
     (``resting_on``); a round object is completed all round (``ProxyOptions.complete_round``)."""
     if normals is None or not options.fit_surface:
         return _make_proxy(points, options, blockers, free_space, normals)
-    support = resting_on(points, normals)  # the table top round a vase's foot
+    support = resting_on(points, normals)  # the table top round a vase's foot: the proxy stands on it
+    stands_on = float(np.median(points[support, 1])) if support.any() else None
     points, normals = points[~support], normals[~support]
     centre = vertical_axis(points, normals) if options.complete_round else None
     if centre is not None:  # a vase seen from the front: its back mirrors it all round
@@ -186,7 +187,8 @@ def make_proxy(
     if free_space is not None:
         free = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ to_stage)
     turned = [(r @ n, d - (r @ n) @ shift) for n, d in (blockers or [])]
-    proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T)
+    level = None if stands_on is None else stands_on - shift[1]  # turning about +Y keeps heights
+    proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T, level)
     proxy.mesh = TriMesh((proxy.mesh.vertices + shift) @ r, proxy.mesh.faces)
     return proxy
 
@@ -197,7 +199,10 @@ def _make_proxy(
     blockers: list[tuple[np.ndarray, float]] | None,
     free_space: FreeSpace | None,
     normals: np.ndarray | None,
+    stands_on: float | None = None,
 ) -> Proxy:
+    """make_proxy in the grid's frame; ``stands_on``: the height (m) of the surface under the object (a table top
+    under a monitor), which the proxy does not go below and whose height its foot takes."""
     start = time.perf_counter()
     if len(points) == 0:
         raise ProxyError("no points")
@@ -219,6 +224,13 @@ def _make_proxy(
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness)
         manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
         manifold = onto_floor(manifold, floors, v)
+        if stands_on is not None and all(abs(stands_on - d) > STRUCTURE_MARGIN for _, d in floors):
+            up = np.array([0.0, 1.0, 0.0])  # not below what it stands on (a monitor's foot on a cabinet)
+            if manifold.bounding_box()[1] < stands_on - 1e-3:
+                above = manifold.trim_by_plane(up.tolist(), stands_on)
+                if not above.is_empty() and above.volume() > 0.5 * manifold.volume():
+                    manifold = above
+            manifold = onto_floor(manifold, [(up, stands_on)], v)
     chosen, tolerance = None, 0.0
     lossless = manifold.simplify(1e-6)
     if lossless.num_tri() <= options.face_budget and closed_surface(manifold_to_mesh(lossless)):
@@ -234,7 +246,7 @@ def _make_proxy(
     if chosen is None and v < 4 * options.voxel_size_limit:
         # too detailed for the budget even when simplified: the same object on voxels twice as large
         coarser = dataclasses.replace(options, voxel_size=2 * v)
-        proxy = _make_proxy(points, coarser, blockers, free_space, normals)
+        proxy = _make_proxy(points, coarser, blockers, free_space, normals, stands_on)
         proxy.seconds = time.perf_counter() - start
         return proxy
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
