@@ -41,6 +41,8 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
             plotter.add_mesh(pv.PolyData(m.vertices, _faces_pv(m.faces)), color="lightgray" if room else "tan",
                              opacity=0.6 if room else 1.0)  # fmt: skip
     else:
+        # back faces culled: a wall between the camera and the room is seen from behind and drops out (a doll's
+        # house view), as the scan's faces face the side they were seen from
         scan = scan_mesh(stage)
         mesh = pv.PolyData(scan.vertices, _faces_pv(scan.faces))
         if scan.colors is not None:  # displayColor is linear; the screen wants sRGB
@@ -50,9 +52,9 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
             mesh = mesh.decimate(1 - max_faces / mesh.n_cells, scalars=True, enable_all_attribute_error=True)
         if "rgb" in mesh.point_data:
             mesh.point_data["rgb"] = (np.clip(mesh.point_data["rgb"], 0, 1) * 255).astype(np.uint8)
-            plotter.add_mesh(mesh, scalars="rgb", rgb=True)
+            plotter.add_mesh(mesh, scalars="rgb", rgb=True, culling="back")
         else:
-            plotter.add_mesh(mesh, color="lightgray")
+            plotter.add_mesh(mesh, color="lightgray", culling="back")
     sketch = stage.GetPrimAtPath(SKETCH)
     path_points = []
     if sketch:
