@@ -23,7 +23,7 @@ class FusionOptions:
     # TSDF truncation (voxels): 3 × 2 cm = 6 cm, over twice the depth noise at 4 m. Beyond a board's thickness,
     # the views of one side write 'behind the surface' into the space past its other side: a 4 cm board seen from
     # both sides fuses 5.6 cm thick at 3, 8 cm at 4, 13 cm at Open3D's default 8 (tests/test_fusion.py). Synth
-    # seed 3, 300 frames: mesh accuracy 7.2 → 3.4 mm and F-score 0.978 → 0.998 from 8 to 3.
+    # seed 3, 300 frames: mesh accuracy 6.4 → 3.4 mm and F-score 0.983 → 0.998 from 8 to 3.
     trunc_voxels: float = 3.0
     device: str = "CPU:0"
     min_component_fraction: float = 0.002  # components smaller than this share of all faces are dropped
