@@ -171,6 +171,7 @@ def make_proxy(
     (``resting_on``); a round object is completed all round (``ProxyOptions.complete_round``)."""
     if normals is None or not options.fit_surface:
         return _make_proxy(points, options, blockers, free_space, normals)
+    start = time.perf_counter()
     support = resting_on(points, normals)  # the table top round a vase's foot: the proxy stands on it
     stands_on = float(np.median(points[support, 1])) if support.any() else None
     points, normals = points[~support], normals[~support]
@@ -190,6 +191,7 @@ def make_proxy(
     level = None if stands_on is None else stands_on - shift[1]  # turning about +Y keeps heights
     proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T, level)
     proxy.mesh = TriMesh((proxy.mesh.vertices + shift) @ r, proxy.mesh.faces)
+    proxy.seconds = time.perf_counter() - start  # the round completion and the grid's turn and shift included
     return proxy
 
 
