@@ -43,18 +43,17 @@ def estimate_up(planes: list[Plane], camera_poses: np.ndarray, min_area: float =
         raise UsdanimError("no planar surface found to estimate gravity from")
     normals = np.array([p.normal for p in big])
     areas = np.array([p.area for p in big])
-    tol = np.sin(np.deg2rad(HORIZONTAL_DEG))
-    scores = np.array([areas[np.abs(normals @ c) > np.cos(np.deg2rad(HORIZONTAL_DEG))].sum()
-                       + 0.5 * areas[np.abs(normals @ c) < tol].sum() for c in normals])  # fmt: skip
+    dots = np.abs(normals @ normals.T)  # (candidate, plane)
+    parallel, perpendicular = dots > np.cos(np.deg2rad(HORIZONTAL_DEG)), dots < np.sin(np.deg2rad(HORIZONTAL_DEG))
+    scores = parallel @ areas + 0.5 * (perpendicular @ areas)
     # A room's three axes can score alike (walls seen up high outweigh a floor half hidden by furniture): among
     # the axes scoring within CLOSE of the best, the one the cameras' up axes lean along, as a handheld scan holds
     # the camera upright (a loop pitched 10-45 degrees down: about 0.9 on up, 0-0.5 on a horizontal axis).
     camera_up = -camera_poses[:, :3, 1]  # OpenCV y is down
     lean = np.abs(normals @ camera_up.mean(axis=0))
     close = scores >= CLOSE * scores.max()
-    best = normals[np.flatnonzero(close)[np.argmax(lean[close])]]
-    dots = np.abs(normals @ best)
-    par, perp = dots > np.cos(np.deg2rad(HORIZONTAL_DEG)), dots < tol
+    best = np.flatnonzero(close)[np.argmax(lean[close])]
+    par, perp = parallel[best], perpendicular[best]
     matrix = np.zeros((3, 3))
     for nrm, area in zip(normals[perp], areas[perp], strict=True):
         matrix += 0.5 * area * np.outer(nrm, nrm)  # a wall pins one degree of freedom of up; weigh it half
