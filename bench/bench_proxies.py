@@ -23,7 +23,6 @@ from _machine import describe
 
 import usdanim.build as build_module
 from usdanim import evaluation
-from usdanim.scene.labels import AGAINST_WALL, SOLID, normalize
 from usdanim.scene.mesh import TriMesh
 from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
 
@@ -52,16 +51,9 @@ def _true_objects(scan: Path, model) -> dict[str, TriMesh]:
     transferred = evaluation.transfer_instances(model.mesh.transformed(np.linalg.inv(m)), truth, truth_instance)
     out = {}
     for obj in model.objects:
-        ids, counts = np.unique(transferred[obj.faces], return_counts=True)
-        counts[ids == 0] = 0
-        if counts.max() == 0:
-            continue
-        first, count = next(o["faces"] for o in summary["objects"] if o["id"] == int(ids[np.argmax(counts)]))
-        tri = truth.faces[first : first + count]
-        used = np.unique(tri)
-        remap = np.full(len(truth.vertices), -1)
-        remap[used] = np.arange(len(used))
-        out[obj.name] = TriMesh(truth.vertices[used], remap[tri]).transformed(m)
+        matched = evaluation.true_object(obj.faces, transferred, summary, truth, m)
+        if matched is not None:
+            out[obj.name] = matched[1]
     return out
 
 
@@ -77,8 +69,7 @@ def main() -> None:
             synthesize(scan, SynthOptions(seed=3, frames=120))
         model, options, free = _reconstruct(scan)
         truth = _true_objects(scan, model) if (scan / "ground_truth").is_dir() else {}
-    blockers = [(np.array([0.0, 1.0, 0.0]), 0.0)]
-    blockers += [(p.normal, p.offset) for p in model.segmentation.planes if p.label == "wall"]
+    blockers = build_module.proxy_blockers(model.segmentation.planes)
     ours = ProxyOptions(options.proxy_voxel_size, options.proxy_faces, options.proxy_voxel_size)
     plain = dataclasses.replace(ours, fit_surface=False, complete_round=False)
     print(f"machine: {describe()}")
@@ -88,8 +79,7 @@ def main() -> None:
     total = [0.0, 0.0]
     for obj in model.objects:
         points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
-        label = normalize(obj.label)
-        fill = dataclasses.replace(ours, solid_inside=label in SOLID, against_wall=label in AGAINST_WALL)
+        fill = build_module.proxy_options(options, obj.label)
         row = []
         for k, (opts, fs, nrm) in enumerate(((fill, free, normals), (plain, None, None))):
             t = time.perf_counter()

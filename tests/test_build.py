@@ -154,7 +154,7 @@ def test_real_scan_up_axis_matches_gravity_and_its_parts_get_proxies(tmp_path, m
     faces = np.nonzero(~structure[seg.face_plane])[0]
     part = face_components(model.mesh.faces[faces], len(model.mesh.vertices))
     ids, counts = np.unique(part, return_counts=True)
-    blockers = [(np.array([0.0, 1.0, 0.0]), 0.0)] + [(p.normal, p.offset) for p in seg.planes if p.label == "wall"]
+    blockers = build_module.proxy_blockers(seg.planes)
     for c in ids[np.argsort(-counts)][:6]:
         points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[faces[part == c]], 0.02)
         for solid in (False, True):

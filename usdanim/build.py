@@ -5,7 +5,6 @@ Each step is a plain-data function; this module only chains them and writes the 
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -135,21 +134,30 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     return model
 
 
+def proxy_blockers(planes: list) -> list[tuple[np.ndarray, float]]:
+    """The planes no proxy goes behind, stage frame: the floor (y = 0) and every plane labelled wall."""
+    return [(np.array([0.0, 1.0, 0.0]), 0.0)] + [(p.normal, p.offset) for p in planes if p.label == "wall"]
+
+
+def proxy_options(options: BuildOptions, label: str) -> ProxyOptions:
+    """The proxy options of an object with detector label ``label``: the build's voxel size and face budget, filled
+    through for boxy furniture (``labels.SOLID``), back to the wall for what stands against one."""
+    label = normalize(label)
+    return ProxyOptions(options.proxy_voxel_size, options.proxy_faces, options.proxy_voxel_size,
+                        solid_inside=label in SOLID, against_wall=label in AGAINST_WALL)  # fmt: skip
+
+
 def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) -> dict[str, Proxy]:
     """A proxy per object; objects too small or degenerate for one are logged and skipped."""
     if not model.objects:
         return {}
-    proxy_options = ProxyOptions(options.proxy_voxel_size, options.proxy_faces, options.proxy_voxel_size)
-    blockers = [(np.array([0.0, 1.0, 0.0]), 0.0)]
-    blockers += [(p.normal, p.offset) for p in model.segmentation.planes if p.label == "wall"]
+    blockers = proxy_blockers(model.segmentation.planes)
     out: dict[str, Proxy] = {}
     skipped = []
     for obj in track(model.objects, "build: collision proxies"):
         points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
         try:
-            label = normalize(obj.label)
-            fill = dataclasses.replace(proxy_options, solid_inside=label in SOLID, against_wall=label in AGAINST_WALL)
-            out[obj.name] = make_proxy(points, fill, blockers, free, normals)
+            out[obj.name] = make_proxy(points, proxy_options(options, obj.label), blockers, free, normals)
         except ProxyError as exc:
             skipped.append(f"{obj.name} ({exc})")
     if skipped:

@@ -177,6 +177,24 @@ def _evaluate(out: str | Path, scan: str | Path) -> dict:
     return result
 
 
+def true_object(faces: np.ndarray, truth_faces: np.ndarray, summary: dict, truth_mesh: TriMesh,
+                m: np.ndarray) -> tuple[dict, TriMesh] | None:  # fmt: skip
+    """The true object most of an object's reconstructed ``faces`` were transferred from (``transfer_instances``):
+    its ground-truth entry and its own mesh, moved by ``m`` (4, 4; pose frame to stage); None when none were."""
+    ids, counts = np.unique(truth_faces[faces], return_counts=True)
+    counts[ids == 0] = 0
+    if len(counts) == 0 or counts.max() == 0:
+        return None
+    true_id = int(ids[np.argmax(counts)])
+    obj = next(o for o in summary["objects"] if o["id"] == true_id)
+    first, count = obj["faces"]
+    tri = truth_mesh.faces[first : first + count]
+    used = np.unique(tri)
+    remap = np.full(len(truth_mesh.vertices), -1)
+    remap[used] = np.arange(len(used))
+    return obj, TriMesh(truth_mesh.vertices[used], remap[tri]).transformed(m)
+
+
 def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, truth_mesh: TriMesh) -> dict:
     """Per matched object: watertight, faces, volume IoU, p95 distance (its true object is the best-IoU one)."""
     import trimesh
@@ -189,22 +207,13 @@ def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, truth_mesh: Tr
         proxy = proxy_mesh(stage, name)
         if proxy is None or len(faces) == 0:
             continue
-        ids, counts = np.unique(truth_faces[faces], return_counts=True)
-        counts[ids == 0] = 0
-        if counts.max() == 0:
+        matched = true_object(faces, truth_faces, summary, truth_mesh, m)
+        if matched is None:
             continue
-        true_id = int(ids[np.argmax(counts)])
-        obj = next(o for o in summary["objects"] if o["id"] == true_id)
-        first, count = obj["faces"]
-        tri = truth_mesh.faces[first : first + count]
-        truth = TriMesh(truth_mesh.vertices, tri).transformed(m)
-        used = np.unique(tri)
-        remap = np.full(len(truth_mesh.vertices), -1)
-        remap[used] = np.arange(len(used))
-        truth = TriMesh(truth.vertices[used], remap[tri])
+        obj, truth = matched
         metrics = proxy_metrics(proxy, truth, voxel)
         metrics["watertight"] = bool(trimesh.Trimesh(proxy.vertices, proxy.faces, process=False).is_watertight)
         metrics["faces"] = len(proxy.faces)
-        metrics["true_object"] = f"{obj['label']} ({true_id})"
+        metrics["true_object"] = f"{obj['label']} ({obj['id']})"
         out[name] = metrics
     return out
