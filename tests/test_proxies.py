@@ -115,6 +115,25 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
     assert thin and all(m["volume_iou"] >= 0.45 and m["p95_distance_voxels"] <= 2 for m in thin), thin
 
 
+def test_volume_iou_is_exact_for_thin_parts_wherever_they_lie():
+    """A 4 cm leg against the same leg shifted 1 cm: IoU 3/5 exactly, wherever the pair stands; the true object may
+    be overlapping parts of either winding. (The 1 cm sampling grid gave one chair proxy 0.64 to 0.69.)"""
+    from usdanim.evaluation import volume_iou
+    from usdanim.scene.mesh import TriMesh
+
+    def mesh(t):
+        return TriMesh(np.asarray(t.vertices), np.asarray(t.faces))
+
+    for x in (0.0, 0.0033, 0.0071):
+        leg = _box([x, 0.0, 0.0], [x + 0.04, 0.4, 0.04])
+        proxy = _box([x + 0.01, 0.0, 0.0], [x + 0.05, 0.4, 0.04])
+        assert volume_iou(mesh(proxy), mesh(leg)) == pytest.approx(0.6, abs=1e-4)
+    inverted = TriMesh(np.asarray(leg.vertices), np.asarray(leg.faces)[:, ::-1])
+    overlapping = trimesh.util.concatenate([leg, _box([x, 0.3, 0.0], [x + 0.04, 0.45, 0.04])])
+    assert volume_iou(mesh(proxy), inverted) == pytest.approx(0.6, abs=1e-4)
+    assert volume_iou(mesh(leg), mesh(overlapping)) == pytest.approx(0.40 / 0.45, abs=1e-4)
+
+
 def test_turned_box_gets_a_turned_grid():
     """A box standing at 30° to the room's axes is voxelized along its own faces, not as a staircase."""
     box = trimesh.creation.box(extents=(0.9, 0.5, 0.4))

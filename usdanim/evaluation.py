@@ -128,11 +128,28 @@ def _parts(mesh: TriMesh) -> list[TriMesh]:
     return [TriMesh(mesh.vertices, mesh.faces[comp == c]) for c in np.unique(comp)]
 
 
-def proxy_metrics(proxy: TriMesh, truth: TriMesh, voxel: float, step: float = 0.01) -> dict[str, float]:
-    """Volume IoU (sampled on a ``step`` grid) and the 95th-percentile distance from the proxy's surface to the
-    true surface, in metres and in voxels; both meshes in the stage frame."""
-    import trimesh
+def _solid(mesh: TriMesh):
+    """A closed mesh as a manifold3d solid of positive volume (either winding), None if it is not closed."""
+    from .scene.facet_fit import mesh_to_manifold
 
+    solid = mesh_to_manifold(mesh.vertices, mesh.faces)
+    if solid is not None and solid.volume() < 0:
+        solid = mesh_to_manifold(mesh.vertices, mesh.faces[:, ::-1])
+    return solid
+
+
+def volume_iou(proxy: TriMesh, truth: TriMesh, step: float = 0.01) -> float:
+    """Volume of intersection over volume of union of a closed proxy and a true object (a union of closed parts that
+    may overlap). Exact, by mesh booleans; sampled on a ``step`` grid only where a mesh is not closed. (A 1 cm grid
+    is no measure for 4 cm chair legs: the same proxy scored 0.64 to 0.69 as the grid moved by fractions of a step.)"""
+    import manifold3d as m3
+
+    p = _solid(proxy)
+    parts = [_solid(part) for part in _parts(truth)]
+    if p is not None and parts and all(q is not None for q in parts):
+        t = m3.Manifold.batch_boolean(parts, m3.OpType.Add)
+        union = (p + t).volume()
+        return float((p ^ t).volume() / union) if union > 0 else 0.0
     lo = np.minimum(proxy.vertices.min(axis=0), truth.vertices.min(axis=0))
     hi = np.maximum(proxy.vertices.max(axis=0), truth.vertices.max(axis=0))
     axes = [np.arange(lo[a] + step / 2, hi[a], step) for a in range(3)]
@@ -141,13 +158,19 @@ def proxy_metrics(proxy: TriMesh, truth: TriMesh, voxel: float, step: float = 0.
     inside_t = np.zeros(len(grid), dtype=bool)
     for part in _parts(truth):
         inside_t |= _occupancy(part, grid)
-    union = np.sum(inside_p | inside_t)
+    return float(np.sum(inside_p & inside_t) / max(np.sum(inside_p | inside_t), 1))
+
+
+def proxy_metrics(proxy: TriMesh, truth: TriMesh, voxel: float) -> dict[str, float]:
+    """Volume IoU (``volume_iou``) and the 95th-percentile distance from the proxy's surface to the true surface,
+    in metres and in voxels; both meshes in the stage frame."""
+    import trimesh
+
     samples, _ = trimesh.sample.sample_surface_even(trimesh.Trimesh(proxy.vertices, proxy.faces, process=False),
                                                     4000, seed=0)  # fmt: skip
     d = distances_to_mesh(np.asarray(samples), truth)
     p95 = float(np.percentile(d, 95))
-    return {"volume_iou": float(np.sum(inside_p & inside_t) / max(union, 1)), "p95_distance_m": p95,
-            "p95_distance_voxels": p95 / voxel}  # fmt: skip
+    return {"volume_iou": volume_iou(proxy, truth), "p95_distance_m": p95, "p95_distance_voxels": p95 / voxel}
 
 
 def evaluate(out: str | Path, scan: str | Path) -> dict:
