@@ -256,6 +256,20 @@ def test_ground_truth_mesh_and_objects(synth_scan):
     assert len(observed) > 10000
 
 
+def test_every_true_part_is_a_closed_solid_facing_outwards(synth_scan):
+    """Each part of the true mesh (a box, a cylinder) is closed with its faces wound outwards, so that a viewer
+    culling back faces shows it and a mesh boolean measures its volume (the boxes were wound inwards: -9.7 L for
+    a chair seat of 9.7 L)."""
+    from usdanim.evaluation import _parts
+    from usdanim.scene.facet_fit import mesh_to_manifold
+    from usdanim.scene.mesh import TriMesh
+
+    mesh = read_ply(synth_scan / "ground_truth" / "mesh.ply")
+    parts = _parts(TriMesh(mesh["vertices"], mesh["faces"]))
+    volumes = [mesh_to_manifold(p.vertices, p.faces).volume() for p in parts]
+    assert len(parts) > 20 and min(volumes) > 0
+
+
 def test_same_seed_gives_identical_files(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     synthesize(a, SynthOptions(seed=5, frames=3))
