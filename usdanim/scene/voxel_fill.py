@@ -151,9 +151,9 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
             inside = unseen & enclosed(unseen, occ | blocked)
             if normals is not None:  # a seat half under a table top: its hidden part completes its rectangle
                 tops = np.zeros(shape, dtype=np.int64)
-                up = normals[keep, 1] > 0.8
-                np.add.at(tops, tuple((np.floor(points[keep][up] / voxel).astype(np.int64) - lo).T), 1)
-                inside |= unseen & slab_rectangles(tops >= 3, occ)
+                up = points[keep][normals[keep, 1] > 0.8] / voxel - lo  # voxel units from the grid's origin
+                np.add.at(tops, tuple(np.floor(up).astype(np.int64).T), 1)
+                inside |= unseen & slab_rectangles(tops >= 3, occ, up)
         return (occ | inside) & ~blocked, origin
     # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
     labels, _ = ndimage.label(~(occ | blocked))
@@ -162,24 +162,37 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     return (occ | (cavity & inbox)) & ~blocked, origin
 
 
-def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, min_voxels: int = 6, min_side: int = 3,
+def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, top_points: np.ndarray | None = None,
+                    min_voxels: int = 6, min_side: int = 3, min_extent: float = 2.0,
                     max_layers: int = 2) -> np.ndarray:  # fmt: skip
     """(X, Y, Z) bool: per horizontal layer (Y), the bounding rectangle in X-Z of each 8-connected group of at
     least ``min_voxels`` voxels holding an upward-facing surface (``tops``), at least ``min_side`` voxels across
     both ways: a seat, a table top, a shelf board is a rectangle in the object's own (grid-squared) frame, so its
-    unseen part lies within the rectangle of its seen part. The rectangle goes as deep as the seen part (the layers
-    under it that ``occupied`` fills under most of its tops), at most ``max_layers`` more: a board, not the chair
-    back under its top edge. Callers keep only unseen voxels of it: a round top's corners, seen through from above,
-    stay empty."""
+    unseen part lies within the rectangle of its seen part. Given the upward-facing points themselves
+    (``top_points`` (m, 3), in voxel units from the grid's origin), their 5-95 % spread must also reach
+    ``min_extent`` voxels both ways: the fused top edge of a 4 cm chair back, rounded 4 cm backwards by the fusion,
+    spans 3 voxels on some grids but 5-9 cm of points, a book's top 19 cm. The rectangle goes as deep as the seen
+    part (the layers under it that ``occupied`` fills under most of its tops), at most ``max_layers`` more: a board,
+    not the chair back under its top edge. Callers keep only unseen voxels of it: a round top's corners, seen
+    through from above, stay empty."""
     out = np.zeros(tops.shape, dtype=bool)
+    cell = None if top_points is None else np.floor(top_points).astype(np.int64)
     for j in np.nonzero(tops.any(axis=(0, 2)))[0]:
         labels, n = ndimage.label(tops[:, j, :], structure=np.ones((3, 3)))
+        if cell is not None:
+            here = (cell[:, 1] == j) & np.all((cell[:, [0, 2]] >= 0) & (cell[:, [0, 2]] < labels.shape), axis=1)
+            owner = labels[cell[here, 0], cell[here, 2]]
+            spots = top_points[here][:, [0, 2]]
         for region, box in enumerate(ndimage.find_objects(labels), start=1):
             if box is None or min(sl.stop - sl.start for sl in box) < min_side:
                 continue
             seen = labels[box] == region
             if np.count_nonzero(seen) < min_voxels:
                 continue
+            if cell is not None:
+                mine = spots[owner == region]
+                if len(mine) == 0 or np.min(np.diff(np.quantile(mine, [0.05, 0.95], axis=0), axis=0)) < min_extent:
+                    continue
             depth = j
             while depth > max(0, j - max_layers) and occupied[box[0], depth - 1, box[1]][seen].mean() > 0.5:
                 depth -= 1
