@@ -264,6 +264,53 @@ def test_round_thing_seen_from_one_side_is_completed_all_round_and_not_sunk_into
     assert proxy.mesh.vertices[:, 1].min() == pytest.approx(0.75, abs=0.002)
 
 
+def _frustum(y0: float, y1: float, r0: float, r1: float, centre=(0.4, 0.3)) -> trimesh.Trimesh:
+    ring = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    low = np.stack([centre[0] + r0 * np.cos(ring), np.full(32, y0), centre[1] + r0 * np.sin(ring)], 1)
+    high = np.stack([centre[0] + r1 * np.cos(ring), np.full(32, y1), centre[1] + r1 * np.sin(ring)], 1)
+    return trimesh.convex.convex_hull(np.vstack([low, high]))
+
+
+def test_round_shade_on_a_pole_is_completed_all_round():
+    """A floor lamp seen from the front: as a whole it is no round thing (its 1.5 cm pole's noise, its base), but
+    its shade is, and is completed all round as a solid (synth lamps 0.26-0.36 -> 0.71 volume IoU)."""
+    from usdanim.scene.revolve import round_sections
+
+    base, pole, shade = (
+        _frustum(0.0, 0.03, 0.14, 0.14),
+        _frustum(0.03, 1.25, 0.015, 0.015),
+        _frustum(1.25, 1.53, 0.22, 0.13),
+    )
+    lamp = [base, pole, shade]
+    views = [depth_view(lamp, [0.4 + x, 1.5, -1.6], [0.4, 0.9, 0.3]) for x in (-0.4, 0.0, 0.4)]
+    # the fused pole: a 3 cm blob of small triangles (half the lamp's points on synth scans) with noisy normals
+    spacing = (0.01, 0.003, 0.01)
+    parts = [sample_faces(np.asarray(m.vertices), np.asarray(m.faces), s) for m, s in zip(lamp, spacing, strict=True)]
+    pts, normals = np.vstack([p for p, _ in parts]), np.vstack([n for _, n in parts])
+    keep = visible(pts, views, tolerance=0.02)
+    pts, normals = pts[keep], normals[keep]
+    side = (np.abs(normals[:, 1]) < 0.5) & (pts[:, 1] > 1.25)
+    assert np.quantile(pts[side, 2], 0.99) < 0.35  # the shade's front half only
+    rng = np.random.default_rng(0)
+    thin = (pts[:, 1] > 0.05) & (pts[:, 1] < 1.2)
+    normals[thin] += rng.normal(0, 0.8, (thin.sum(), 3))
+    normals[thin] /= np.linalg.norm(normals[thin], axis=1, keepdims=True)
+    from usdanim.scene.revolve import vertical_axis
+
+    assert vertical_axis(pts, normals) is None
+    sections = round_sections(pts, normals)
+    shade_section = [c for at, c in sections if pts[at, 1].min() > 1.1 and pts[at, 1].max() > 1.5]
+    assert len(shade_section) == 1 and np.allclose(shade_section[0], [0.4, 0.3], atol=0.01)
+    proxy = make_proxy(pts, ProxyOptions(), [FLOOR], free_space(views), normals)
+    flat = make_proxy(pts, ProxyOptions(complete_round=False), [FLOOR], free_space(views), normals)
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    # measured 0.67 (the proxy's pole and base are no part of the shade) against 0.15 for its seen half
+    assert _iou(proxy.mesh, shade) > 0.6 and _iou(flat.mesh, shade) < 0.3
+    boxes = trimesh.util.concatenate([_box([x, 0, z], [x + 0.04, 0.4, z + 0.04]) for x in (0, 0.4) for z in (0, 0.4)])
+    bp, bn = sample_faces(np.asarray(boxes.vertices), np.asarray(boxes.faces), 0.01)
+    assert round_sections(bp, bn) == []  # a chair's legs are no round section
+
+
 def test_only_round_things_get_an_axis():
     from usdanim.scene.revolve import vertical_axis
 

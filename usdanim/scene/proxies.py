@@ -1,7 +1,8 @@
 """Collision proxies: every object's scan surface → voxels → one watertight manifold → a face budget.
 
-0. What the object stands on is dropped from its points (``resting_on``); a round thing seen from one side gets
-   its hidden side as a surface of revolution (``revolve``). The voxel grid turns about the vertical to square
+0. What the object stands on is dropped from its points (``resting_on``); a round thing seen from one side, or the
+   round section of a thing that is not round as a whole (a lamp's shade), gets its hidden side and its inside as
+   a solid of revolution (``revolve``). The voxel grid turns about the vertical to square
    with the object's sides (``object_yaw``) and shifts so that few flat surfaces lie near a voxel boundary
    (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
@@ -33,7 +34,7 @@ import numpy as np
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
-from .revolve import revolved_side, vertical_axis
+from .revolve import revolved_side, round_sections, vertical_axis
 from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
@@ -175,10 +176,13 @@ def make_proxy(
     support = resting_on(points, normals)  # the table top round a vase's foot: the proxy stands on it
     stands_on = float(np.median(points[support, 1])) if support.any() else None
     points, normals = points[~support], normals[~support]
-    centre = vertical_axis(points, normals) if options.complete_round else None
-    if centre is not None:  # a vase seen from the front: its back mirrors it all round
-        ring, ring_normals = revolved_side(points, normals, centre, 0.4 * options.voxel_size, free_space)
-        points, normals = np.vstack([points, ring]), np.vstack([normals, ring_normals])
+    completed = [(points, normals, np.zeros((0, 3)))]
+    if options.complete_round:  # a vase seen from the front, a lamp's shade: its back mirrors it all round
+        centre = vertical_axis(points, normals)
+        whole = [(np.ones(len(points), dtype=bool), centre)] if centre is not None else []
+        for at, c in whole or round_sections(points, normals):
+            completed.append(revolved_side(points[at], normals[at], c, 0.4 * options.voxel_size, free_space))
+    points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
     r = _yaw_matrix(object_yaw(normals))  # stage -> object frame: p_obj = r @ p - shift
     shift = grid_offset(points @ r.T, normals @ r.T, options.voxel_size)
     to_stage = np.eye(4)
@@ -189,7 +193,7 @@ def make_proxy(
         free = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ to_stage)
     turned = [(r @ n, d - (r @ n) @ shift) for n, d in (blockers or [])]
     level = None if stands_on is None else stands_on - shift[1]  # turning about +Y keeps heights
-    proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T, level)
+    proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T, level, inside @ r.T - shift)
     proxy.mesh = TriMesh((proxy.mesh.vertices + shift) @ r, proxy.mesh.faces)
     proxy.seconds = time.perf_counter() - start  # the round completion and the grid's turn and shift included
     return proxy
@@ -202,9 +206,11 @@ def _make_proxy(
     free_space: FreeSpace | None,
     normals: np.ndarray | None,
     stands_on: float | None = None,
+    inside: np.ndarray | None = None,
 ) -> Proxy:
     """make_proxy in the grid's frame; ``stands_on``: the height (m) of the surface under the object (a table top
-    under a monitor), which the proxy does not go below and whose height its foot takes."""
+    under a monitor), which the proxy does not go below and whose height its foot takes; ``inside`` (k, 3): points
+    known to be inside it (a round thing's solid of revolution), whose voxels are solid."""
     start = time.perf_counter()
     if len(points) == 0:
         raise ProxyError("no points")
@@ -214,7 +220,7 @@ def _make_proxy(
     floors = [(n, d) for n, d in blockers if n[1] > 0.9]  # turning the grid about +Y keeps a normal's y
     cast_on = (blockers if options.against_wall else floors) if options.solid_inside else []
     solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
-                                 options.solid_inside, behind, cast_on)  # fmt: skip
+                                 options.solid_inside, behind, cast_on, inside)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
@@ -248,7 +254,7 @@ def _make_proxy(
     if chosen is None and v < 4 * options.voxel_size_limit:
         # too detailed for the budget even when simplified: the same object on voxels twice as large
         coarser = dataclasses.replace(options, voxel_size=2 * v)
-        proxy = _make_proxy(points, coarser, blockers, free_space, normals, stands_on)
+        proxy = _make_proxy(points, coarser, blockers, free_space, normals, stands_on, inside)
         proxy.seconds = time.perf_counter() - start
         return proxy
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)

@@ -40,16 +40,17 @@ def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0
 
 
 def revolved_side(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, spacing: float,
-                  free_space: FreeSpace | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """Points and normals ((k, 3) each) on the whole surface of revolution about the vertical axis through
-    ``centre`` (x, z): per height band of ``spacing``, a ring at the median radius of the band's side points, its
-    normals tilted as theirs (a tapered vase). Ring points that a depth frame saw through (``free_space``) are left
-    out: the hidden side is only completed where nothing says it is empty."""
+                  free_space: FreeSpace | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The whole solid of revolution about the vertical axis through ``centre`` (x, z): per height band of
+    ``spacing``, a ring at the median radius of the band's side points, its normals tilted as theirs (a tapered
+    vase), and the disc inside it on a ``spacing`` grid (a lamp's shade, open below and above, is a solid for
+    collisions). Points that a depth frame saw through (``free_space``) are left out: the hidden side is only
+    completed where nothing says it is empty. Returns (ring points (k, 3), their normals (k, 3), inside (m, 3))."""
     side = np.abs(normals[:, 1]) < 0.5
     p, n = points[side], normals[side]
     radius = np.linalg.norm(p[:, [0, 2]] - centre, axis=1)
     band = np.floor(p[:, 1] / spacing).astype(np.int64)
-    out_p, out_n = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    out_p, out_n, out_in = [np.zeros((0, 3))], [np.zeros((0, 3))], [np.zeros((0, 3))]
     for b in np.unique(band):
         here = band == b
         if here.sum() < 3:
@@ -58,12 +59,44 @@ def revolved_side(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, s
         tilt = float(np.clip(np.median(n[here, 1]), -0.5, 0.5))
         steps = max(16, int(np.ceil(2 * np.pi * r / spacing)))
         a = np.arange(steps) * (2 * np.pi / steps)
-        y = np.full(steps, (b + 0.5) * spacing)
-        out_p.append(np.stack([centre[0] + r * np.cos(a), y, centre[1] + r * np.sin(a)], axis=1))
+        y = (b + 0.5) * spacing
+        out_p.append(np.stack([centre[0] + r * np.cos(a), np.full(steps, y), centre[1] + r * np.sin(a)], axis=1))
         h = np.sqrt(1.0 - tilt * tilt)
         out_n.append(np.stack([h * np.cos(a), np.full(steps, tilt), h * np.sin(a)], axis=1))
-    ring_p, ring_n = np.vstack(out_p), np.vstack(out_n)
+        g = np.arange(-r, r + 1e-9, spacing)
+        gx, gz = (m.ravel() for m in np.meshgrid(g, g))
+        disc = gx * gx + gz * gz < (r - 0.5 * spacing) ** 2
+        out_in.append(np.stack([centre[0] + gx[disc], np.full(disc.sum(), y), centre[1] + gz[disc]], axis=1))
+    ring_p, ring_n, inside = np.vstack(out_p), np.vstack(out_n), np.vstack(out_in)
     if free_space is not None and len(ring_p):
         empty = free_space.seen_free(ring_p, max(spacing, 0.03))
         ring_p, ring_n = ring_p[~empty], ring_n[~empty]
-    return ring_p, ring_n
+    if free_space is not None and len(inside):
+        inside = inside[~free_space.seen_free(inside, max(spacing, 0.03))]
+    return ring_p, ring_n, inside
+
+
+def round_sections(points: np.ndarray, normals: np.ndarray, height: float = 0.1,
+                   agree: float = 0.03) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """The round sections of an object that is not round as a whole (a lamp's shade on its pole): per ``height``
+    band of the points (n, 3; normals (n, 3)), the band's own ``vertical_axis``; runs of adjacent round bands whose
+    axes lie within ``agree`` (m) of their median are one section. Returns [(which points (n,) bool, centre (2,)
+    x, z)], lowest first."""
+    if len(points) == 0:
+        return []
+    band = np.floor((points[:, 1] - points[:, 1].min()) / height).astype(np.int64)
+    found = {int(b): vertical_axis(points[band == b], normals[band == b]) for b in np.unique(band)}
+    runs: list[list[int]] = []
+    for b in sorted(k for k, c in found.items() if c is not None):
+        if runs and runs[-1][-1] == b - 1:
+            runs[-1].append(b)
+        else:
+            runs.append([b])
+    out = []
+    for run in runs:
+        centres = np.array([found[b] for b in run])
+        centre = np.median(centres, axis=0)
+        keep = [b for b, c in zip(run, centres, strict=True) if np.linalg.norm(c - centre) <= agree]
+        if keep:
+            out.append((np.isin(band, keep), np.median(np.array([found[b] for b in keep]), axis=0)))
+    return out
