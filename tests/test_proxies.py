@@ -311,6 +311,26 @@ def test_round_shade_on_a_pole_is_completed_all_round():
     assert round_sections(bp, bn) == []  # a chair's legs are no round section
 
 
+def test_stack_on_a_table_is_solid_down_to_the_table():
+    """A stack of books seen from the front and above: its unseen inside is shut in by the table top it stands on
+    (the table is no floor or wall, so the bottom 6 cm of a synth stack stayed empty: 0.65 -> 0.81 volume IoU)."""
+    stack = _box([-0.12, 0.75, -0.085], [0.12, 0.92, 0.085])
+    table = _box([-0.5, 0.71, -0.5], [0.5, 0.75, 0.5])
+    views = [depth_view([stack, table], [x, 1.4, -1.1], [0.0, 0.8, 0.0]) for x in (0.1, 0.4)]  # front, top, +x
+    pts, normals = sample_faces(np.asarray(stack.vertices), np.asarray(stack.faces), 0.01)
+    keep = visible(pts, views)
+    assert keep[normals[:, 2] > 0.9].mean() < 0.05  # its back was hardly seen, its -x side under a tenth
+    rim = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 41), [0.75], np.linspace(-0.15, 0.15, 31)), -1).reshape(-1, 3)
+    rim = rim[(np.abs(rim[:, 0]) > 0.125) | (np.abs(rim[:, 2]) > 0.09)]
+    rim = rim[visible(rim, views)]
+    points = np.vstack([pts[keep], rim])
+    normals = np.vstack([normals[keep], np.tile([0.0, 1.0, 0.0], (len(rim), 1))])
+    proxy = make_proxy(points, ProxyOptions(), [FLOOR], free_space(views), normals)
+    # measured 0.92; 0.84 when the table closed nothing off, its bottom layer empty
+    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, stack) > 0.88
+    assert _occupancy(proxy.mesh, np.array([[0.0, 0.77, 0.05], [0.1, 0.77, 0.0]])).all()
+
+
 def test_only_round_things_get_an_axis():
     from usdanim.scene.revolve import vertical_axis
 

@@ -219,8 +219,10 @@ def _make_proxy(
     blockers = blockers or []
     floors = [(n, d) for n, d in blockers if n[1] > 0.9]  # turning the grid about +Y keeps a normal's y
     cast_on = (blockers if options.against_wall else floors) if options.solid_inside else []
+    on_floor = stands_on is None or any(abs(stands_on - d) <= STRUCTURE_MARGIN for _, d in floors)
     solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
-                                 options.solid_inside, behind, cast_on, inside)  # fmt: skip
+                                 options.solid_inside, behind, cast_on, inside,
+                                 None if on_floor else stands_on)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
@@ -232,7 +234,7 @@ def _make_proxy(
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness)
         manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
         manifold = onto_floor(manifold, floors, v)
-        if stands_on is not None and all(abs(stands_on - d) > STRUCTURE_MARGIN for _, d in floors):
+        if not on_floor:
             up = np.array([0.0, 1.0, 0.0])  # not below what it stands on (a monitor's foot on a cabinet)
             if manifold.bounding_box()[1] < stands_on - 1e-3:
                 above = manifold.trim_by_plane(up.tolist(), stands_on)

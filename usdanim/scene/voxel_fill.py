@@ -96,7 +96,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
                  solid_inside: bool = False, depth_behind: float = 0.0,
                  cast_on: list[tuple[np.ndarray, float]] | None = None,
-                 inside: np.ndarray | None = None) -> tuple:  # fmt: skip
+                 inside: np.ndarray | None = None, support: float | None = None) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
     ``depth_behind`` (m) behind them (every seen surface has material under it: a table top seen only from above
     keeps its thickness when its top lies near a voxel's lower face), plus the unseen space shut in by the object
@@ -104,7 +104,9 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     table) or, with ``solid_inside``, every voxel within the hull of the points and their shadows on the planes
     ``cast_on`` (default: the blockers; the floor, and the walls for furniture that stands against one) that no
     camera saw through (space carving), and the voxels of points known to be ``inside`` (k, 3) it; never what lies
-    behind the floor or a wall. Points within ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
+    behind the floor or a wall, or below the ``support`` height (m) it stands on (a table top, which also closes
+    off the unseen inside of a stack of books on it). Points within ``STRUCTURE_MARGIN`` of the floor or a wall are
+    dropped first.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities that the occupied voxels, the floor and the walls close off are filled. Returns (solid (X, Y, Z) bool,
@@ -142,6 +144,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     blocked = np.zeros(shape, dtype=bool)
     for normal, offset in blockers:
         blocked |= centres @ normal < offset + 0.25 * voxel
+    if support is not None:
+        blocked |= centres[..., 1] < support - 0.25 * voxel
     inbox = np.zeros(shape, dtype=bool)
     inbox[1:-1, 1:-1, 1:-1] = True
     if free_space is not None:
