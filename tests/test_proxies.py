@@ -146,6 +146,29 @@ def test_turned_box_gets_a_turned_grid():
     assert _iou(proxy.mesh, box) > 0.95
 
 
+def test_grid_turns_with_the_sides_not_with_stray_normals():
+    """The grid's turn follows the headings most side normals share: a chair's sides at 10°, with a third as many
+    normals of fused fragments at 35° and tilted rim normals, turns the grid 10° (the 4-fold mean said 14°, and
+    with the chairs' 2-4° errors on synth scans their mean volume IoU was 0.03 lower); round things stay at 0."""
+    from usdanim.scene.proxies import object_yaw
+
+    rng = np.random.default_rng(0)
+
+    def heading(deg, n, tilt=0.0):
+        a = np.radians(deg + rng.normal(0, 1.5, n))
+        return np.stack([np.cos(a), np.full(n, tilt), np.sin(a)], 1)
+
+    sides = np.vstack([heading(10 + 90 * k, 300) for k in range(4)])
+    stray = np.vstack([heading(35, 400), heading(60, 300, tilt=0.45)])
+    normals = np.vstack([sides, stray])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    assert np.degrees(object_yaw(normals)) == pytest.approx(10, abs=0.5)
+    mean = np.degrees(np.angle(np.exp(4j * np.arctan2(normals[:, 2], normals[:, 0])).mean()) / 4)
+    assert abs(mean - 10) > 3  # what the mean of all of them said
+    round_thing = rng.uniform(0, 2 * np.pi, 2000)
+    assert object_yaw(np.stack([np.cos(round_thing), np.zeros(2000), np.sin(round_thing)], 1)) == 0.0
+
+
 def test_top_seen_from_above_only_keeps_a_plausible_thickness():
     """A slab of which only the top was scanned: its bottom goes one assumed part thickness (4 cm) below the
     scanned top, not down to the next voxel face (0.70) and not up to a sliver."""

@@ -117,18 +117,26 @@ def union_of_boxes(boxes: list[tuple[np.ndarray, np.ndarray]], quantum: float) -
     return union if rebuilt is None else rebuilt  # snapping made it non-manifold (rare): keep the exact union
 
 
-def object_yaw(normals: np.ndarray, min_concentration: float = 0.3) -> float:
-    """The turn about the vertical (stage +Y, radians in (-π/4, π/4]) that squares an object's sides with the
-    grid: the 4-fold circular mean of its near-horizontal surface normals' headings. 0 when the headings do not
-    agree (round things: a vase, a lamp), so those stay on the room's axes."""
-    horizontal = np.abs(normals[:, 1]) < 0.5
+def object_yaw(normals: np.ndarray, window: float = np.radians(5), min_share: float = 0.25) -> float:
+    """The turn about the vertical (stage +Y, radians in (-π/4, π/4]) that squares an object's sides with the grid:
+    the 4-fold heading that most of its horizontal surface normals (n, 3) lie within ``window`` of (a histogram
+    of 0.5° bins, then the mean of those within it). 0 when under ``min_share`` of them do (round things: a vase, a
+    lamp; evenly spread headings put 11 % in any window), so those stay on the room's axes. (The 4-fold circular
+    mean of all of them was pulled 2-4° off a chair's sides by its rounded, fused edges.)"""
+    horizontal = np.abs(normals[:, 1]) < 0.3
     if horizontal.sum() < 20:
         return 0.0
     heading = np.arctan2(normals[horizontal, 2], normals[horizontal, 0])
-    mean = np.exp(4j * heading).mean()
-    if abs(mean) < min_concentration:
+    step = np.radians(0.5)
+    bins = int(round(np.pi / 2 / step))
+    counts = np.bincount(np.floor(np.mod(heading, np.pi / 2) / step).astype(np.int64) % bins, minlength=bins)
+    half = int(round(window / step))
+    near = sum(np.roll(counts, k) for k in range(-half, half + 1))  # per 0.5° bin: normals within the window
+    if near.max() < min_share * len(heading):
         return 0.0
-    return float(np.angle(mean) / 4)
+    best = (np.argmax(near) + 0.5) * step
+    offset = np.angle(np.exp(4j * (heading - best))) / 4  # (-π/4, π/4] from the nearest of the 4 axes at best
+    return float(np.angle(np.exp(4j * (best + offset[np.abs(offset) < window].mean()))) / 4)
 
 
 def _yaw_matrix(theta: float) -> np.ndarray:
