@@ -38,7 +38,7 @@ SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator
          "dishwasher", "oven", "stove", "microwave", "printer", "trash can", "backpack", "suitcase", "bathtub",
          "toilet", "piano", "mattress", "crate", "chest", "pillow", "cushion", "counter", "kitchen counter",
          "kitchen cabinet", "file cabinet", "chest of drawers", "drawer", "cardboard box", "storage box",
-         "tv stand"}  # fmt: skip
+         "tv stand", "book"}  # fmt: skip
 # Boxy furniture that stands against a wall: its unseen back is taken to reach a wall within 0.6 m. A box, a bin or
 # a backpack stands free: the unseen gap behind it stays empty.
 AGAINST_WALL = {"sofa", "bed", "cabinet", "nightstand", "refrigerator", "fridge", "washing machine", "dishwasher",
