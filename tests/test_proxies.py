@@ -105,14 +105,15 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
         assert len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get()) <= 500
     metrics = evaluate(built_scene, synth_scan)["proxies"]
     assert all(m["watertight"] and m["faces"] <= 500 for m in metrics.values())
-    # 40 frames: boxy furniture solid through (measured sofa 0.69, cabinet 0.90, box 0.94), round things completed
-    # all round (vase 0.70, bin 0.81), thin furniture fitted to its scanned parts (chairs 0.50-0.61, table 0.82;
-    # 0.16-0.24 and 0.17 with plain 5 cm voxels). The lamp's shade is not in 40 frames' reconstruction at all.
+    # 40 frames, exact volume IoU: boxy furniture solid through (measured sofa 0.68, cabinet 0.92, box 0.92), round
+    # things completed all round (vase 0.76, bin 0.79), thin furniture fitted to its scanned parts (chairs 0.64-0.70,
+    # table 0.78, monitor 0.77; 0.16-0.24 and 0.17 for chairs and table with plain 5 cm voxels). The lamp's shade is
+    # not in 40 frames' reconstruction at all.
     kind = {name: m["true_object"].split(" (")[0] for name, m in metrics.items()}
     bulky = [m for name, m in metrics.items() if kind[name] in ("sofa", "bed", "cabinet", "box", "vase", "trash can")]
-    assert len(bulky) >= 4 and all(m["volume_iou"] >= 0.6 and m["p95_distance_voxels"] <= 2 for m in bulky), bulky
-    thin = [m for name, m in metrics.items() if kind[name] in ("chair", "table")]
-    assert thin and all(m["volume_iou"] >= 0.45 and m["p95_distance_voxels"] <= 2 for m in thin), thin
+    assert len(bulky) >= 4 and all(m["volume_iou"] >= 0.63 and m["p95_distance_voxels"] <= 2 for m in bulky), bulky
+    thin = [m for name, m in metrics.items() if kind[name] in ("chair", "table", "monitor")]
+    assert len(thin) >= 4 and all(m["volume_iou"] >= 0.58 and m["p95_distance_voxels"] <= 2 for m in thin), thin
 
 
 def test_volume_iou_is_exact_for_thin_parts_wherever_they_lie():
@@ -393,6 +394,24 @@ def test_only_boards_are_completed_as_slabs():
     assert slab_rectangles(tops, occupied)[:, 9:, :].any()  # by voxels alone, the edge is a board
     out = slab_rectangles(tops, occupied, np.vstack([edge, seat]))
     assert not out[:, 9:, :].any() and out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2
+
+
+def test_furniture_stands_against_its_nearest_wall_not_every_wall_in_reach():
+    """A sofa 3 cm from its back wall and 40 cm from a side wall, a few points of which its mask took in: only the
+    back wall takes its shadows (seed 29's sofa was filled 9 cm out towards the side wall: p95 4.3 voxels); a
+    cabinet in a corner stands against both walls."""
+    from usdanim.scene.proxies import _backing_walls
+
+    rng = np.random.default_rng(0)
+    back = (np.array([0.0, 0.0, -1.0]), -1.0)  # z = 1, facing -z
+    side = (np.array([-1.0, 0.0, 0.0]), -1.4)  # x = 1.4
+    sofa = rng.uniform([-0.9, 0.0, 0.1], [1.0, 0.84, 0.97], (3000, 3))
+    stray = np.column_stack([np.full(20, 1.399), rng.uniform(0, 0.8, 20), rng.uniform(0.2, 0.9, 20)])
+    walls = _backing_walls(np.vstack([sofa, stray]), [FLOOR, back, side])
+    assert len(walls) == 1 and walls[0][1] == -1.0
+    cabinet = rng.uniform([0.9, 0.0, 0.5], [1.38, 0.9, 0.98], (3000, 3))
+    assert len(_backing_walls(cabinet, [FLOOR, back, side])) == 2
+    assert _backing_walls(sofa - [0.5, 0, 0.8], [FLOOR, back, side]) == []  # 83 and 90 cm out: against none
 
 
 def test_shadows_reach_the_corner_of_the_wall_and_the_floor():

@@ -226,7 +226,9 @@ def _make_proxy(
     behind = options.one_sided_thickness or 0.5 * v  # material assumed behind every seen surface (m)
     blockers = blockers or []
     floors = [(n, d) for n, d in blockers if n[1] > 0.9]  # turning the grid about +Y keeps a normal's y
-    cast_on = (blockers if options.against_wall else floors) if options.solid_inside else []
+    cast_on = (
+        (floors + _backing_walls(points, blockers) if options.against_wall else floors) if options.solid_inside else []
+    )
     on_floor = stands_on is None or any(abs(stands_on - d) <= STRUCTURE_MARGIN for _, d in floors)
     solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
                                  options.solid_inside, behind, cast_on, inside,
@@ -270,6 +272,19 @@ def _make_proxy(
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
     return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
+
+
+def _backing_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], reach: float = 0.6,
+                   corner: float = 0.1) -> list[tuple[np.ndarray, float]]:  # fmt: skip
+    """The walls (blockers with a horizontal normal) an object stands against: the nearest one by the 5th
+    percentile of its points' distances (n, 3; a few points of a wall its mask took in do not count), if within
+    ``reach``, and any other as near within ``corner`` m (a corner unit). A sofa 40 cm from a side wall is not
+    filled out to it (seed 29: 9 cm past its arm where the depth frames saw nothing, p95 4.3 voxels)."""
+    walls = [(n, d) for n, d in blockers if abs(n[1]) < 0.5]
+    if not walls or len(points) == 0:
+        return []
+    near = np.array([np.percentile(points @ n - d, 5) for n, d in walls])
+    return [w for w, q in zip(walls, near, strict=True) if q < reach and q <= near.min() + corner]
 
 
 def onto_floor(manifold: m3.Manifold, floors: list[tuple[np.ndarray, float]], voxel: float) -> m3.Manifold:
