@@ -44,6 +44,81 @@ def test_iou_matrix_matches_the_per_pair_loop_and_assignment_is_one_to_one():
     assert assign(np.array([[0.3, 0.5]]), 0.25).tolist() == [1]
 
 
+@pytest.mark.parametrize("distance", [0.8, 1.5, 4.0])
+def test_a_near_instance_projects_over_its_whole_footprint(distance):
+    """An instance's 2 cm voxels projected into the next frame cover the board they came from, near or far: at
+    0.8 m a voxel is 14 pixels wide, and its centre's cell alone covered a ninth of a table beside the camera walk,
+    so the table's every detection started a new instance (seed 29: 1-frame tables merged at the end with the
+    monitor on them, labelled monitor)."""
+    from usdanim.scene.instances import Instance, InstanceMap, voxel_keys
+
+    K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
+    imap = InstanceMap(K, (480, 640))
+    g = np.arange(-0.2, 0.2, 0.005)
+    board = np.stack([*np.meshgrid(g, g), np.full((len(g), len(g)), distance)], -1).reshape(-1, 3)
+    imap.instances = [Instance(0, np.unique(voxel_keys(board, 0.02)))]
+    depth = np.zeros((480, 640), dtype=np.float32)
+    u = np.round(K[0, 0] * board[:, 0] / board[:, 2] + K[0, 2]).astype(int)
+    v = np.round(K[1, 1] * board[:, 1] / board[:, 2] + K[1, 2]).astype(int)
+    depth[v, u] = distance
+    seen = np.zeros((120, 160), dtype=bool)
+    seen[v // 4, u // 4] = True  # the board's cells in the 1/4 grid
+    projected = imap._project_instances(depth, np.eye(4)) == 0
+    assert (projected & seen).sum() / (projected | seen).sum() > 0.75  # the rest: half a voxel at the edges
+
+
+def _board_frame(K, boxes, distance=1.5):
+    """Depth (480, 640) of boards at ``distance`` filling the pixel boxes (u0, v0, u1, v1), and their 3D points."""
+    depth = np.zeros((480, 640), dtype=np.float32)
+    for u0, v0, u1, v1 in boxes:
+        depth[v0:v1, u0:u1] = distance
+    v, u = np.nonzero(depth)
+    pts = np.column_stack([(u - K[0, 2]) / K[0, 0] * distance, (v - K[1, 2]) / K[1, 1] * distance,
+                           np.full(len(u), distance)])  # fmt: skip
+    return depth, pts
+
+
+def test_a_detection_joins_an_instance_of_another_kind_only_where_they_coincide():
+    """A chair detection overlapping a monitor's projection by a third starts its own instance (seed 23's monitor
+    took in a chair); a detection labelled "table" that coincides with the monitor joins it (a label confusion)."""
+    from usdanim.scan.detections import Detection, FrameDetections
+    from usdanim.scene.instances import Instance, InstanceMap, voxel_keys
+
+    K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
+    depth, pts = _board_frame(K, [(200, 200, 400, 300), (400, 200, 560, 300)])
+    monitor_px = pts[(pts[:, 0] < (400 - 320) / 577 * 1.5)]
+    mask = np.zeros((480, 640), dtype=np.uint8)
+    for label, (u0, u1), expect_new in [("chair", (300, 500), True), ("table", (215, 400), False)]:
+        imap = InstanceMap(K, (480, 640))
+        imap.instances = [Instance(0, np.unique(voxel_keys(monitor_px, 0.02)), scores={"monitor": 5.0})]
+        imap.instances[0].counts = np.full(len(imap.instances[0].voxels), 5)
+        mask[:] = 0
+        mask[200:300, u0:u1] = 7
+        dets = FrameDetections(mask.copy(), (Detection(7, {label: 0.9}, (u0, 200, u1, 300)),))
+        imap.integrate(1, depth, np.eye(4), dets, K)
+        assert (len(imap.instances) == 2) == expect_new, label
+
+
+def test_a_fragment_seen_once_merges_with_what_it_is_not_with_what_bled_onto_it():
+    """A monitor fragment seen in one frame overlaps the table's bleeding (voxels seen in few of its detections) and
+    the monitor's core: it joins the monitor, and the table stays a table (seed 23: such fragments merged into
+    the table and outvoted its label)."""
+    from usdanim.scene.instances import Instance, InstanceMap
+
+    monitor_vox = np.arange(1000, 1400, dtype=np.int64)
+    table_vox = np.arange(0, 1000, dtype=np.int64)
+    table = Instance(0, np.concatenate([table_vox, monitor_vox]), scores={"table": 40.0}, frames=set(range(40)))
+    table.counts = np.concatenate([np.full(1000, 30), np.full(400, 1)])  # the monitor is the table's bleeding
+    table.detections = 40
+    monitor = Instance(1, monitor_vox.copy(), np.full(400, 20), {"monitor": 20.0}, set(range(20)), 20)
+    fragment = Instance(2, monitor_vox[::2].copy(), np.ones(200, dtype=np.int64), {"monitor": 30.0}, {50}, 1)
+    imap = InstanceMap(np.eye(3), (480, 640))
+    imap.instances = [table, monitor, fragment]
+    kept = imap.finish()
+    assert sorted(i.label for i in kept) == ["monitor", "table"]
+    assert next(i for i in kept if i.label == "monitor").detections == 21
+
+
 def test_objects_meet_the_goals_on_the_synthetic_scan(built_scene, synth_scan):
     metrics = evaluate(built_scene, synth_scan)["objects"]
     assert metrics["precision"] >= 0.9, metrics

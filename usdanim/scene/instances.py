@@ -19,6 +19,8 @@ from ..scan.detections import FrameDetections
 from .association import assign, iou_matrix
 from .labels import is_structure, normalize
 
+MAX_SPLAT = 3  # cells: a voxel's footprint is splatted at most this far from its centre's cell
+
 
 @dataclass(frozen=True)
 class InstanceOptions:
@@ -184,7 +186,22 @@ class InstanceMap:
         # hidden behind what the sensor saw: not visible (no depth: keep, nothing to contradict it)
         visible = (measured == 0) | (z < measured + max(2.5 * o.voxel_size, 0.03))
         u, v, z, own = u[visible], v[visible], z[visible], own[visible]
-        cell = (v // s) * gw + (u // s)
+        # a voxel covers the cells of its footprint, not only its centre's: at 1 m a 2 cm voxel is 11 pixels wide,
+        # three cells, and centres alone covered a ninth of a near table (IoU 0.15 between consecutive frames)
+        reach = np.clip(np.round(0.5 * o.voxel_size * self.K[0, 0] / (z * s)), 0, MAX_SPLAT).astype(np.int64)
+        cu, cv = u // s, v // s
+        cells, zs, owners = [cv * gw + cu], [z], [own]
+        for dv in range(-MAX_SPLAT, MAX_SPLAT + 1):
+            for du in range(-MAX_SPLAT, MAX_SPLAT + 1):
+                sel = (reach >= max(abs(du), abs(dv))) & ((du != 0) | (dv != 0))
+                if not sel.any():
+                    continue
+                nu, nv = cu[sel] + du, cv[sel] + dv
+                ok = (nu >= 0) & (nu < gw) & (nv >= 0) & (nv < gh)
+                cells.append((nv * gw + nu)[ok])
+                zs.append(z[sel][ok])
+                owners.append(own[sel][ok])
+        cell, z, own = np.concatenate(cells), np.concatenate(zs), np.concatenate(owners)
         order = np.lexsort((own, z))  # nearest first, ties by instance index
         cell, own = cell[order], own[order]
         first = np.unique(cell, return_index=True)[1]
@@ -209,6 +226,14 @@ class InstanceMap:
             lut[k] = i
         det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
         iou = iou_matrix(det_compact, inst_grid, len(kept), len(self.instances))
+        # a detection joins an instance of another kind only when they mostly coincide (a label confusion): a chair
+        # beside a monitor overlapping its projection by a third is not the monitor
+        for i, k in enumerate(kept):
+            mine = _detection_distribution(dets.detections[k].labels)
+            for j in np.nonzero((iou[i] >= o.match_iou) & (iou[i] < o.merge_any_label))[0]:
+                inst = self.instances[j]
+                if mine and inst.scores and not _compatible(mine, inst.distribution()):
+                    iou[i, j] = 0.0
         matches = assign(iou, o.match_iou)
         for i, k in enumerate(kept):
             pixels = (det_ids == k) & (depth > 0)
@@ -249,9 +274,10 @@ class InstanceMap:
                 a = items[a_index]
                 for b_index in range(a_index + 1, len(items)):
                     b = items[b_index]
+                    # an instance seen once has no core yet: all its voxels, against the other's core (a fragment of
+                    # the monitor on a table, against the table's bleeding, took the table's label over)
                     ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
-                    if len(ca) == 0 or len(cb) == 0:
-                        ca, cb = a.voxels, b.voxels
+                    ca, cb = ca if len(ca) else a.voxels, cb if len(cb) else b.voxels
                     inter = np.intersect1d(ca, cb, assume_unique=True).size
                     overlap = inter / min(len(ca), len(cb))
                     if overlap < o.merge_overlap:
@@ -285,6 +311,17 @@ class InstanceMap:
             kept.append(inst)
         kept.sort(key=lambda i: (i.label, tuple(key_centres(i.voxels[:1], 1.0)[0]), len(i.voxels)))
         return kept
+
+
+def _detection_distribution(labels: dict[str, float]) -> dict[str, float]:
+    """A detection's phrase scores as a normalised label distribution, highest first (structure left out)."""
+    scores: dict[str, float] = {}
+    for phrase, score in labels.items():
+        label = normalize(phrase)
+        if label and not is_structure(label):
+            scores[label] = scores.get(label, 0.0) + score
+    total = sum(scores.values())
+    return {k: v / total for k, v in sorted(scores.items(), key=lambda kv: (-kv[1], kv[0]))} if total > 0 else {}
 
 
 def _compatible(a: dict[str, float], b: dict[str, float]) -> bool:
