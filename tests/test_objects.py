@@ -67,38 +67,6 @@ def test_a_near_instance_projects_over_its_whole_footprint(distance):
     assert (projected & seen).sum() / (projected | seen).sum() > 0.75  # the rest: half a voxel at the edges
 
 
-def _board_frame(K, boxes, distance=1.5):
-    """Depth (480, 640) of boards at ``distance`` filling the pixel boxes (u0, v0, u1, v1), and their 3D points."""
-    depth = np.zeros((480, 640), dtype=np.float32)
-    for u0, v0, u1, v1 in boxes:
-        depth[v0:v1, u0:u1] = distance
-    v, u = np.nonzero(depth)
-    pts = np.column_stack([(u - K[0, 2]) / K[0, 0] * distance, (v - K[1, 2]) / K[1, 1] * distance,
-                           np.full(len(u), distance)])  # fmt: skip
-    return depth, pts
-
-
-def test_a_detection_joins_an_instance_of_another_kind_only_where_they_coincide():
-    """A chair detection overlapping a monitor's projection by a third starts its own instance (seed 23's monitor
-    took in a chair); a detection labelled "table" that coincides with the monitor joins it (a label confusion)."""
-    from usdanim.scan.detections import Detection, FrameDetections
-    from usdanim.scene.instances import Instance, InstanceMap, voxel_keys
-
-    K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
-    depth, pts = _board_frame(K, [(200, 200, 400, 300), (400, 200, 560, 300)])
-    monitor_px = pts[(pts[:, 0] < (400 - 320) / 577 * 1.5)]
-    mask = np.zeros((480, 640), dtype=np.uint8)
-    for label, (u0, u1), expect_new in [("chair", (300, 500), True), ("table", (215, 400), False)]:
-        imap = InstanceMap(K, (480, 640))
-        imap.instances = [Instance(0, np.unique(voxel_keys(monitor_px, 0.02)), scores={"monitor": 5.0})]
-        imap.instances[0].counts = np.full(len(imap.instances[0].voxels), 5)
-        mask[:] = 0
-        mask[200:300, u0:u1] = 7
-        dets = FrameDetections(mask.copy(), (Detection(7, {label: 0.9}, (u0, 200, u1, 300)),))
-        imap.integrate(1, depth, np.eye(4), dets, K)
-        assert (len(imap.instances) == 2) == expect_new, label
-
-
 def test_a_fragment_seen_once_merges_with_what_it_is_not_with_what_bled_onto_it():
     """A monitor fragment seen in one frame overlaps the table's bleeding (voxels seen in few of its detections) and
     the monitor's core: it joins the monitor, and the table stays a table (seed 23: such fragments merged into

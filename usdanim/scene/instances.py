@@ -226,14 +226,6 @@ class InstanceMap:
             lut[k] = i
         det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
         iou = iou_matrix(det_compact, inst_grid, len(kept), len(self.instances))
-        # a detection joins an instance of another kind only when they mostly coincide (a label confusion): a chair
-        # beside a monitor overlapping its projection by a third is not the monitor
-        for i, k in enumerate(kept):
-            mine = _detection_distribution(dets.detections[k].labels)
-            for j in np.nonzero((iou[i] >= o.match_iou) & (iou[i] < o.merge_any_label))[0]:
-                inst = self.instances[j]
-                if mine and inst.scores and not _compatible(mine, inst.distribution()):
-                    iou[i, j] = 0.0
         matches = assign(iou, o.match_iou)
         for i, k in enumerate(kept):
             pixels = (det_ids == k) & (depth > 0)
@@ -311,17 +303,6 @@ class InstanceMap:
             kept.append(inst)
         kept.sort(key=lambda i: (i.label, tuple(key_centres(i.voxels[:1], 1.0)[0]), len(i.voxels)))
         return kept
-
-
-def _detection_distribution(labels: dict[str, float]) -> dict[str, float]:
-    """A detection's phrase scores as a normalised label distribution, highest first (structure left out)."""
-    scores: dict[str, float] = {}
-    for phrase, score in labels.items():
-        label = normalize(phrase)
-        if label and not is_structure(label):
-            scores[label] = scores.get(label, 0.0) + score
-    total = sum(scores.values())
-    return {k: v / total for k, v in sorted(scores.items(), key=lambda kv: (-kv[1], kv[0]))} if total > 0 else {}
 
 
 def _compatible(a: dict[str, float], b: dict[str, float]) -> bool:
