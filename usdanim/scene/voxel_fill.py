@@ -96,17 +96,17 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
                  solid_inside: bool = False, depth_behind: float = 0.0,
                  cast_on: list[tuple[np.ndarray, float]] | None = None,
-                 inside: np.ndarray | None = None, support: float | None = None) -> tuple:  # fmt: skip
+                 filled: np.ndarray | None = None, support: float | None = None) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
     ``depth_behind`` (m) behind them (every seen surface has material under it: a table top seen only from above
     keeps its thickness when its top lies near a voxel's lower face), plus the unseen space shut in by the object
     (``enclosed``) and the unseen rest of its seen horizontal boards (``slab_rectangles``: a seat half under a
     table) or, with ``solid_inside``, every voxel within the hull of the points and their shadows on the planes
     ``cast_on`` (default: the blockers; the floor, and the walls for furniture that stands against one) that no
-    camera saw through (space carving), and the voxels of points known to be ``inside`` (k, 3) it; never what lies
-    behind the floor or a wall, or below the ``support`` height (m) it stands on (a table top, which also closes
-    off the unseen inside of a stack of books on it). Points within ``STRUCTURE_MARGIN`` of the floor or a wall are
-    dropped first.
+    camera saw through (space carving), and the voxels of points known to be inside it (``filled`` (k, 3)); never
+    what lies behind the floor or a wall, or below the ``support`` height (m) it stands on (a table top, which also
+    closes off the unseen inside of a stack of books on it). Points within ``STRUCTURE_MARGIN`` of the floor or a
+    wall are dropped first.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities that the occupied voxels, the floor and the walls close off are filled. Returns (solid (X, Y, Z) bool,
@@ -134,8 +134,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     shape = tuple(reach.max(axis=0) - lo + 2)
     occ = np.zeros(shape, dtype=bool)
     occ[tuple(idx.T)] = True
-    if inside is not None and len(inside):  # within the grid of the surface: a solid of revolution lies in its ring
-        cells = np.floor(inside / voxel).astype(np.int64) - lo
+    if filled is not None and len(filled):  # within the grid of the surface: a solid of revolution lies in its ring
+        cells = np.floor(filled / voxel).astype(np.int64) - lo
         cells = cells[np.all((cells >= 1) & (cells < np.array(shape) - 1), axis=1)]
         occ[tuple(cells.T)] = True
     origin = lo * voxel
