@@ -443,3 +443,11 @@ def test_a_thin_foot_stands_on_its_table_not_a_part_thickness_into_it():
     proxy = make_proxy(points, ProxyOptions(), [FLOOR], free_space(views), normals)
     assert proxy.mesh.vertices[:, 1].min() == pytest.approx(0.75, abs=0.002)
     assert _is_closed(proxy.mesh)
+    # a fragment of something else 20 cm under the table in its mask (seed 23) does not hide the table top
+    rng = np.random.default_rng(0)
+    stray = np.column_stack([rng.uniform(0.3, 0.32, 60), rng.uniform(0.52, 0.55, 60), rng.uniform(-0.1, 0.1, 60)])
+    side = np.tile([1.0, 0.0, 0.0], (60, 1))
+    with_stray = make_proxy(np.vstack([points, stray]), ProxyOptions(), [FLOOR], free_space(views),
+                            np.vstack([normals, side]))  # fmt: skip
+    above = with_stray.mesh.vertices[with_stray.mesh.vertices[:, 1] > 0.7]
+    assert above[:, 1].min() == pytest.approx(0.75, abs=0.002)  # no patch of table top in it

@@ -67,11 +67,16 @@ def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel:
 def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_MARGIN) -> np.ndarray:
     """(n,) bool: upward-facing points (n, 3; normals (n, 3), +Y up) within ``margin`` of the object's lowest
     point: the table top around a vase's foot, which the object's mask took in (an object's own underside faces
-    down, and its lowest upward faces, a monitor's 2 cm foot, lie higher). None for objects under 3 margins tall."""
-    low = points[:, 1].min() if len(points) else 0.0
-    if len(points) == 0 or points[:, 1].max() - low < 3 * margin:
+    down, and its lowest upward faces, a monitor's 2 cm foot, lie higher). The lowest point of its main part (a
+    2 cm-connected cluster of at least half its points), not of a fragment of something else below it (seed 23's
+    monitor: 3 % of its points 20 cm under its table). None for objects under 3 margins tall."""
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    main = _main_cluster(np.floor(points / 0.02).astype(np.int64), 0.5)  # not a stray fragment below it
+    low = points[main, 1].min() if main.any() else points[:, 1].min()
+    if points[:, 1].max() - low < 3 * margin:
         return np.zeros(len(points), dtype=bool)
-    support = (normals[:, 1] > 0.8) & (points[:, 1] < low + margin)
+    support = (normals[:, 1] > 0.8) & (np.abs(points[:, 1] - low) < margin)
     return support if not support.all() else np.zeros(len(points), dtype=bool)
 
 
