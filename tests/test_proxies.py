@@ -194,6 +194,18 @@ def _box(lo, hi) -> trimesh.Trimesh:
     return box
 
 
+def _with_table_top(pts, normals, keep, views, foot, depth=0.15, step=0.01):
+    """The seen points (``keep``) of an object on a table top at 0.75 m plus what its mask also took in: the seen
+    table top within 0.2 m (x) and ``depth`` (z) of the origin, outside its ``foot`` (a function of (m, 3) points
+    that is True where the object stands), facing up."""
+    xs, zs = np.linspace(-0.2, 0.2, 41), np.linspace(-depth, depth, int(round(2 * depth / step)) + 1)
+    rim = np.stack(np.meshgrid(xs, [0.75], zs), -1).reshape(-1, 3)
+    rim = rim[~foot(rim)]
+    rim = rim[visible(rim, views)]
+    up = np.tile([0.0, 1.0, 0.0], (len(rim), 1))
+    return np.vstack([pts[keep], rim]), np.vstack([normals[keep], up])
+
+
 def test_unseen_back_reaches_the_wall_only_for_furniture_that_stands_against_one():
     """A sofa 2 cm from the wall, whose back's top was not scanned: boxy furniture that stands against a wall
     (``against_wall``) fills its unseen back up to the wall; other boxy objects only down to the floor."""
@@ -270,13 +282,12 @@ def test_round_thing_seen_from_one_side_is_completed_all_round_and_not_sunk_into
     views = [depth_view([vase, table], [x, 1.3, -1.6], [0.0, 0.85, 0.0]) for x in (-0.2, 0.0, 0.2)]
     pts, normals = sample_faces(np.asarray(vase.vertices), np.asarray(vase.faces), 0.01)
     keep = visible(pts, views)
+
     # the object's mask also took in the table top round its foot
-    rim = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 41), [0.75], np.linspace(-0.2, 0.2, 41)), -1).reshape(-1, 3)
-    rim = rim[np.linalg.norm(rim[:, [0, 2]] - [0.013, -0.021], axis=1) > 0.095]
-    rim = rim[visible(rim, views)]
-    points = np.vstack([pts[keep], rim])
-    up = np.tile([0.0, 1.0, 0.0], (len(rim), 1))
-    normals = np.vstack([normals[keep], up])
+    def foot(q):
+        return np.linalg.norm(q[:, [0, 2]] - [0.013, -0.021], axis=1) <= 0.095
+
+    points, normals = _with_table_top(pts, normals, keep, views, foot, depth=0.2)
     free = free_space(views)
     blockers = [FLOOR]
     proxy = make_proxy(points, ProxyOptions(), blockers, free, normals)
@@ -344,11 +355,11 @@ def test_stack_on_a_table_is_solid_down_to_the_table():
     pts, normals = sample_faces(np.asarray(stack.vertices), np.asarray(stack.faces), 0.01)
     keep = visible(pts, views)
     assert keep[normals[:, 2] > 0.9].mean() < 0.05  # its back was hardly seen, its -x side under a tenth
-    rim = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 41), [0.75], np.linspace(-0.15, 0.15, 31)), -1).reshape(-1, 3)
-    rim = rim[(np.abs(rim[:, 0]) > 0.125) | (np.abs(rim[:, 2]) > 0.09)]
-    rim = rim[visible(rim, views)]
-    points = np.vstack([pts[keep], rim])
-    normals = np.vstack([normals[keep], np.tile([0.0, 1.0, 0.0], (len(rim), 1))])
+
+    def foot(q):
+        return (np.abs(q[:, 0]) <= 0.125) & (np.abs(q[:, 2]) <= 0.09)
+
+    points, normals = _with_table_top(pts, normals, keep, views, foot)
     proxy = make_proxy(points, ProxyOptions(), [FLOOR], free_space(views), normals)
     # measured 0.92; 0.84 when the table closed nothing off, its bottom layer empty
     assert _is_closed(proxy.mesh) and _iou(proxy.mesh, stack) > 0.88
@@ -435,11 +446,11 @@ def test_a_thin_foot_stands_on_its_table_not_a_part_thickness_into_it():
     views = [depth_view([monitor, table], [x, 1.5, -1.4], [0.0, 0.9, 0.0]) for x in (-0.5, 0.0, 0.5)]
     pts, normals = sample_faces(np.asarray(monitor.vertices), np.asarray(monitor.faces), 0.01)
     keep = visible(pts, views)
-    rim = np.stack(np.meshgrid(np.linspace(-0.2, 0.2, 41), [0.75], np.linspace(-0.15, 0.15, 31)), -1).reshape(-1, 3)
-    rim = rim[(np.abs(rim[:, 0]) > 0.105) | (np.abs(rim[:, 2]) > 0.085)]
-    rim = rim[visible(rim, views)]
-    points = np.vstack([pts[keep], rim])
-    normals = np.vstack([normals[keep], np.tile([0.0, 1.0, 0.0], (len(rim), 1))])
+
+    def foot(q):
+        return (np.abs(q[:, 0]) <= 0.105) & (np.abs(q[:, 2]) <= 0.085)
+
+    points, normals = _with_table_top(pts, normals, keep, views, foot)
     proxy = make_proxy(points, ProxyOptions(), [FLOOR], free_space(views), normals)
     assert proxy.mesh.vertices[:, 1].min() == pytest.approx(0.75, abs=0.002)
     assert _is_closed(proxy.mesh)
