@@ -145,7 +145,8 @@ def volume_iou(proxy: TriMesh, truth: TriMesh, step: float = 0.01) -> float:
     import manifold3d as m3
 
     p = _solid(proxy)
-    parts = [_solid(part) for part in _parts(truth)]
+    truth_parts = _parts(truth)
+    parts = [_solid(part) for part in truth_parts]
     if p is not None and parts and all(q is not None for q in parts):
         t = m3.Manifold.batch_boolean(parts, m3.OpType.Add)
         union = (p + t).volume()
@@ -156,7 +157,7 @@ def volume_iou(proxy: TriMesh, truth: TriMesh, step: float = 0.01) -> float:
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     inside_p = _occupancy(proxy, grid)
     inside_t = np.zeros(len(grid), dtype=bool)
-    for part in _parts(truth):
+    for part in truth_parts:
         inside_t |= _occupancy(part, grid)
     return float(np.sum(inside_p & inside_t) / max(np.sum(inside_p | inside_t), 1))
 
