@@ -226,9 +226,9 @@ def _make_proxy(
     behind = options.one_sided_thickness or 0.5 * v  # material assumed behind every seen surface (m)
     blockers = blockers or []
     floors = [(n, d) for n, d in blockers if n[1] > 0.9]  # turning the grid about +Y keeps a normal's y
-    cast_on = (
-        (floors + _backing_walls(points, blockers) if options.against_wall else floors) if options.solid_inside else []
-    )
+    cast_on = []  # where boxy furniture's unseen parts reach: the floor, and the wall it stands against
+    if options.solid_inside:
+        cast_on = floors + _backing_walls(points, blockers) if options.against_wall else floors
     on_floor = stands_on is None or any(abs(stands_on - d) <= STRUCTURE_MARGIN for _, d in floors)
     solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
                                  options.solid_inside, behind, cast_on, inside,
