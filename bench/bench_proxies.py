@@ -24,7 +24,7 @@ from _machine import describe
 import usdanim.build as build_module
 from usdanim import evaluation
 from usdanim.scene.mesh import TriMesh
-from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
+from usdanim.scene.proxies import make_proxy, sample_faces
 
 
 def _reconstruct(scan: Path):
@@ -70,7 +70,7 @@ def main() -> None:
         model, options, free = _reconstruct(scan)
         truth = _true_objects(scan, model) if (scan / "ground_truth").is_dir() else {}
     blockers = build_module.proxy_blockers(model.segmentation.planes)
-    ours = ProxyOptions(options.proxy_voxel_size, options.proxy_faces, options.proxy_voxel_size)
+    ours = build_module.proxy_options(options, "")  # the build's voxel size and budget; the fill per label below
     plain = dataclasses.replace(ours, fit_surface=False, complete_round=False)
     print(f"machine: {describe()}")
     print(f"scan: {scan if args.scan else 'synth seed 3, 120 frames'}, {len(model.objects)} objects, "
