@@ -166,6 +166,9 @@ def test_grid_turns_with_the_sides_not_with_stray_normals():
     assert np.degrees(object_yaw(normals)) == pytest.approx(10, abs=0.5)
     mean = np.degrees(np.angle(np.exp(4j * np.arctan2(normals[:, 2], normals[:, 0])).mean()) / 4)
     assert abs(mean - 10) > 3  # what the mean of all of them said
+    exact = np.radians(15.876 + 90 * np.arange(4).repeat(50))  # a clean mesh: every side normal in one 0.5° bin
+    exact_normals = np.stack([np.cos(exact), np.zeros(200), np.sin(exact)], 1)
+    assert np.degrees(object_yaw(exact_normals)) == pytest.approx(15.876, abs=1e-6)
     round_thing = rng.uniform(0, 2 * np.pi, 2000)
     assert object_yaw(np.stack([np.cos(round_thing), np.zeros(2000), np.sin(round_thing)], 1)) == 0.0
 

@@ -134,7 +134,11 @@ def object_yaw(normals: np.ndarray, window: float = np.radians(5), min_share: fl
     near = sum(np.roll(counts, k) for k in range(-half, half + 1))  # per 0.5° bin: normals within the window
     if near.max() < min_share * len(heading):
         return 0.0
-    best = (np.argmax(near) + 0.5) * step
+    top = near == near.max()  # one bin, or on a clean mesh a plateau of equal windows round one bin: its middle
+    peak = int(np.argmax(top))
+    left = next(k for k in range(bins) if not top[(peak - k - 1) % bins])
+    right = next(k for k in range(bins) if not top[(peak + k + 1) % bins])
+    best = (peak + (right - left) / 2 + 0.5) * step
     offset = np.angle(np.exp(4j * (heading - best))) / 4  # (-π/4, π/4] from the nearest of the 4 axes at best
     return float(np.angle(np.exp(4j * (best + offset[np.abs(offset) < window].mean()))) / 4)
 
