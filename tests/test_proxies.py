@@ -465,3 +465,50 @@ def test_a_thin_foot_stands_on_its_table_not_a_part_thickness_into_it():
                             np.vstack([normals, side]))  # fmt: skip
     above = with_stray.mesh.vertices[with_stray.mesh.vertices[:, 1] > 0.7]
     assert above[:, 1].min() == pytest.approx(0.75, abs=0.002)  # no patch of table top in it
+
+
+@pytest.mark.parametrize("rear_seen", [False, True])
+def test_thin_board_fused_too_thick_gets_its_thickness_from_the_depth_frames(rear_seen):
+    """A 4 cm board (a chair back) whose fused far side lies 2 cm out, as TSDF fusion leaves it: a surface at the
+    truncation behind the seen side where no frame faced the far side (then it is the assumed part thickness behind
+    the seen side), or the far side pulled out by the many frames of the other side (then it goes where the frames
+    that face it saw it). The fused surface alone gives 6 cm (IoU 0.67)."""
+    board = trimesh.creation.box(extents=(0.44, 0.45, 0.04))
+    board.apply_translation([0.012, 0.675, 0.0])
+    fused = trimesh.creation.box(extents=(0.44, 0.45, 0.06))
+    fused.apply_translation([0.012, 0.675, 0.01])  # front (-z) where it is, far side 2 cm out
+    pts, normals = sample_faces(np.asarray(fused.vertices), np.asarray(fused.faces), 0.01)
+    floor = [(np.array([0.0, 1.0, 0.0]), 0.0)]
+    around = np.radians(np.arange(0, 360, 30) if rear_seen else np.arange(200, 345, 20))
+    views = [depth_view([board], [1.5 * np.cos(a), 1.1, 1.5 * np.sin(a)], [0.0, 0.675, 0.0]) for a in around]
+    proxy = make_proxy(pts, ProxyOptions(0.05, 500), floor, free_space(views), normals)
+    lo, hi = proxy.mesh.vertices.min(axis=0), proxy.mesh.vertices.max(axis=0)
+    assert _is_closed(proxy.mesh)
+    assert lo[2] == pytest.approx(-0.02, abs=0.005) and hi[2] == pytest.approx(0.02, abs=0.006)
+    assert _iou(proxy.mesh, board) > 0.85
+    unfitted = make_proxy(pts, ProxyOptions(0.05, 500), floor, None, normals)
+    assert unfitted.mesh.vertices[:, 2].max() == pytest.approx(0.04, abs=0.005)  # what the fused surface says
+
+
+def test_surface_offsets_see_through_depth_noise_and_only_from_the_front():
+    """How far in front of the surface the frames saw points, as the median over frames and then over a facet's
+    points: 2 cm depth noise (a structured-light camera at 4 m) cancels to a few mm, where asking whether any
+    frame saw past a point calls even points behind the surface free; frames behind the surface have no say."""
+    from depth_views import K
+
+    from usdanim.scene.voxel_fill import FreeSpace
+
+    rng = np.random.default_rng(1)
+    wall_z = 4.0  # a wall 4 m in front of cameras at the origin looking down +z (OpenCV axes)
+    depths = np.stack([np.round(1000 * (wall_z + rng.normal(0, 0.02, (120, 160)))) for _ in range(25)])
+    fs = FreeSpace(depths.astype(np.uint16), np.repeat(np.eye(4)[None], 25, axis=0), K)
+    grid = np.stack(np.meshgrid(np.linspace(-0.6, 0.6, 8), np.linspace(-0.4, 0.4, 5)), -1).reshape(-1, 2)
+    towards = np.tile([0.0, 0.0, -1.0], (len(grid), 1))  # outward: to the cameras
+    for ahead in (0.01, -0.01):
+        points = np.column_stack([grid, np.full(len(grid), wall_z - ahead)])
+        offset, count = fs.surface_offsets(points, towards)
+        assert count.min() >= 20  # a frame whose noise put the wall 5 cm nearer takes the point for hidden
+        assert np.median(offset) == pytest.approx(ahead, abs=0.002)
+        assert fs.seen_free(points, 0.005).all()  # some frame saw past every point, even 1 cm behind the wall
+    offset, count = fs.surface_offsets(points, -towards)
+    assert not count.any() and np.isnan(offset).all()

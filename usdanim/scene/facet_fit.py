@@ -8,11 +8,18 @@ import numpy as np
 from scipy import ndimage
 
 from .mesh import TriMesh
-from .voxel_fill import shadows, thin_out
+from .voxel_fill import FreeSpace, shadows, thin_out
 
 # A facet moves when this share of it saw the surface. At 1/3, half-seen facets (a chair's back, a bin's side) stayed
 # on the voxel face: mean volume IoU over 33 synth objects 0.663 at 1/3, 0.669 at 1/5, 0.665 at 1/8.
 SEEN_SHARE = 0.2
+# Carving by the depth frames (``_carve``)
+CARVE_MIN_FRAMES = 3  # frames that face and see a sample point, at least
+CARVE_SAMPLES = 64  # per facet, at most
+CARVE_MIN_FACES = 4  # smaller facets (the steps of a round thing's staircase) stay
+CARVE_DEPTH = 0.6  # voxel: at most this much deeper than the scan put the facet
+CARVE_MIN_HITS = 8  # samples on the object (not beside it) per facet, at least, and at least this share of them
+CARVE_MIN_SHARE = 0.25
 
 
 def _group_quantile(values: np.ndarray, groups: np.ndarray, n: int, q: float = 0.5,
@@ -64,6 +71,7 @@ def facet_offsets(
     normals: np.ndarray,
     thickness: float | None = None,
     min_points: int = 5,
+    free_space: FreeSpace | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """How far each flat facet of the voxel solid's surface moves inward to sit on the scanned surface.
 
@@ -71,8 +79,10 @@ def facet_offsets(
     over the voxels behind it, of how deep inside the voxel the scanned surface facing the same way lies
     (``_voxel_extents``), if at least a third of those voxels hold ``min_points`` such points. A facet that saw
     no surface of its own (a seat's or a table top's underside) takes, given ``thickness``, the surface seen from
-    the other side pushed back by that thickness; otherwise it stays (a filled inside). At most 0.9 voxel: a 3 cm
-    table leg in a 5 cm voxel gets its 3 cm back, and no voxel is emptied.
+    the other side pushed back by that thickness; otherwise it stays (a filled inside). Given the depth frames
+    (``free_space``), a facet goes deeper where they saw its surface deeper than the fused mesh has it, and takes
+    the thickness prior where no frame saw a surface at all (``_carve``). At most 0.9 voxel: a 3 cm table leg in a
+    5 cm voxel gets its 3 cm back, and no voxel is emptied.
 
     Returns, per axis: (labels (.., n_axis + 1, ..) int per face position along that axis (position p lies
     between voxels p - 1 and p): facet index or 0; offsets (facets + 1,) metres, signed along the axis).
@@ -97,21 +107,81 @@ def facet_offsets(
             faces = below & ~above if outward == 1 else ~below & above
             comp, n = ndimage.label(faces, structure=structure)
             size = np.bincount(comp.ravel(), minlength=n + 1)
-            move = np.full(n + 1, np.nan)
-            for lo, hi in evidence:  # real surface first, then the thickness prior where it saw none
+            medians = []  # per evidence: the real surface, then the thickness prior
+            scanned = None  # the faces whose voxel behind holds the facet's own scanned surface
+            for lo, hi in evidence:
                 # depth of the surface inside the voxel behind each face, as a fraction of the voxel
                 extent = np.pad(1.0 - hi[axis] if outward == 1 else lo[axis], pad, constant_values=np.nan)
                 behind = np.take(extent, behind_index[outward], axis=axis)
                 median = _group_quantile(behind.ravel(), comp.ravel(), n)
                 seen = np.bincount(comp[np.isfinite(behind) & (comp > 0)], minlength=n + 1)
                 median[seen < size * SEEN_SHARE] = np.nan
-                move = np.where(np.isnan(move), median, move)
-            move = np.clip(np.nan_to_num(move[1:], nan=0.0), 0.0, 0.9)
+                if scanned is None:
+                    scanned = np.where(np.isfinite(behind) & np.isfinite(median)[comp], comp, 0)
+                medians.append(np.clip(median[1:], 0.0, 0.9))
+            move = medians[0]
+            if free_space is not None and n:
+                deeper, unseen = _carve(np.nan_to_num(move), scanned, axis, outward, origin, voxel, free_space)
+                move = np.minimum(move + deeper, 0.9)
+                if len(medians) > 1:  # fused where no frame saw a surface (past a thin board's far side)
+                    move = np.where(unseen & np.isfinite(medians[1]), medians[1], move)
+            for prior in medians[1:]:  # the thickness prior where it saw none
+                move = np.where(np.isnan(move), prior, move)
+            move = np.nan_to_num(move, nan=0.0)
             offsets.append(-outward * move * voxel)
             labels[comp > 0] = comp[comp > 0] + count
             count += n
         out.append((labels, np.concatenate(offsets)))
     return out
+
+
+def _carve(move: np.ndarray, comp: np.ndarray, axis: int, outward: int, origin: np.ndarray, voxel: float,
+           free_space: FreeSpace) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """What the depth frames say of each facet's fitted plane (``move``: (n,) fractions of a voxel inward):
+    ((n,) how much deeper (fraction of a voxel, at most ``CARVE_DEPTH``) they saw its surface, (n,) bool: no frame
+    saw a surface there). The fused mesh puts a thin board's far side, seen from fewer frames, 1-2 cm out, and
+    where no frame faced it at all, a surface at the TSDF's truncation behind the seen side (a 4 cm chair back
+    fuses 6 cm thick); it rounds legs.
+
+    Per facet (``comp``: labels 1..n of its faces at positions along ``axis`` between voxels p - 1 and p, facing
+    ``outward`` ±1; only the faces in front of its own scanned surface; facets of ``CARVE_MIN_FACES`` or more), up
+    to ``CARVE_SAMPLES`` points on its plane and each one's median depth-frame offset in front of the surface
+    (``FreeSpace.surface_offsets``). Those within reach (not passing beside the object: a vase's narrow top is not
+    judged by the part of its facet beside it) move it by their median if there are enough of them; if there are
+    not, the facet was seen through or never faced."""
+    n = len(move)
+    deeper = np.zeros(n)
+    unseen = np.zeros(n, dtype=bool)
+    idx = np.array(np.nonzero(comp)).T  # (f, 3) face positions
+    label = comp[tuple(idx.T)]
+    big = np.bincount(label, minlength=n + 1) >= CARVE_MIN_FACES
+    idx, label = idx[big[label]], label[big[label]]
+    if len(label) == 0:
+        return deeper, unseen
+    corners = np.array([[a, b] for a in (0.25, 0.75) for b in (0.25, 0.75)])  # 4 samples per face
+    others = [a for a in range(3) if a != axis]
+    idx = np.repeat(idx, 4, axis=0).astype(float)
+    idx[:, others] += np.tile(corners, (len(label), 1))
+    label = np.repeat(label, 4)
+    order = np.lexsort((np.arange(len(label)) * 7919 % 104729, label))  # a deterministic spread within each facet
+    idx, label = idx[order], label[order]
+    first = np.searchsorted(label, label)
+    keep = np.arange(len(label)) - first < CARVE_SAMPLES
+    idx, label = idx[keep], label[keep]
+    points = origin + idx * voxel
+    points[:, axis] -= outward * move[label - 1] * voxel  # on the facet's fitted plane
+    direction = np.zeros((len(label), 3))
+    direction[:, axis] = outward
+    offset, count = free_space.surface_offsets(points, direction)
+    reach = CARVE_DEPTH * voxel
+    hits = (count >= CARVE_MIN_FRAMES) & (offset < reach)  # the others pass beside the object, or no frame faced
+    samples = np.bincount(label, minlength=n + 1)
+    on = np.bincount(label[hits], minlength=n + 1)
+    confirmed = (on >= np.maximum(CARVE_MIN_HITS, CARVE_MIN_SHARE * samples)) & (samples > 0)
+    for c in np.nonzero(confirmed)[0]:
+        deeper[c - 1] = float(np.clip(np.median(offset[hits & (label == c)]), 0.0, reach)) / voxel
+    unseen[:] = ~confirmed[1:] & (samples[1:] > 0)
+    return deeper, unseen
 
 
 def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float,
@@ -147,11 +217,13 @@ def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float,
 
 
 def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, voxel: float,
-                points: np.ndarray, normals: np.ndarray, thickness: float | None) -> m3.Manifold:  # fmt: skip
+                points: np.ndarray, normals: np.ndarray, thickness: float | None,
+                free_space: FreeSpace | None = None) -> m3.Manifold:  # fmt: skip
     """The voxel union with its facets moved onto the scan (``facet_offsets``); the union itself when the moved
     surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
     mesh = manifold_to_mesh(manifold)
-    fitted = snap_to_facets(mesh, origin, voxel, facet_offsets(solid, origin, voxel, points, normals, thickness))
+    offsets = facet_offsets(solid, origin, voxel, points, normals, thickness, free_space=free_space)
+    fitted = snap_to_facets(mesh, origin, voxel, offsets)
     result = mesh_to_manifold(fitted.vertices, fitted.faces)
     if result is None or result.volume() < 0.1 * manifold.volume():
         return manifold

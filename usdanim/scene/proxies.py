@@ -14,8 +14,9 @@
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
 4. Fitted to the scan: each flat facet of that voxel surface moves inward onto the scanned surface facing its way
    (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again; an unseen underside sits a part's
-   thickness below the seen top. Then cut to the convex hull of what is known to be the object (``trim_to_hull``)
-   and set down on the floor (``onto_floor``).
+   thickness below the seen top; where the depth frames saw the surface deeper than the fused mesh, or saw none
+   (the far side of a thin board that TSDF fusion thickens), the facet follows them. Then cut to the convex hull
+   of what is known to be the object (``trim_to_hull``) and set down on the floor (``onto_floor``).
 5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
    only if that fails to stay closed, with growing tolerance.
 
@@ -245,7 +246,7 @@ def _make_proxy(
         # boxy furniture is solid through to its hull and shadows: an unseen side is where they end, not a part's
         # thickness behind the seen one (a sofa's back against the wall)
         thickness = None if options.solid_inside else options.one_sided_thickness
-        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness)
+        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space)
         manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
         manifold = onto_floor(manifold, floors, v)
         if not on_floor:

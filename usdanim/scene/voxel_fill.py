@@ -42,6 +42,38 @@ class FreeSpace:
             free |= ok & (d > 0) & (z < d - margin)
         return free
 
+    def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05,
+                        min_cos: float = 0.3) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """((n,) m, (n,) int): per point (n, 3) with an outward direction (n, 3), how far in front of the surface
+        the depth frames saw along that direction (negative: behind it), the median over the frames that face
+        it (within acos ``min_cos``) and see it (not behind something else, more than ``occluded`` m in front of
+        it); NaN where none do; and how many did. A median, so depth noise (1-2 cm at 3-4 m) cancels, where a vote
+        of 'saw past it' or not counts every frame whose noise fell on the far side."""
+        residual = np.full((len(self.depths), len(points)), np.nan, dtype=np.float32)
+        h, w = self.depths.shape[1:]
+        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
+            p = points @ m[:3, :3].T + m[:3, 3]
+            z = p[:, 2]
+            ok = z > 0.1
+            dist = np.linalg.norm(p, axis=1)
+            cos = -np.einsum("ij,ij->i", p, normals @ m[:3, :3].T) / np.maximum(dist, 1e-9)
+            ok &= cos > min_cos
+            u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
+            v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
+            ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            if not ok.any():
+                continue
+            d = np.zeros(len(points))
+            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
+            along = (d - z) * dist / np.where(ok, z, 1) * cos  # the ray's excess, along the outward direction
+            ok &= (d > 0) & (along > -occluded)
+            residual[k, ok] = along[ok]
+        count = np.count_nonzero(np.isfinite(residual), axis=0)
+        out = np.full(len(points), np.nan)
+        if count.any():
+            out[count > 0] = np.nanmedian(residual[:, count > 0], axis=0)
+        return out, count
+
 
 def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float,
             reach: float = 0.6) -> np.ndarray:  # fmt: skip
