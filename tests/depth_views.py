@@ -13,16 +13,22 @@ W, H = 160, 120
 K = np.array([[140.0, 0.0, 79.5], [0.0, 140.0, 59.5], [0.0, 0.0, 1.0]])
 
 
-def depth_view(meshes, eye, target) -> tuple[np.ndarray, np.ndarray]:
-    """((H, W) uint16 depth in mm, 0 where nothing is hit; (4, 4) camera-to-world pose) of ``meshes`` seen from
-    ``eye`` looking at ``target``."""
+# a ScanNet depth camera: 640 x 480, 3 mm pixels at 1.7 m, for what needs centimetres (a board's edge)
+SCANNET_K = np.array([[577.6, 0.0, 318.9], [0.0, 578.7, 242.7], [0.0, 0.0, 1.0]])
+
+
+def depth_view(meshes, eye, target, k: np.ndarray = K) -> tuple[np.ndarray, np.ndarray]:
+    """((h, w) uint16 depth in mm, 0 where nothing is hit; (4, 4) camera-to-world pose) of ``meshes`` seen from
+    ``eye`` looking at ``target``, by a camera of intrinsics ``k`` (W x H pixels, or 640 x 480 for
+    ``SCANNET_K``)."""
     pose = look_at(np.asarray(eye, float), np.asarray(target, float))
-    u, v = np.meshgrid(np.arange(W), np.arange(H))
-    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], -1)
+    w, h = (W, H) if k is K else (640, 480)
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    rays_cam = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones_like(u, float)], -1)
     dirs = rays_cam.reshape(-1, 3) @ pose[:3, :3].T
     rays = np.hstack([np.repeat(pose[None, :3, 3], len(dirs), 0), dirs]).astype(np.float32)
     hit = raycasting_scene(meshes).cast_rays(open3d().core.Tensor(rays))["t_hit"].numpy()
-    z = np.where(np.isfinite(hit), hit, 0.0).reshape(H, W)  # t along a ray of unit z: the depth itself
+    z = np.where(np.isfinite(hit), hit, 0.0).reshape(h, w)  # t along a ray of unit z: the depth itself
     return np.round(z * 1000.0).astype(np.uint16), pose
 
 
@@ -36,13 +42,13 @@ def ring_of_views(meshes, target, radius: float, height: float, count: int = 12)
     return views
 
 
-def free_space(views):
-    """A ``FreeSpace`` of the views (depth, pose) from ``depth_view``."""
+def free_space(views, k: np.ndarray = K):
+    """A ``FreeSpace`` of the views (depth, pose) from ``depth_view`` with intrinsics ``k``."""
     from usdanim.scene.voxel_fill import FreeSpace
 
     depths = np.stack([d for d, _ in views])
     world_to_cam = np.stack([np.linalg.inv(pose) for _, pose in views])
-    return FreeSpace(depths, world_to_cam, K)
+    return FreeSpace(depths, world_to_cam, k)
 
 
 def visible(points: np.ndarray, views, tolerance: float = 0.01) -> np.ndarray:

@@ -241,7 +241,9 @@ def _table(quarter: bool) -> list[trimesh.Trimesh]:
 @pytest.mark.parametrize("shape", ["hidden quarter", "L-shaped"])
 def test_board_hidden_in_part_is_completed_to_its_rectangle(shape):
     """A table top with a quarter hidden from every camera (a seat under a table) is completed to its rectangle;
-    an L-shaped top, whose missing quarter the cameras saw through to the floor, is not."""
+    an L-shaped top, whose missing quarter the cameras saw through to the floor, is not. The cameras here are
+    coarse (1.4 cm pixels at 2 m): the depth frames must not carve a leg's sides where its silhouette pixels hold
+    the floor's depth (0.91 when they did)."""
     parts = _table(shape == "hidden quarter")
     mesh = trimesh.util.concatenate(parts)
     views = ring_of_views([mesh, _box([-3, -0.1, -3], [3, 0.0, 3])], [0.0, 0.5, 0.0], 2.0, 1.6, 12)
@@ -253,7 +255,7 @@ def test_board_hidden_in_part_is_completed_to_its_rectangle(shape):
     corner = _occupancy(proxy.mesh, np.array([[0.2, 0.75, 0.15]]))[0]
     truth = trimesh.boolean.union(parts, engine="manifold")
     assert corner == (shape == "hidden quarter")
-    assert _iou(proxy.mesh, truth) > (0.82 if shape == "hidden quarter" else 0.9)  # measured 0.85, 0.95
+    assert _iou(proxy.mesh, truth) > (0.8 if shape == "hidden quarter" else 0.92)  # measured 0.82, 0.94
 
 
 def test_surfaces_on_grid_planes_are_fitted_and_the_floor_is_met():

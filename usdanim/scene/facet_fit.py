@@ -69,7 +69,7 @@ def facet_offsets(
     voxel: float,
     points: np.ndarray,
     normals: np.ndarray,
-    thickness: float | None = None,
+    thickness: float | np.ndarray | None = None,
     min_points: int = 5,
     free_space: FreeSpace | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -89,7 +89,8 @@ def facet_offsets(
     """
     evidence = [_voxel_extents(solid.shape, origin, voxel, points, normals, min_points)]
     if thickness is not None:  # the far side of one-sided thin parts, facing away from the seen side
-        evidence.append(_voxel_extents(solid.shape, origin, voxel, points - thickness * normals, -normals, min_points))
+        far = points - np.reshape(thickness, (-1, 1)) * normals
+        evidence.append(_voxel_extents(solid.shape, origin, voxel, far, -normals, min_points))
     out = []
     for axis in range(3):
         pad = [(1, 1) if a == axis else (0, 0) for a in range(3)]
@@ -217,7 +218,7 @@ def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float,
 
 
 def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, voxel: float,
-                points: np.ndarray, normals: np.ndarray, thickness: float | None,
+                points: np.ndarray, normals: np.ndarray, thickness: float | np.ndarray | None,
                 free_space: FreeSpace | None = None) -> m3.Manifold:  # fmt: skip
     """The voxel union with its facets moved onto the scan (``facet_offsets``); the union itself when the moved
     surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
@@ -234,7 +235,7 @@ def trim_to_hull(
     manifold: m3.Manifold,
     points: np.ndarray,
     normals: np.ndarray,
-    thickness: float,
+    thickness: float | np.ndarray,
     cast_on: list[tuple[np.ndarray, float]],
     voxel: float,
 ) -> m3.Manifold:
@@ -242,7 +243,7 @@ def trim_to_hull(
     thickness behind them, and (boxy furniture) their shadows on the planes ``cast_on`` (floor, walls it stands
     against; none for other objects). Voxel corners that stick out past a round object's sides go; nothing scanned
     is lost. The proxy itself when the cut loses too much."""
-    known = [points, points - thickness * normals, shadows(points, cast_on, voxel)]
+    known = [points, points - np.reshape(thickness, (-1, 1)) * normals, shadows(points, cast_on, voxel)]
     known = thin_out(np.vstack(known), 0.01)
     hull = m3.Manifold.hull_points(np.ascontiguousarray(known, dtype=np.float64))
     cut = manifold ^ hull

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import manifold3d as m3
 import numpy as np
 
+from .boards import part_thickness
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
@@ -53,8 +54,9 @@ class ProxyOptions:
     # with solid_inside: the unseen back reaches a wall within 0.6 m (a sofa, a bed, a cabinet stand against one),
     # not only the floor under the object
     against_wall: bool = False
-    # assumed thickness (m) of a part scanned from one side only: table tops, seats, shelves are 2-6 cm; None keeps
-    # such a part's unseen side on the voxel face
+    # assumed thickness (m) of a part scanned from one side only: table tops, seats, shelves are 2-6 cm (a board
+    # whose edges the depth frames saw takes their height, ``boards.part_thickness``); None keeps such a part's
+    # unseen side on the voxel face
     one_sided_thickness: float | None = 0.04
     # a round object (``revolve.vertical_axis``) seen from one side is completed all round as a surface of revolution
     complete_round: bool = True
@@ -229,6 +231,8 @@ def _make_proxy(
         raise ProxyError("no points")
     v = options.voxel_size
     behind = options.one_sided_thickness or 0.5 * v  # material assumed behind every seen surface (m)
+    if options.one_sided_thickness is not None and normals is not None and not options.solid_inside:
+        behind = part_thickness(points, normals, options.one_sided_thickness, free_space)  # a seat: its edges
     blockers = blockers or []
     floors = [(n, d) for n, d in blockers if n[1] > 0.9]  # turning the grid about +Y keeps a normal's y
     cast_on = []  # where boxy furniture's unseen parts reach: the floor, and the wall it stands against
@@ -245,7 +249,7 @@ def _make_proxy(
     if options.fit_surface and normals is not None:
         # boxy furniture is solid through to its hull and shadows: an unseen side is where they end, not a part's
         # thickness behind the seen one (a sofa's back against the wall)
-        thickness = None if options.solid_inside else options.one_sided_thickness
+        thickness = None if options.solid_inside or options.one_sided_thickness is None else behind
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space)
         manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
         manifold = onto_floor(manifold, floors, v)

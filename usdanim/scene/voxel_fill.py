@@ -11,6 +11,8 @@ from scipy import ndimage
 
 STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
 SUPPORT_MARGIN = 0.01  # m: upward faces this close to an object's bottom are what it stands on (``resting_on``)
+SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
+SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette``)
 
 
 @dataclass
@@ -18,13 +20,19 @@ class FreeSpace:
     """What the depth camera saw through: a subset of the scan's frames, to tell empty space from unseen space.
 
     depths: (n, h, w) uint16 in 1/depth_scale metres (0 none). world_to_cam: (n, 4, 4) from the stage frame.
-    K: (3, 3) of the depth camera.
+    K: (3, 3) of the depth camera. silhouettes: (n, h, w) bool, the pixels next to a jump in depth or to a pixel
+    without depth (``_silhouette``; found when not given).
     """
 
     depths: np.ndarray
     world_to_cam: np.ndarray
     K: np.ndarray
     depth_scale: float = 1000.0
+    silhouettes: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.silhouettes is None:
+            self.silhouettes = np.stack([_silhouette(d, self.depth_scale) for d in self.depths])
 
     def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
@@ -42,13 +50,15 @@ class FreeSpace:
             free |= ok & (d > 0) & (z < d - margin)
         return free
 
-    def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05,
-                        min_cos: float = 0.3) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05, min_cos: float = 0.3,
+                        at_silhouettes: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """((n,) m, (n,) int): per point (n, 3) with an outward direction (n, 3), how far in front of the surface
         the depth frames saw along that direction (negative: behind it), the median over the frames that face
         it (within acos ``min_cos``) and see it (not behind something else, more than ``occluded`` m in front of
         it); NaN where none do; and how many did. A median, so depth noise (1-2 cm at 3-4 m) cancels, where a vote
-        of 'saw past it' or not counts every frame whose noise fell on the far side."""
+        of 'saw past it' or not counts every frame whose noise fell on the far side. A frame has no say where the
+        point falls on one of its ``silhouettes`` (unless ``at_silhouettes``): a pixel at the edge of a 4 cm chair
+        leg holds its depth or the floor's, and the leg came out thinner by the pixel's width."""
         residual = np.full((len(self.depths), len(points)), np.nan, dtype=np.float32)
         h, w = self.depths.shape[1:]
         for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
@@ -63,6 +73,8 @@ class FreeSpace:
             ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
             if not ok.any():
                 continue
+            if not at_silhouettes:
+                ok[ok] = ~self.silhouettes[k][v[ok], u[ok]]
             d = np.zeros(len(points))
             d[ok] = depth[v[ok], u[ok]] / self.depth_scale
             along = (d - z) * dist / np.where(ok, z, 1) * cos  # the ray's excess, along the outward direction
@@ -73,6 +85,25 @@ class FreeSpace:
         if count.any():
             out[count > 0] = np.nanmedian(residual[:, count > 0], axis=0)
         return out, count
+
+
+def _silhouette(depth: np.ndarray, scale: float) -> np.ndarray:
+    """(h, w) bool: the pixels of a depth image (h, w; ``scale`` units per metre) next to a neighbour (4-connected)
+    nearer or farther by more than ``SILHOUETTE_JUMP`` + ``SILHOUETTE_GROWTH`` · z² (5 cm at 1 m, 35 cm at 4 m,
+    over the depth noise's growth), or next to one without depth (0)."""
+    d = depth.astype(np.float32) / scale
+    out = np.zeros(d.shape, dtype=bool)
+    for axis in (0, 1):
+        a = np.take(d, np.arange(d.shape[axis] - 1), axis=axis)
+        b = np.take(d, np.arange(1, d.shape[axis]), axis=axis)
+        far = np.maximum(a, b)
+        edge = (np.abs(a - b) > SILHOUETTE_JUMP + SILHOUETTE_GROWTH * far * far) | (a == 0) | (b == 0)
+        lo = [slice(None)] * 2
+        hi = [slice(None)] * 2
+        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
+        out[tuple(lo)] |= edge
+        out[tuple(hi)] |= edge
+    return out
 
 
 def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float,
@@ -131,19 +162,19 @@ def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
 
 def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
-                 solid_inside: bool = False, depth_behind: float = 0.0,
+                 solid_inside: bool = False, depth_behind: float | np.ndarray = 0.0,
                  cast_on: list[tuple[np.ndarray, float]] | None = None,
                  filled: np.ndarray | None = None, support: float | None = None) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
-    ``depth_behind`` (m) behind them (every seen surface has material under it: a table top seen only from above
-    keeps its thickness when its top lies near a voxel's lower face), plus the unseen space shut in by the object
-    (``enclosed``) and the unseen rest of its seen horizontal boards (``slab_rectangles``: a seat half under a
-    table) or, with ``solid_inside``, every voxel within the hull of the points and their shadows on the planes
-    ``cast_on`` (default: the blockers; the floor, and the walls for furniture that stands against one) that no
-    camera saw through (space carving), and the voxels of points known to be inside it (``filled`` (k, 3)); never
-    what lies behind the floor or a wall, or below the ``support`` height (m) it stands on (a table top, which also
-    closes off the unseen inside of a stack of books on it). Points within ``STRUCTURE_MARGIN`` of the floor or a
-    wall are dropped first.
+    ``depth_behind`` (m; one for all or (n,) one each) behind them (every seen surface has material under it: a
+    table top seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen
+    space shut in by the object (``enclosed``) and the unseen rest of its seen horizontal boards
+    (``slab_rectangles``: a seat half under a table) or, with ``solid_inside``, every voxel within the hull of the
+    points and their shadows on the planes ``cast_on`` (default: the blockers; the floor, and the walls for
+    furniture that stands against one) that no camera saw through (space carving), and the voxels of points known to
+    be inside it (``filled`` (k, 3)); never what lies behind the floor or a wall, or below the ``support`` height
+    (m) it stands on (a table top, which also closes off the unseen inside of a stack of books on it). Points within
+    ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
 
     blockers: planes (unit normal pointing into the room, offset: n · p = d). Without ``free_space`` only
     cavities that the occupied voxels, the floor and the walls close off are filled. Returns (solid (X, Y, Z) bool,
@@ -154,13 +185,14 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         on_structure |= points @ normal - offset < STRUCTURE_MARGIN
     if on_structure.all():
         on_structure[:] = False
+    depth_behind = np.broadcast_to(np.asarray(depth_behind, dtype=np.float64), (len(points),))[~on_structure]
     points = points[~on_structure]
     normals = None if normals is None else normals[~on_structure]
     ijk = np.floor(points / voxel).astype(np.int64)
     keep = _main_cluster(ijk)
     ijk = ijk[keep]
     if normals is not None:
-        behind = np.floor((points[keep] - depth_behind * normals[keep]) / voxel).astype(np.int64)
+        behind = np.floor((points[keep] - depth_behind[keep, None] * normals[keep]) / voxel).astype(np.int64)
         ijk = np.unique(np.vstack([ijk, behind]), axis=0)
     reach = ijk
     if solid_inside and free_space is not None:  # the grid reaches the shadows: a sofa's unseen back to the wall

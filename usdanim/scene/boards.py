@@ -1,0 +1,149 @@
+"""How thick a horizontal board (a seat, a table top, a shelf) is, from how far down the depth frames saw its edges:
+its underside is seldom in any frame, but its front and side edges are, and under them the frames see past it.
+Object's own frame (its sides along x and z, ``+Y`` up), metres."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .voxel_fill import FreeSpace
+
+MIN_POINTS = 40  # upward points of a board top, at least
+MIN_SIDE = 0.10  # m: a board is at least this wide both ways
+STEP = 0.005  # m: height step of the edge profile
+REACH = 0.12  # m: how far below its top a board's edge is looked for
+SPACING = 0.02  # m: between sample columns along the outline
+CORNER = 0.05  # m: no samples this near a corner (legs stand there)
+ON_EDGE = 0.01  # m: a sample is on the edge when the frames saw a surface within this of it
+MIN_FRAMES = 3  # frames that face and see a sample, at least
+MIN_COLUMNS = 5  # sample columns seen in a height step, at least, for it to count
+
+
+def board_tops(points: np.ndarray, normals: np.ndarray, band: float = 0.015,
+               cell: float = 0.02) -> list[tuple[np.ndarray, float, np.ndarray, np.ndarray]]:  # fmt: skip
+    """The flat tops among upward-facing points (n, 3; normals (n, 3)): per height peak (1 cm histogram bins of
+    their heights, fullest first, each taking the points within ``band`` of it not taken yet), each 8-connected
+    group (``cell`` grid in X-Z) of at least ``MIN_POINTS`` whose 2-98 % extent is ``MIN_SIDE`` both ways.
+    Returns (member mask (n,) bool, top height, X-Z low corner (2,), X-Z high corner (2,)) per top."""
+    up = normals[:, 1] > 0.8
+    tops: list[tuple[np.ndarray, float, np.ndarray, np.ndarray]] = []
+    if up.sum() < MIN_POINTS:
+        return tops
+    heights = points[up, 1]
+    counts, edges = np.histogram(heights, bins=np.arange(heights.min() - 0.01, heights.max() + 0.02, 0.01))
+    taken = np.zeros(len(points), dtype=bool)
+    for k in np.argsort(-counts, kind="stable"):
+        if counts[k] < MIN_POINTS:
+            break
+        level = np.nonzero(up & ~taken & (np.abs(points[:, 1] - 0.5 * (edges[k] + edges[k + 1])) < band))[0]
+        if len(level) < MIN_POINTS:
+            continue
+        taken[level] = True
+        ij = np.floor(points[level][:, [0, 2]] / cell).astype(np.int64)
+        ij -= ij.min(axis=0)
+        occupied = np.zeros(tuple(ij.max(axis=0) + 1), dtype=bool)
+        occupied[tuple(ij.T)] = True
+        labels, n = ndimage.label(occupied, structure=np.ones((3, 3)))
+        owner = labels[tuple(ij.T)]
+        for group in range(1, n + 1):
+            members = level[owner == group]
+            if len(members) < MIN_POINTS:
+                continue
+            lo, hi = np.percentile(points[members][:, [0, 2]], [2, 98], axis=0)
+            if np.min(hi - lo) < MIN_SIDE:
+                continue
+            mask = np.zeros(len(points), dtype=bool)
+            mask[members] = True
+            tops.append((mask, float(np.median(points[members, 1])), lo, hi))
+    return tops
+
+
+def _outline(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((k, 2) X-Z positions on the sides of the rectangle ``lo``-``hi``, ``SPACING`` apart and ``CORNER`` clear
+    of its corners; (k, 2) the outward unit normal of the side each is on)."""
+    positions, outward = [], []
+    for axis in (0, 1):
+        across = 1 - axis
+        span = np.arange(lo[across] + CORNER, hi[across] - CORNER + 1e-9, SPACING)
+        for sign, at in ((1.0, hi[axis]), (-1.0, lo[axis])):
+            p = np.zeros((len(span), 2))
+            p[:, axis], p[:, across] = at, span
+            n = np.zeros((len(span), 2))
+            n[:, axis] = sign
+            positions.append(p)
+            outward.append(n)
+    return np.vstack(positions), np.vstack(outward)
+
+
+def _offsets(free_space: FreeSpace, columns: np.ndarray, outward: np.ndarray,
+             heights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``FreeSpace.surface_offsets`` of the points at ``heights`` (h,) over the X-Z ``columns`` (k, 2), looking
+    along their ``outward`` (k, 2): ((h, k) m, (h, k) frames)."""
+    points = np.zeros((len(heights), len(columns), 3))
+    points[..., 0], points[..., 2] = columns[:, 0], columns[:, 1]
+    points[..., 1] = heights[:, None]
+    directions = np.zeros_like(points)
+    directions[..., 0], directions[..., 2] = outward[:, 0], outward[:, 1]
+    offset, count = free_space.surface_offsets(points.reshape(-1, 3), directions.reshape(-1, 3), at_silhouettes=True)
+    return offset.reshape(len(heights), -1), count.reshape(len(heights), -1)
+
+
+def edge_thickness(free_space: FreeSpace, top: float, lo: np.ndarray, hi: np.ndarray) -> float | None:
+    """How far below its ``top`` the depth frames saw the board's edges (m), on the sides of its X-Z outline
+    ``lo``-``hi``. Each sample column (``_outline``) first goes to where the frames saw the edge 1-3 cm under the
+    top (its median offset there): a column a centimetre inside the edge would be hit, seen from above, a
+    centimetre under the board; a table turned 5° off the grid has its edge 5 cm off at the ends of a side. Then
+    per ``STEP`` of height, the share of columns whose point the frames facing it saw a
+    surface at (within ``ON_EDGE``; ``FreeSpace.surface_offsets``) among the columns seen there; under the board
+    they see past it. Steps where too few are seen (hidden behind a table top in front) do not count. The edge
+    ends where that share falls under half its value near the top (interpolated). None where the edges were not
+    seen (under half the columns near the top) or run on past ``REACH`` (a cabinet's side, a table with an
+    apron). Raw depth, not the fused mesh, which rounds the edges off
+    by a centimetre at top and bottom."""
+    columns, outward = _outline(lo, hi)
+    if len(columns) == 0:
+        return None
+    depths = (np.arange(int(round(REACH / STEP))) + 0.5) * STEP
+    edge = (depths > 0.01) & (depths < 0.03)  # the edge just under the top, clear of the top surface itself
+    offset, count = _offsets(free_space, columns, outward, top - depths[edge])
+    usable = (count >= MIN_FRAMES) & (np.abs(np.nan_to_num(offset, nan=np.inf)) < 4 * ON_EDGE)
+    shift = np.array([np.median(o[u]) if u.sum() >= 2 else 0.0 for o, u in zip(offset.T, usable.T, strict=True)])
+    columns -= shift[:, None] * outward  # each column onto the edge (a board turned off the grid by a few degrees)
+    offset, count = _offsets(free_space, columns, outward, top - depths)
+    seen = count >= MIN_FRAMES
+    on = seen & (np.abs(np.nan_to_num(offset, nan=np.inf)) < ON_EDGE)
+    seen_rows = seen.sum(axis=1)
+    # rows that enough columns are seen in (hidden lower down behind a table top in front: not the edge's end)
+    valid = seen_rows >= max(MIN_COLUMNS, 0.25 * seen_rows[edge].max())
+    share = np.where(valid, on.sum(axis=1) / np.maximum(seen_rows, 1), np.nan)
+    if not valid[edge].any():
+        return None
+    first = int(np.nonzero(edge)[0][0]) + int(np.nanargmax(share[edge]))
+    plateau = float(share[first])
+    if plateau < 0.5:
+        return None
+    rows = np.nonzero(valid)[0]
+    rows = rows[rows >= first]
+    ends = np.nonzero(share[rows] < 0.5 * plateau)[0]
+    if len(ends) == 0:
+        return None
+    k, before = rows[ends[0]], rows[ends[0] - 1]  # the first valid step under half, the valid one before it
+    # between the centres of those steps: where the share crosses half
+    fraction = (share[before] - 0.5 * plateau) / max(share[before] - share[k], 1e-9)
+    return float(depths[before] + fraction * (depths[k] - depths[before]))
+
+
+def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
+                   free_space: FreeSpace | None) -> np.ndarray:  # fmt: skip
+    """(n,) m: how much material lies behind each surface point (n, 3; normals (n, 3)), for the unseen far side of
+    one-sided parts: the ``prior`` part thickness, or under a board's top how far down the depth frames saw its
+    edges (``edge_thickness``) where that is within half to twice the prior (a 5 cm seat, a 2.5 cm shelf)."""
+    thickness = np.full(len(points), prior)
+    if free_space is None:
+        return thickness
+    for mask, top, lo, hi in board_tops(points, normals):
+        measured = edge_thickness(free_space, top, lo, hi)
+        if measured is not None and 0.5 * prior <= measured <= 2 * prior:
+            thickness[mask] = measured
+    return thickness
