@@ -298,8 +298,9 @@ def test_round_thing_seen_from_one_side_is_completed_all_round_and_not_sunk_into
     proxy = make_proxy(points, ProxyOptions(), blockers, free, normals)
     half = make_proxy(points, ProxyOptions(complete_round=False), blockers, free, normals)
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
-    # seen from the front only (42 % of its surface): measured 0.86 all round, 0.64 without the completion
-    assert _iou(proxy.mesh, vase) > 0.8 and _iou(half.mesh, vase) < 0.7
+    # seen from the front only (42 % of its surface): measured 0.97 as a solid of revolution, 0.86 as voxels of
+    # the completed surface, 0.64 without the completion
+    assert _iou(proxy.mesh, vase) > 0.93 and _iou(half.mesh, vase) < 0.7
     # standing on the table top: not down into it (it went 4 cm into it), its foot on it
     assert proxy.mesh.vertices[:, 1].min() == pytest.approx(0.75, abs=0.002)
 
@@ -313,7 +314,8 @@ def _frustum(y0: float, y1: float, r0: float, r1: float, centre=(0.4, 0.3)) -> t
 
 def test_round_shade_on_a_pole_is_completed_all_round():
     """A floor lamp seen from the front: as a whole it is no round thing (its 1.5 cm pole's noise, its base), but
-    its shade is, and is completed all round as a solid (synth lamps 0.26-0.36 -> 0.71 volume IoU)."""
+    its shade is, and is completed all round as a solid of revolution (synth lamps 0.26-0.36 -> 0.71 as voxels
+    of the completed surface -> 0.74-0.76 as the solid itself)."""
     from usdanim.scene.revolve import round_sections
 
     base, pole, shade = (
@@ -344,8 +346,9 @@ def test_round_shade_on_a_pole_is_completed_all_round():
     proxy = make_proxy(pts, ProxyOptions(), [FLOOR], free_space(views), normals)
     flat = make_proxy(pts, ProxyOptions(complete_round=False), [FLOOR], free_space(views), normals)
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
-    # measured 0.67 (the proxy's pole and base are no part of the shade) against 0.15 for its seen half
-    assert _iou(proxy.mesh, shade) > 0.6 and _iou(flat.mesh, shade) < 0.3
+    # the shade as a solid of revolution: measured 0.77 (the proxy's pole and base are no part of the shade; the
+    # whole lamp 0.85), 0.67 as voxels of its completed surface, 0.15 for its seen half
+    assert _iou(proxy.mesh, shade) > 0.72 and _iou(flat.mesh, shade) < 0.3
     boxes = trimesh.util.concatenate([_box([x, 0, z], [x + 0.04, 0.4, z + 0.04]) for x in (0, 0.4) for z in (0, 0.4)])
     bp, bn = sample_faces(np.asarray(boxes.vertices), np.asarray(boxes.faces), 0.01)
     assert round_sections(bp, bn) == []  # a chair's legs are no round section
@@ -514,3 +517,23 @@ def test_surface_offsets_see_through_depth_noise_and_only_from_the_front():
         assert fs.seen_free(points, 0.005).all()  # some frame saw past every point, even 1 cm behind the wall
     offset, count = fs.surface_offsets(points, -towards)
     assert not count.any() and np.isnan(offset).all()
+
+
+def test_round_section_takes_in_a_band_round_about_its_axis_though_its_own_fit_is_off():
+    """A lamp shade's top band whose own axis a stray flat patch (another object's points in its mask) pulls 3.7 cm
+    off still turns about the axis of the bands below it, and belongs to the shade (synth lamps 0.69 -> 0.74)."""
+    from usdanim.scene.revolve import round_sections, vertical_axis
+
+    shade = _frustum(1.25, 1.53, 0.22, 0.13)
+    pts, normals = sample_faces(np.asarray(shade.vertices), np.asarray(shade.faces), 0.01)
+    front = (pts[:, 2] < 0.35) & (np.abs(normals[:, 1]) < 0.5)
+    rng = np.random.default_rng(0)
+    patch = np.stack([np.full(200, 1.0), rng.uniform(1.46, 1.5, 200), rng.uniform(0.0, 0.3, 200)], 1)
+    pts = np.vstack([pts[front], patch])
+    normals = np.vstack([normals[front], np.tile([1.0, 0.0, 0.0], (200, 1))])
+    top = pts[:, 1] >= 1.45
+    assert np.linalg.norm(vertical_axis(pts[top], normals[top]) - [0.4, 0.3]) > 0.03
+    sections = round_sections(pts, normals)
+    assert len(sections) == 1
+    at, centre = sections[0]
+    assert np.allclose(centre, [0.4, 0.3], atol=0.005) and pts[at, 1].max() == pytest.approx(1.53)

@@ -36,7 +36,7 @@ from .boards import part_thickness
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
-from .revolve import revolved_side, round_sections, vertical_axis
+from .revolve import revolved_side, revolved_solid, round_sections, vertical_axis
 from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
@@ -192,11 +192,14 @@ def make_proxy(
     stands_on = float(np.median(points[support, 1])) if support.any() else None
     points, normals = points[~support], normals[~support]
     completed = [(points, normals, np.zeros((0, 3)))]
+    solids = []  # the round sections as solids of revolution: (solid, bottom, top)
     if options.complete_round:  # a vase seen from the front, a lamp's shade: its back mirrors it all round
         centre = vertical_axis(points, normals)
         whole = [(np.ones(len(points), dtype=bool), centre)] if centre is not None else []
         for at, c in whole or round_sections(points, normals):
-            completed.append(revolved_side(points[at], normals[at], c, 0.4 * options.voxel_size, free_space))
+            spacing = 0.4 * options.voxel_size
+            completed.append(revolved_side(points[at], normals[at], c, spacing, free_space))
+            solids.append(revolved_solid(points[at], normals[at], c, spacing, free_space))
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
     r = _yaw_matrix(object_yaw(normals))  # stage -> object frame: p_obj = r @ p - shift
     shift = grid_offset(points @ r.T, normals @ r.T, options.voxel_size)
@@ -210,8 +213,43 @@ def make_proxy(
     level = None if stands_on is None else stands_on - shift[1]  # turning about +Y keeps heights
     proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T, level, inside @ r.T - shift)
     proxy.mesh = TriMesh((proxy.mesh.vertices + shift) @ r, proxy.mesh.faces)
+    below = [] if stands_on is None else [(np.array([0.0, 1.0, 0.0]), stands_on)]  # a vase's table top
+    round_solids = [x for x in solids if x is not None]
+    round_proxy = _with_round_sections(proxy.mesh, round_solids, (blockers or []) + below, options.face_budget)
+    if round_proxy is not None:
+        proxy.mesh, proxy.genus = round_proxy
     proxy.seconds = time.perf_counter() - start  # the round completion and the grid's turn and shift included
     return proxy
+
+
+def _with_round_sections(
+    mesh: TriMesh, solids: list[tuple[m3.Manifold, float, float]], blockers: list[tuple[np.ndarray, float]], budget: int
+) -> tuple[TriMesh, int] | None:
+    """The proxy ``mesh`` with each round section's height range (``revolve.revolved_solid``: solid, bottom, top)
+    replaced by the section's solid of revolution, cut to the room side of the ``blockers`` (floor, walls, the table
+    top it stands on: normal, offset), within the face ``budget`` and closed; None when there are no round sections
+    or the result is not a closed manifold within budget."""
+    if not solids:
+        return None
+    result = mesh_to_manifold(mesh.vertices, mesh.faces)
+    if result is None:
+        return None
+    lo, hi = np.asarray(result.bounding_box()[:3]), np.asarray(result.bounding_box()[3:])
+    for solid, bottom, top in solids:
+        slab = m3.Manifold.cube([hi[0] - lo[0] + 2.0, top - bottom, hi[2] - lo[2] + 2.0])
+        slab = slab.translate([lo[0] - 1.0, bottom, lo[2] - 1.0])
+        for normal, offset in blockers:  # a wall lamp's round shade does not go into the wall
+            solid = solid.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
+        result = (result - slab) + solid
+    if result.status() != m3.Error.NoError or result.is_empty():
+        return None
+    simple = result.simplify(1e-6)
+    if simple.num_tri() > budget:
+        simple, _ = _decimate(simple, budget)
+        if simple is None:
+            return None
+    out = manifold_to_mesh(simple)
+    return (out, simple.genus()) if closed_surface(out) else None
 
 
 def _make_proxy(

@@ -3,9 +3,14 @@ sees such a thing from one side, and its hidden side mirrors the seen one all ro
 
 from __future__ import annotations
 
+import manifold3d as m3
 import numpy as np
 
 from .voxel_fill import FreeSpace
+
+SEGMENTS = 32  # around a solid of revolution
+SEEN_THROUGH = 0.2  # a section whose completed ring the frames saw through this much of is not round all round:
+THROUGH = 0.05  # m, the frames facing a point of the ring saw this far past it
 
 
 def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0.8,
@@ -37,6 +42,24 @@ def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0
     if 2 * np.pi - largest_gap < min_span:
         return None
     return centre
+
+
+def round_about(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, min_radial: float = 0.8,
+                min_span: float = np.radians(120)) -> bool:  # fmt: skip
+    """Whether the side of points (n, 3; normals (n, 3)) turns about the vertical axis through ``centre`` (x, z):
+    ``vertical_axis``' test of an axis found elsewhere (a lamp shade's top band, whose own fit a stray patch pulls
+    5 cm off, about the axis of the bands below it)."""
+    side = np.abs(normals[:, 1]) < 0.5
+    if side.sum() < 30:
+        return False
+    out = points[side][:, [0, 2]] - centre
+    radius = np.linalg.norm(out, axis=1)
+    n = normals[side][:, [0, 2]]
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+    if np.mean(np.einsum("ij,ij->i", n, out / np.maximum(radius, 1e-9)[:, None]) > 0.9) < min_radial:
+        return False
+    angle = np.sort(np.arctan2(out[:, 1], out[:, 0]))
+    return bool(2 * np.pi - np.max(np.diff(np.concatenate([angle, angle[:1] + 2 * np.pi]))) >= min_span)
 
 
 def revolved_side(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, spacing: float,
@@ -97,6 +120,52 @@ def round_sections(points: np.ndarray, normals: np.ndarray, height: float = 0.1,
         centres = np.array([found[b] for b in run])
         centre = np.median(centres, axis=0)
         keep = [b for b, c in zip(run, centres, strict=True) if np.linalg.norm(c - centre) <= agree]
-        if keep:
-            out.append((np.isin(band, keep), np.median(np.array([found[b] for b in keep]), axis=0)))
+        if not keep:
+            continue
+        centre = np.median(np.array([found[b] for b in keep]), axis=0)
+        for step in (-1, 1):  # the bands next to the section that are round about its axis, though not by their own
+            b = (min(keep) if step < 0 else max(keep)) + step
+            while b in found and b not in keep and round_about(points[band == b], normals[band == b], centre):
+                keep.append(b)
+                b += step
+        out.append((np.isin(band, keep), centre))
     return out
+
+
+def revolved_solid(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, spacing: float,
+                   free_space: FreeSpace | None = None) -> tuple[m3.Manifold, float, float] | None:  # fmt: skip
+    """The solid of revolution about the vertical axis through ``centre`` (x, z) whose profile is the median radius
+    of the side points (n, 3; normals (n, 3)) per ``spacing`` height band, between the lowest and the highest band:
+    a round thing's own surface, where voxels make a staircase of it whose facets, fitted to the median of a
+    curved surface, cut into it (a lamp's shade: 0.67 by voxels). Returns (solid, bottom, top height) or None with
+    fewer than two bands, or where the frames facing its ring saw more than ``THROUGH`` past over
+    ``SEEN_THROUGH`` of the points of it they saw (``FreeSpace.surface_offsets``: a median over frames, where a
+    single frame's noise or silhouette pixel sees past a point on the surface)."""
+    side = np.abs(normals[:, 1]) < 0.5
+    p = points[side]
+    radius = np.linalg.norm(p[:, [0, 2]] - centre, axis=1)
+    band = np.floor(p[:, 1] / spacing).astype(np.int64)
+    bands, counts = np.unique(band, return_counts=True)
+    bands = bands[counts >= 3]
+    if len(bands) < 2:
+        return None
+    radii = np.array([np.median(radius[band == b]) for b in bands])
+    bottom, top = float(bands[0] * spacing), float((bands[-1] + 1) * spacing)
+    profile = [[0.0, bottom], [radii[0], bottom]]
+    profile += [[r, (b + 0.5) * spacing] for r, b in zip(radii, bands, strict=True)]
+    profile += [[radii[-1], top], [0.0, top]]
+    if free_space is not None:
+        a = np.arange(SEGMENTS) * (2 * np.pi / SEGMENTS)
+        out = np.stack([np.cos(a), np.zeros(SEGMENTS), np.sin(a)], axis=1)
+        axis = np.array([centre[0], 0.0, centre[1]])
+        rings = [axis + r * out + [0.0, (b + 0.5) * spacing, 0.0] for r, b in zip(radii, bands, strict=True)]
+        ring = np.concatenate(rings)
+        offset, count = free_space.surface_offsets(ring, np.tile(out, (len(bands), 1)))
+        seen = count >= 3
+        if seen.any() and np.mean(offset[seen] > THROUGH) > SEEN_THROUGH:
+            return None
+    solid = m3.Manifold.revolve(m3.CrossSection([np.asarray(profile, dtype=np.float64)]), SEGMENTS)
+    solid = solid.rotate([-90.0, 0.0, 0.0]).translate([float(centre[0]), 0.0, float(centre[1])])  # its axis +Y
+    if solid.is_empty() or solid.status() != m3.Error.NoError:
+        return None
+    return solid, bottom, top
