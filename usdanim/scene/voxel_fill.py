@@ -20,8 +20,9 @@ class FreeSpace:
     """What the depth camera saw through: a subset of the scan's frames, to tell empty space from unseen space.
 
     depths: (n, h, w) uint16 in 1/depth_scale metres (0 none). world_to_cam: (n, 4, 4) from the stage frame.
-    K: (3, 3) of the depth camera. silhouettes: (n, h, w) bool, the pixels next to a jump in depth or to a pixel
-    without depth (``_silhouette``; found when not given).
+    K: (3, 3) of the depth camera. silhouettes: (n, h, ceil(w / 8)) uint8, bits packed along each row
+    (``np.packbits``): the pixels next to a jump in depth or to a pixel without depth (``_silhouette``; found when
+    not given).
     """
 
     depths: np.ndarray
@@ -32,7 +33,7 @@ class FreeSpace:
 
     def __post_init__(self) -> None:
         if self.silhouettes is None:
-            self.silhouettes = np.stack([_silhouette(d, self.depth_scale) for d in self.depths])
+            self.silhouettes = np.stack([np.packbits(_silhouette(d, self.depth_scale), axis=1) for d in self.depths])
 
     def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
@@ -73,8 +74,8 @@ class FreeSpace:
             ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
             if not ok.any():
                 continue
-            if not at_silhouettes:
-                ok[ok] = ~self.silhouettes[k][v[ok], u[ok]]
+            if not at_silhouettes:  # bits packed along each row, the first pixel the highest bit
+                ok[ok] = (self.silhouettes[k][v[ok], u[ok] >> 3] >> (7 - (u[ok] & 7)).astype(np.uint8)) & 1 == 0
             d = np.zeros(len(points))
             d[ok] = depth[v[ok], u[ok]] / self.depth_scale
             along = (d - z) * dist / np.where(ok, z, 1) * cos  # the ray's excess, along the outward direction
