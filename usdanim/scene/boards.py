@@ -92,15 +92,14 @@ def _offsets(free_space: FreeSpace, columns: np.ndarray, outward: np.ndarray,
 def edge_thickness(free_space: FreeSpace, top: float, lo: np.ndarray, hi: np.ndarray) -> float | None:
     """How far below its ``top`` the depth frames saw the board's edges (m), on the sides of its X-Z outline
     ``lo``-``hi``. Each sample column (``_outline``) first goes to where the frames saw the edge 1-3 cm under the
-    top (its median offset there): a column a centimetre inside the edge would be hit, seen from above, a
-    centimetre under the board; a table turned 5° off the grid has its edge 5 cm off at the ends of a side. Then
-    per ``STEP`` of height, the share of columns whose point the frames facing it saw a
-    surface at (within ``ON_EDGE``; ``FreeSpace.surface_offsets``) among the columns seen there; under the board
-    they see past it. Steps where too few are seen (hidden behind a table top in front) do not count. The edge
-    ends where that share falls under half its value near the top (interpolated). None where the edges were not
-    seen (under half the columns near the top) or run on past ``REACH`` (a cabinet's side, a table with an
-    apron). Raw depth, not the fused mesh, which rounds the edges off
-    by a centimetre at top and bottom."""
+    top (its median offset there): a column a centimetre inside the edge would be hit, seen from above, a centimetre
+    under the board; a table turned 5° off the grid has its edge 5 cm off at the ends of a side. Then per ``STEP``
+    of height, the share of columns whose point the frames facing it saw a surface at (within ``ON_EDGE``;
+    ``FreeSpace.surface_offsets``) among the columns seen there; under the board they see past it. Steps where too
+    few are seen (hidden behind a table top in front) do not count. The edge ends where that share falls under half
+    its value near the top (interpolated). None where the edges were not seen (under half the columns near the top)
+    or run on past ``REACH`` (a cabinet's side, a table with an apron). Raw depth, not the fused mesh, which rounds
+    the edges off by a centimetre at top and bottom."""
     columns, outward = _outline(lo, hi)
     if len(columns) == 0:
         return None
