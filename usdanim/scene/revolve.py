@@ -33,22 +33,14 @@ def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0
     if np.linalg.eigvalsh(a)[0] < 0.1 * len(p):  # normals nearly parallel: a flat side, no axis
         return None
     centre = np.linalg.solve(a, b)
-    out = p - centre
-    radius = np.linalg.norm(out, axis=1)
-    if np.mean(np.einsum("ij,ij->i", n, out / np.maximum(radius, 1e-9)[:, None]) > 0.9) < min_radial:
-        return None
-    angle = np.sort(np.arctan2(out[:, 1], out[:, 0]))
-    largest_gap = np.max(np.diff(np.concatenate([angle, angle[:1] + 2 * np.pi])))
-    if 2 * np.pi - largest_gap < min_span:
-        return None
-    return centre
+    return centre if round_about(points, normals, centre, min_radial, min_span) else None
 
 
 def round_about(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, min_radial: float = 0.8,
                 min_span: float = np.radians(120)) -> bool:  # fmt: skip
     """Whether the side of points (n, 3; normals (n, 3)) turns about the vertical axis through ``centre`` (x, z):
-    ``vertical_axis``' test of an axis found elsewhere (a lamp shade's top band, whose own fit a stray patch pulls
-    5 cm off, about the axis of the bands below it)."""
+    ``vertical_axis``' test of the axis it fits, and of one found elsewhere (a lamp shade's top band, whose own fit
+    a stray patch pulls 5 cm off, about the axis of the bands below it)."""
     side = np.abs(normals[:, 1]) < 0.5
     if side.sum() < 30:
         return False
@@ -62,6 +54,23 @@ def round_about(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, min
     return bool(2 * np.pi - np.max(np.diff(np.concatenate([angle, angle[:1] + 2 * np.pi]))) >= min_span)
 
 
+def _band_profile(points: np.ndarray, normals: np.ndarray, centre: np.ndarray,
+                  spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """A round thing's profile about the vertical axis through ``centre`` (x, z): per ``spacing`` height band that
+    holds at least 3 side points (points (n, 3), normals (n, 3) within 60° of horizontal), lowest first, ((k,) its
+    index (band b spans [b, b + 1) · spacing), (k,) the median radius of its side points, (k,) the median vertical
+    component of their normals, clipped to ±0.5)."""
+    side = np.abs(normals[:, 1]) < 0.5
+    p, n = points[side], normals[side]
+    radius = np.linalg.norm(p[:, [0, 2]] - centre, axis=1)
+    band = np.floor(p[:, 1] / spacing).astype(np.int64)
+    bands, counts = np.unique(band, return_counts=True)
+    bands = bands[counts >= 3]
+    radii = np.array([np.median(radius[band == b]) for b in bands])
+    tilts = np.array([np.clip(np.median(n[band == b, 1]), -0.5, 0.5) for b in bands])
+    return bands, radii, tilts
+
+
 def revolved_side(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, spacing: float,
                   free_space: FreeSpace | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """The whole solid of revolution about the vertical axis through ``centre`` (x, z): per height band of
@@ -69,17 +78,8 @@ def revolved_side(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, s
     vase), and the disc inside it on a ``spacing`` grid (a lamp's shade, open below and above, is a solid for
     collisions). Points that a depth frame saw through (``free_space``) are left out: the hidden side is only
     completed where nothing says it is empty. Returns (ring points (k, 3), their normals (k, 3), inside (m, 3))."""
-    side = np.abs(normals[:, 1]) < 0.5
-    p, n = points[side], normals[side]
-    radius = np.linalg.norm(p[:, [0, 2]] - centre, axis=1)
-    band = np.floor(p[:, 1] / spacing).astype(np.int64)
     out_p, out_n, out_in = [np.zeros((0, 3))], [np.zeros((0, 3))], [np.zeros((0, 3))]
-    for b in np.unique(band):
-        here = band == b
-        if here.sum() < 3:
-            continue
-        r = float(np.median(radius[here]))
-        tilt = float(np.clip(np.median(n[here, 1]), -0.5, 0.5))
+    for b, r, tilt in zip(*_band_profile(points, normals, centre, spacing), strict=True):
         steps = max(16, int(np.ceil(2 * np.pi * r / spacing)))
         a = np.arange(steps) * (2 * np.pi / steps)
         y = (b + 0.5) * spacing
@@ -141,15 +141,9 @@ def revolved_solid(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, 
     fewer than two bands, or where the frames facing its ring saw more than ``THROUGH`` past over
     ``SEEN_THROUGH`` of the points of it they saw (``FreeSpace.surface_offsets``: a median over frames, where a
     single frame's noise or silhouette pixel sees past a point on the surface)."""
-    side = np.abs(normals[:, 1]) < 0.5
-    p = points[side]
-    radius = np.linalg.norm(p[:, [0, 2]] - centre, axis=1)
-    band = np.floor(p[:, 1] / spacing).astype(np.int64)
-    bands, counts = np.unique(band, return_counts=True)
-    bands = bands[counts >= 3]
+    bands, radii, _ = _band_profile(points, normals, centre, spacing)
     if len(bands) < 2:
         return None
-    radii = np.array([np.median(radius[band == b]) for b in bands])
     bottom, top = float(bands[0] * spacing), float((bands[-1] + 1) * spacing)
     profile = [[0.0, bottom], [radii[0], bottom]]
     profile += [[r, (b + 0.5) * spacing] for r, b in zip(radii, bands, strict=True)]
