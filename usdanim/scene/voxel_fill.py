@@ -35,17 +35,23 @@ class FreeSpace:
         if self.silhouettes is None:
             self.silhouettes = np.stack([np.packbits(_silhouette(d, self.depth_scale), axis=1) for d in self.depths])
 
+    def _pixels(self, points: np.ndarray, world_to_cam: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The points (n, 3) in one frame's camera: ((n, 3) camera coordinates, (n,) depth z, (n,) pixel column u,
+        (n,) row v, (n,) bool: in front of the camera (z > 0.1 m) and inside the image)."""
+        h, w = self.depths.shape[1:]
+        p = points @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+        z = p[:, 2]
+        ok = z > 0.1
+        u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
+        v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
+        ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        return p, z, u, v, ok
+
     def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
         free = np.zeros(len(points), dtype=bool)
-        h, w = self.depths.shape[1:]
         for depth, m in zip(self.depths, self.world_to_cam, strict=True):
-            p = points @ m[:3, :3].T + m[:3, 3]
-            z = p[:, 2]
-            ok = z > 0.1
-            u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
-            v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
-            ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+            _, z, u, v, ok = self._pixels(points, m)
             d = np.zeros(len(points), dtype=np.float32)
             d[ok] = depth[v[ok], u[ok]] / self.depth_scale
             free |= ok & (d > 0) & (z < d - margin)
@@ -61,17 +67,11 @@ class FreeSpace:
         point falls on one of its ``silhouettes`` (unless ``at_silhouettes``): a pixel at the edge of a 4 cm chair
         leg holds its depth or the floor's, and the leg came out thinner by the pixel's width."""
         residual = np.full((len(self.depths), len(points)), np.nan, dtype=np.float32)
-        h, w = self.depths.shape[1:]
         for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
-            p = points @ m[:3, :3].T + m[:3, 3]
-            z = p[:, 2]
-            ok = z > 0.1
+            p, z, u, v, ok = self._pixels(points, m)
             dist = np.linalg.norm(p, axis=1)
             cos = -np.einsum("ij,ij->i", p, normals @ m[:3, :3].T) / np.maximum(dist, 1e-9)
             ok &= cos > min_cos
-            u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
-            v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
-            ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
             if not ok.any():
                 continue
             if not at_silhouettes:  # bits packed along each row, the first pixel the highest bit
