@@ -89,3 +89,30 @@ def _underside(mesh, at) -> float:
     ray = np.array([[at[0], -1.0, at[1], 0.0, 1.0, 0.0]], dtype=np.float32)
     t_hit = raycasting_scene([mesh]).cast_rays(open3d().core.Tensor(ray))["t_hit"].numpy()
     return float(t_hit[0]) - 1.0
+
+
+@pytest.mark.parametrize("width, depth", [(0.8, 0.33), (0.45, 0.4)])
+def test_shelf_board_thickness_from_its_front_edge_between_side_panels(width, depth):
+    """A shelf board's ends are flush with the side panels it stands between, which the frames see on down past
+    its underside: only its front edge ends (2.5 cm), and the ends have no say (on a narrow, deep shelf they are
+    most of its outline, and with them the edge seemed to run on: the 4 cm prior stood)."""
+    t = 0.025
+    parts = [trimesh.creation.box(extents=(t, 1.2, depth)) for _ in range(2)]
+    for p, x in zip(parts, (-width / 2 + t / 2, width / 2 - t / 2), strict=True):
+        p.apply_translation([x, 0.6, 0.0])
+    parts.append(trimesh.creation.box(extents=(width - 2 * t, 1.2, t)))
+    parts[-1].apply_translation([0.0, 0.6, -depth / 2 + t / 2])
+    for top in (0.3, 0.7):
+        board = trimesh.creation.box(extents=(width - 2 * t, t, depth - t))
+        board.apply_translation([0.0, top - t / 2, t / 2])
+        parts.append(board)
+    floor = trimesh.creation.box(extents=(6.0, 0.02, 6.0))
+    floor.apply_translation([0.0, -0.01, 0.0])
+    around = np.radians(np.linspace(-70, 70, 9))
+    eyes = [[1.5 * np.sin(a), 1.3, 1.5 * np.cos(a)] for a in around]  # in front, above the boards
+    fs = free_space([depth_view([*parts, floor], eye, [0.0, 0.5, 0.0], SCANNET_K) for eye in eyes], SCANNET_K)
+    points, normals = _seen_surface(parts[-2:])
+    tops = sorted(board_tops(points, normals), key=lambda top: top[1])
+    assert [round(top[1], 3) for top in tops] == [0.3, 0.7]
+    for _, top, lo, hi in tops:
+        assert edge_thickness(fs, top, lo, hi) == pytest.approx(t, abs=0.004)

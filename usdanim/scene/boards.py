@@ -59,10 +59,10 @@ def board_tops(points: np.ndarray, normals: np.ndarray, band: float = 0.015,
     return tops
 
 
-def _outline(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _outline(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """((k, 2) X-Z positions on the sides of the rectangle ``lo``-``hi``, ``SPACING`` apart and ``CORNER`` clear
-    of its corners; (k, 2) the outward unit normal of the side each is on)."""
-    positions, outward = [], []
+    of its corners; (k, 2) the outward unit normal of the side each is on; (k,) which side, 0-3)."""
+    positions, outward, side = [], [], []
     for axis in (0, 1):
         across = 1 - axis
         span = np.arange(lo[across] + CORNER, hi[across] - CORNER + 1e-9, SPACING)
@@ -73,7 +73,8 @@ def _outline(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             n[:, axis] = sign
             positions.append(p)
             outward.append(n)
-    return np.vstack(positions), np.vstack(outward)
+            side.append(np.full(len(span), len(side)))
+    return np.vstack(positions), np.vstack(outward), np.concatenate(side)
 
 
 def _offsets(free_space: FreeSpace, columns: np.ndarray, outward: np.ndarray,
@@ -95,12 +96,11 @@ def edge_thickness(free_space: FreeSpace, top: float, lo: np.ndarray, hi: np.nda
     top (its median offset there): a column a centimetre inside the edge would be hit, seen from above, a centimetre
     under the board; a table turned 5° off the grid has its edge 5 cm off at the ends of a side. Then per ``STEP``
     of height, the share of columns whose point the frames facing it saw a surface at (within ``ON_EDGE``;
-    ``FreeSpace.surface_offsets``) among the columns seen there; under the board they see past it. Steps where too
-    few are seen (hidden behind a table top in front) do not count. The edge ends where that share falls under half
-    its value near the top (interpolated). None where the edges were not seen (under half the columns near the top)
-    or run on past ``REACH`` (a cabinet's side, a table with an apron). Raw depth, not the fused mesh, which rounds
-    the edges off by a centimetre at top and bottom."""
-    columns, outward = _outline(lo, hi)
+    ``FreeSpace.surface_offsets``) among the columns seen there; under the board they see past it (``_edge_end``).
+    A side whose edge is not seen or runs on past ``REACH`` (a shelf board's ends, flush with the side panels it
+    stands between; a cabinet's side; a table with an apron) has no say; None where no side has one. Raw depth, not
+    the fused mesh, which rounds the edges off by a centimetre at top and bottom."""
+    columns, outward, side = _outline(lo, hi)
     if len(columns) == 0:
         return None
     depths = (np.arange(int(round(REACH / STEP))) + 0.5) * STEP
@@ -112,7 +112,19 @@ def edge_thickness(free_space: FreeSpace, top: float, lo: np.ndarray, hi: np.nda
     offset, count = _offsets(free_space, columns, outward, top - depths)
     seen = count >= MIN_FRAMES
     on = seen & (np.abs(np.nan_to_num(offset, nan=np.inf)) < ON_EDGE)
+    ending = np.isin(side, [s for s in range(4) if _edge_end(on[:, side == s], seen[:, side == s], edge, depths)])
+    return _edge_end(on[:, ending], seen[:, ending], edge, depths) if ending.any() else None
+
+
+def _edge_end(on: np.ndarray, seen: np.ndarray, edge: np.ndarray, depths: np.ndarray) -> float | None:
+    """Where an edge ends below the top (m), from which sample columns (h, k) the frames saw (``seen``) and saw a
+    surface at (``on``) per height step (``depths`` (h,) under the top; ``edge`` (h,) the steps just under it):
+    where the share of columns on it among those seen falls under half its value near the top (interpolated).
+    Steps where too few are seen (hidden behind a table top in front) do not count. None where the edge is not seen
+    (under half the columns near the top) or runs on past the last step."""
     seen_rows = seen.sum(axis=1)
+    if not seen_rows[edge].any():
+        return None
     # rows that enough columns are seen in (hidden lower down behind a table top in front: not the edge's end)
     valid = seen_rows >= max(MIN_COLUMNS, 0.25 * seen_rows[edge].max())
     share = np.where(valid, on.sum(axis=1) / np.maximum(seen_rows, 1), np.nan)
