@@ -537,3 +537,38 @@ def test_round_section_takes_in_a_band_round_about_its_axis_though_its_own_fit_i
     assert len(sections) == 1
     at, centre = sections[0]
     assert np.allclose(centre, [0.4, 0.3], atol=0.005) and pts[at, 1].max() == pytest.approx(1.53)
+
+
+def _shelf(boards=(0.075, 0.6, 1.2), t=0.025) -> list[trimesh.Trimesh]:
+    """An 80 cm wide, 33 cm deep open shelf: side panels, a back and boards with their tops at ``boards`` (m)."""
+    parts = [_box([x0, 0.0, -0.165], [x0 + t, boards[-1], 0.165]) for x0 in (-0.4, 0.4 - t)]
+    parts.append(_box([-0.4 + t, 0.0, -0.165], [0.4 - t, boards[-1], -0.165 + t]))
+    parts += [_box([-0.4 + t, top - t, -0.165 + t], [0.4 - t, top, 0.165]) for top in boards]
+    return parts
+
+
+def _volume_in(mesh, box: trimesh.Trimesh) -> float:
+    """Share of ``box``'s volume inside the closed ``mesh``."""
+    a = m3.Manifold(m3.Mesh(np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.uint32)))
+    b = m3.Manifold(m3.Mesh(np.asarray(box.vertices, np.float32), np.asarray(box.faces, np.uint32)))
+    return (a ^ b).volume() / b.volume()
+
+
+def test_board_seen_edge_on_is_solid_and_the_shelf_stays_open():
+    """A shelf board at the cameras' height shows them its front edge only, and the fused mesh has neither its top
+    nor its underside (here: no points there at all); the side panels, the back and that edge shut it in within its
+    layer, so it is solid, while the compartments over and under it, seen through to the back, stay empty."""
+    parts = _shelf()
+    mesh = trimesh.util.concatenate(parts)
+    around = np.radians(np.linspace(-60, 60, 7))
+    eyes = [[1.6 * np.sin(a), 0.6, 1.6 * np.cos(a)] for a in around]  # in front, at the middle board's height
+    views = [depth_view([mesh, _box([-3, -0.1, -3], [3, 0.0, 3])], eye, [0.0, 0.6, 0.0]) for eye in eyes]
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    edge_on = (np.abs(normals[:, 1]) > 0.9) & (np.abs(pts[:, 1] - 0.5875) < 0.02)
+    keep = visible(pts, views) & ~edge_on
+    proxy = make_proxy(pts[keep], ProxyOptions(), [FLOOR], free_space(views), normals[keep])
+    assert _is_closed(proxy.mesh)
+    board = _box([-0.375, 0.575, -0.14], [0.375, 0.6, 0.165])
+    assert _volume_in(proxy.mesh, board) > 0.9
+    for lo, hi in ((0.12, 0.53), (0.65, 1.13)):  # the compartments, clear of the boards' proxies by 2 cm
+        assert _volume_in(proxy.mesh, _box([-0.35, lo, -0.1], [0.35, hi, 0.15])) < 0.02

@@ -13,6 +13,10 @@ STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall ar
 SUPPORT_MARGIN = 0.01  # m: upward faces this close to an object's bottom are what it stands on (``resting_on``)
 SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
 SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette``)
+# boards seen edge-on (``edge_on_boards``)
+EDGE_ON_SHARE = 0.7  # of a layer region's outline shut in by the object, at least
+EDGE_ON_COVER = 0.5  # of a layer region under or over the object's occupied voxels, less than this
+EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
 
 
 @dataclass
@@ -228,6 +232,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
             inside = unseen & within_hull(centres, np.vstack([points[keep], cast]), 0.5 * voxel)
         else:
             inside = unseen & enclosed(unseen, occ | blocked)
+            inside |= edge_on_boards(unseen, occ, blocked)
             if normals is not None:  # a seat half under a table top: its hidden part completes its rectangle
                 tops = np.zeros(shape, dtype=np.int64)
                 up = points[keep][normals[keep, 1] > 0.8] / voxel - lo  # voxel units from the grid's origin
@@ -298,6 +303,34 @@ def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.n
     return (hull.find_simplex(centres.reshape(-1, 3)) >= 0).reshape(centres.shape[:3])
 
 
+def edge_on_boards(unseen: np.ndarray, occupied: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """(X, Y, Z) bool: the unseen voxels (X, Y, Z bool) of boards seen edge-on. A shelf board at the cameras'
+    height shows the depth frames its front edge and no more, and the fused mesh has neither its top nor its
+    underside, yet the shelf's side panels, its back and that edge shut it in all round within its layer. Per
+    horizontal layer (Y), each 4-connected unseen region whose outline in the layer the ``occupied`` or
+    ``blocked`` (floor, walls) voxels shut in over ``EDGE_ON_SHARE`` of it (``enclosed`` within the layer), with
+    ``occupied`` voxels over or under less than ``EDGE_ON_COVER`` of it, in vertical runs of at most
+    ``EDGE_ON_LAYERS`` voxels. Not the unseen layer under a seat, whose fused rim shuts it in as well: the seat lies
+    over it; nor the space of a shelf's compartments, which the frames see through."""
+    labels, share = _shut_in(unseen, occupied | blocked, axes=(0, 2))
+    size = np.maximum(np.bincount(labels.ravel(), minlength=len(share)), 1)
+    over = np.zeros_like(occupied)
+    over[:, :-1] = occupied[:, 1:]
+    under = np.zeros_like(occupied)
+    under[:, 1:] = occupied[:, :-1]
+    covered_over = np.bincount(labels[over & unseen], minlength=len(share)) / size
+    covered_under = np.bincount(labels[under & unseen], minlength=len(share)) / size
+    keep = (share >= EDGE_ON_SHARE) & (covered_over < EDGE_ON_COVER) & (covered_under < EDGE_ON_COVER)
+    keep[0] = False
+    boards = keep[labels]
+    column = np.zeros((3, 3, 3), dtype=bool)
+    column[1, :, 1] = True
+    runs, n = ndimage.label(boards, structure=column)
+    thin = np.bincount(runs.ravel(), minlength=n + 1) <= EDGE_ON_LAYERS
+    thin[0] = False
+    return thin[runs]
+
+
 def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) -> np.ndarray:
     """(X, Y, Z) bool: the unseen voxels whose connected unseen region is shut in by ``surface`` (scanned voxels,
     floor, walls) over at least ``min_share`` of its boundary; the rest of its boundary is seen-free space or the
@@ -307,12 +340,23 @@ def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) ->
     shut in over 80-100 % of its boundary; the space under a chair seat or a table top only above and below
     (about 40 %), as the sides between the legs are open.
     """
-    labels, n = ndimage.label(unseen)
-    if n == 0:
-        return unseen
+    labels, share = _shut_in(unseen, surface)
+    keep = share >= min_share
+    keep[0] = False
+    return keep[labels]
+
+
+def _shut_in(unseen: np.ndarray, surface: np.ndarray, axes: tuple[int, ...] = (0, 1, 2)) -> tuple[np.ndarray, ...]:
+    """The regions of the ``unseen`` voxels (X, Y, Z bool) connected along ``axes`` (all three: in space; X and Z:
+    within each horizontal layer), and how much of each one's boundary along those axes ``surface`` voxels shut in:
+    ((X, Y, Z) int labels 1..n, 0 outside; (n + 1,) share, [0] unused). The box's edge is open."""
+    structure = np.zeros((3, 3, 3), dtype=bool)
+    for axis in axes:
+        structure[tuple(slice(None) if a == axis else 1 for a in range(3))] = True
+    labels, n = ndimage.label(unseen, structure=structure)
     total = np.zeros(n + 1)
     shut = np.zeros(n + 1)
-    for axis in range(3):
+    for axis in axes:
         for step in (1, -1):
             neighbour_unseen = np.roll(unseen, -step, axis)
             neighbour_surface = np.roll(surface, -step, axis)
@@ -323,7 +367,4 @@ def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) ->
             face = unseen & ~neighbour_unseen
             total += np.bincount(labels[face], minlength=n + 1)
             shut += np.bincount(labels[face & neighbour_surface], minlength=n + 1)
-    share = shut / np.maximum(total, 1)
-    keep = share >= min_share
-    keep[0] = False
-    return keep[labels]
+    return labels, shut / np.maximum(total, 1)
