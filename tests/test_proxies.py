@@ -572,3 +572,39 @@ def test_board_seen_edge_on_is_solid_and_the_shelf_stays_open():
     assert _volume_in(proxy.mesh, board) > 0.9
     for lo, hi in ((0.12, 0.53), (0.65, 1.13)):  # the compartments, clear of the boards' proxies by 2 cm
         assert _volume_in(proxy.mesh, _box([-0.35, lo, -0.1], [0.35, hi, 0.15])) < 0.02
+
+
+def _chair(turn_deg: float = 0.0) -> list[trimesh.Trimesh]:
+    """A 44 cm seat at 45 cm on four 4 cm legs, a back along its -z side, turned about +Y."""
+    parts = [_box([-0.22, 0.40, -0.22], [0.22, 0.45, 0.22]), _box([-0.22, 0.45, -0.22], [0.22, 0.92, -0.18])]
+    parts += [_box([x - 0.02, 0.0, z - 0.02], [x + 0.02, 0.40, z + 0.02]) for x in (-0.19, 0.19) for z in (-0.19, 0.19)]
+    turn = trimesh.transformations.rotation_matrix(np.radians(turn_deg), [0, 1, 0])
+    for p in parts:
+        p.apply_transform(turn)
+    return parts
+
+
+@pytest.mark.parametrize("turn_deg", [0.0, 30.0])
+def test_legs_no_frame_saw_mirror_the_seen_ones_and_the_back_stays_single(turn_deg):
+    """A chair whose two +x legs the fused mesh lost (hidden behind its other legs and its seat in every frame of a
+    real scan; here their points are dropped): they mirror the -x legs across the chair's plane of symmetry, as the
+    frames never saw past them. Front to back a chair is no mirror (its back): no second back in front."""
+    parts = _chair(turn_deg)
+    mesh = trimesh.util.concatenate(parts)
+    views = ring_of_views([mesh, _box([-3, -0.1, -3], [3, 0.0, 3])], [0.0, 0.4, 0.0], 1.8, 1.5, 12)
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    local = pts @ trimesh.transformations.rotation_matrix(np.radians(turn_deg), [0, 1, 0])[:3, :3]
+    lost = (local[:, 0] > 0.1) & (local[:, 1] < 0.39)  # the +x legs under the seat
+    keep = visible(pts, views) & ~lost
+    fs = free_space(views)
+    proxy = make_proxy(pts[keep], ProxyOptions(), [FLOOR], fs, normals[keep])
+    assert _is_closed(proxy.mesh)
+    for leg in parts[4:]:  # the +x legs
+        assert _volume_in(proxy.mesh, leg) > 0.9
+    truth = trimesh.boolean.union(parts, engine="manifold")
+    assert _iou(proxy.mesh, truth) > 0.92  # measured 0.94 (legs not fattened); 0.89-0.90 unmirrored
+    front = _box([-0.15, 0.5, 0.12], [0.15, 0.85, 0.22])
+    front.apply_transform(trimesh.transformations.rotation_matrix(np.radians(turn_deg), [0, 1, 0]))
+    assert _volume_in(proxy.mesh, front) < 0.02
+    unmirrored = make_proxy(pts[keep], ProxyOptions(complete_mirror=False), [FLOOR], fs, normals[keep])
+    assert all(_volume_in(unmirrored.mesh, leg) < 0.1 for leg in parts[4:])

@@ -3,8 +3,9 @@
 0. What the object stands on is dropped from its points (``resting_on``); a round thing seen from one side, or the
    round section of a thing that is not round as a whole (a lamp's shade), gets its hidden side and its inside as
    a solid of revolution (``revolve``). The voxel grid turns about the vertical to square
-   with the object's sides (``object_yaw``) and shifts so that few flat surfaces lie near a voxel boundary
-   (``grid_offset``).
+   with the object's sides (``object_yaw``); what no depth frame saw mirrors what they did across the object's
+   vertical planes of symmetry in that frame (``symmetry``: a chair's hidden legs); and the grid shifts so that few
+   flat surfaces lie near a voxel boundary (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
    them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
    (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
@@ -37,6 +38,7 @@ from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
 from .revolve import revolved_side, revolved_solid, round_sections, vertical_axis
+from .symmetry import mirrored_unseen
 from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
@@ -60,6 +62,8 @@ class ProxyOptions:
     one_sided_thickness: float | None = 0.04
     # a round object (``revolve.vertical_axis``) seen from one side is completed all round as a surface of revolution
     complete_round: bool = True
+    # what no depth frame saw mirrors what they did across the object's vertical planes of symmetry (``symmetry``)
+    complete_mirror: bool = True
 
 
 @dataclass
@@ -202,6 +206,12 @@ def make_proxy(
             solids.append(revolved_solid(points[at], normals[at], c, spacing, free_space))
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
     r = _yaw_matrix(object_yaw(normals))  # stage -> object frame: p_obj = r @ p - shift
+    if free_space is not None and options.complete_mirror:  # a chair's legs hidden in every frame
+        turn = np.eye(4)
+        turn[:3, :3] = r.T
+        seen = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ turn)
+        extra, extra_normals = mirrored_unseen(points @ r.T, normals @ r.T, seen, options.voxel_size)
+        points, normals = np.vstack([points, extra @ r]), np.vstack([normals, extra_normals @ r])
     shift = grid_offset(points @ r.T, normals @ r.T, options.voxel_size)
     to_stage = np.eye(4)
     to_stage[:3, :3] = r.T

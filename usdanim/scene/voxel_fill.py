@@ -140,7 +140,7 @@ def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_
     monitor: 3 % of its points 20 cm under its table). None for objects under 3 margins tall."""
     if len(points) == 0:
         return np.zeros(0, dtype=bool)
-    main = _main_cluster(np.floor(points / 0.02).astype(np.int64), 0.5)  # not a stray fragment below it
+    main = main_cluster(np.floor(points / 0.02).astype(np.int64), 0.5)  # not a stray fragment below it
     low = points[main, 1].min() if main.any() else points[:, 1].min()
     if points[:, 1].max() - low < 3 * margin:
         return np.zeros(len(points), dtype=bool)
@@ -148,7 +148,7 @@ def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_
     return support if not support.all() else np.zeros(len(points), dtype=bool)
 
 
-def _main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
+def main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
     """(n,) bool: the points (voxel indices ``ijk``) in 26-connected clusters holding at least ``min_share`` of
     them (stray faces that the object subset picked up far from the object are dropped)."""
     lo = ijk.min(axis=0)
@@ -194,7 +194,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     points = points[~on_structure]
     normals = None if normals is None else normals[~on_structure]
     ijk = np.floor(points / voxel).astype(np.int64)
-    keep = _main_cluster(ijk)
+    keep = main_cluster(ijk)
     ijk = ijk[keep]
     if normals is not None:
         behind = np.floor((points[keep] - depth_behind[keep, None] * normals[keep]) / voxel).astype(np.int64)

@@ -1,0 +1,79 @@
+"""Mirror symmetry of furniture: the parts no depth frame saw (a chair's far legs, behind its near legs and its
+seat in every frame; a shelf's side panel in the shadow of the rest) mirror the parts they did see. Object's own
+frame (its sides along x and z, ``+Y`` up), metres."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .voxel_fill import FreeSpace, main_cluster, thin_out
+
+NEAR = 0.02  # m: a mirrored point this close to a scanned one agrees with it
+# Share of the mirrored points that agree, at least, for a plane of symmetry. Synth chairs agree 0.73-0.95 across,
+# 0.30-0.45 front to back (their back); tables 0.61-0.82 (strays of the chairs pushed under them). Mean volume IoU
+# over 74 synth objects (without ``MIN_POINTS``): 0.795 unmirrored; 0.796 at 0.6, 0.800 at 0.7, 0.796 at 0.8
+MIN_AGREEMENT = 0.7
+SEARCH = 0.15  # the plane is looked for within this share of the object's extent either side of its middle
+COARSE, STEP = 0.02, 0.005  # m: between candidate planes, first and round the best of those
+SPACING = 0.01  # m: the points are thinned to this spacing to find the plane
+PROBES = 4000  # of them mirrored, at most
+MIN_POINTS = 5  # mirrored points per voxel, at least: a few stray images make a speck, not a part
+
+
+def mirror_plane(points: np.ndarray, axis: int) -> tuple[float, float]:
+    """The vertical plane of symmetry across ``axis`` (0: x, 2: z) of the points (n, 3): (its offset along the axis
+    (m), the share of the points whose mirror image lies within ``NEAR`` of a point), the best of the planes within
+    ``SEARCH`` of the middle of the points' 1-99 % extent: ``COARSE`` apart, then ``STEP`` apart round the best.
+    The points thinned to ``SPACING``, at most ``PROBES`` of them mirrored (evenly through them)."""
+    sample = thin_out(points, SPACING)
+    tree = cKDTree(sample)
+    probes = sample[:: max(1, len(sample) // PROBES)]
+    lo, hi = np.percentile(sample[:, axis], [1, 99])
+    middle, reach = 0.5 * (lo + hi), SEARCH * (hi - lo)
+
+    def best_of(offsets: np.ndarray, best: tuple[float, float]) -> tuple[float, float]:
+        for offset in offsets:
+            mirrored = probes.copy()
+            mirrored[:, axis] = 2 * offset - probes[:, axis]
+            distance, _ = tree.query(mirrored, distance_upper_bound=NEAR)
+            agreement = float(np.mean(distance < NEAR))
+            if agreement > best[1] + 1e-9:
+                best = (float(offset), agreement)
+        return best
+
+    best = best_of(np.arange(middle - reach, middle + reach + 1e-9, COARSE), (middle, 0.0))
+    return best_of(np.arange(best[0] - COARSE + STEP, best[0] + COARSE - 1e-9, STEP), best)
+
+
+def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpace,
+                    voxel: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The mirror images (k, 3; normals (k, 3)) of an object's points (n, 3; normals (n, 3)) across each vertical
+    plane of symmetry of its main part (``mirror_plane`` across x, then z; ``MIN_AGREEMENT``) that land more than a
+    ``voxel`` from every scanned point (nearer, they add nothing the voxels lack, and would pull the fitted facets
+    off the scan), where no depth frame saw past them (``free_space``, by half a voxel or 3 cm), at least
+    ``MIN_POINTS`` to a voxel: a chair's hidden legs, not a second back in front of its seat, which the frames saw
+    through."""
+    added_points, added_normals = [np.zeros((0, 3))], [np.zeros((0, 3))]
+    main = main_cluster(np.floor(points / voxel).astype(np.int64))  # not stray faces of something beside it
+    points, normals = points[main], normals[main]
+    if len(points) == 0:
+        return added_points[0], added_normals[0]
+    tree = cKDTree(points)
+    for axis in (0, 2):
+        offset, agreement = mirror_plane(points, axis)
+        if agreement < MIN_AGREEMENT:
+            continue
+        mirrored = points.copy()
+        mirrored[:, axis] = 2 * offset - points[:, axis]
+        turned = normals.copy()
+        turned[:, axis] = -normals[:, axis]
+        distance, _ = tree.query(mirrored, distance_upper_bound=voxel)
+        new = distance >= voxel
+        new[new] = ~free_space.seen_free(mirrored[new], max(0.5 * voxel, 0.03))
+        _, owner, count = np.unique(np.floor(mirrored[new] / voxel).astype(np.int64), axis=0, return_inverse=True,
+                                    return_counts=True)  # fmt: skip
+        new[new] = count[owner.ravel()] >= MIN_POINTS
+        added_points.append(mirrored[new])
+        added_normals.append(turned[new])
+    return np.vstack(added_points), np.vstack(added_normals)
