@@ -173,6 +173,32 @@ def test_grid_turns_with_the_sides_not_with_stray_normals():
     assert object_yaw(np.stack([np.cos(round_thing), np.zeros(2000), np.sin(round_thing)], 1)) == 0.0
 
 
+@pytest.mark.parametrize("shape", ["table", "round table"])
+def test_grid_squares_with_a_tables_outline_where_its_side_normals_say_nothing(shape):
+    """A table's few side faces (its top's 4 cm edges, its legs) come out of the fusion rounded, their normals
+    spread over every heading: under a quarter share any 5° window, as a round thing's do. Its top's outline is a
+    rectangle, turned 7° here, and the grid turns with it (synth tables were voxelized 5-8° off); a round top
+    fills 79 % of its smallest rectangle and stays on the room's axes."""
+    from usdanim.scene.proxies import object_yaw
+
+    rng = np.random.default_rng(1)
+    if shape == "table":
+        u, v = rng.uniform(-0.6, 0.6, 4000), rng.uniform(-0.4, 0.4, 4000)
+    else:
+        r, a = 0.5 * np.sqrt(rng.uniform(0, 1, 4000)), rng.uniform(0, 2 * np.pi, 4000)
+        u, v = r * np.cos(a), r * np.sin(a)
+    t = np.radians(7.0)
+    top = np.stack([u * np.cos(t) - v * np.sin(t), np.full(4000, 0.75), u * np.sin(t) + v * np.cos(t)], 1)
+    spread = rng.uniform(0, 2 * np.pi, 600)  # the rounded edges' normals
+    normals = np.vstack(
+        [np.tile([0.0, 1.0, 0.0], (4000, 1)), np.stack([np.cos(spread), np.zeros(600), np.sin(spread)], 1)]
+    )
+    points = np.vstack([top, top[:600] - [0.0, 0.02, 0.0]])
+    assert object_yaw(normals) == 0.0  # by the normals alone
+    expected = 7.0 if shape == "table" else 0.0
+    assert np.degrees(object_yaw(normals, points)) == pytest.approx(expected, abs=0.3)
+
+
 def test_top_seen_from_above_only_keeps_a_plausible_thickness():
     """A slab of which only the top was scanned: its bottom goes one assumed part thickness (4 cm) below the
     scanned top, not down to the next voxel face (0.70) and not up to a sliver."""

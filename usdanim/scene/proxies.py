@@ -39,11 +39,12 @@ from .mesh import TriMesh
 from .raycast import distances_to_mesh
 from .revolve import revolved_side, revolved_solid, round_sections, vertical_axis
 from .symmetry import mirrored_unseen
-from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, resting_on, solid_voxels
+from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, main_cluster, resting_on, solid_voxels, thin_out
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
 EPS = 1e-5
+RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
 
 
 @dataclass(frozen=True)
@@ -124,15 +125,18 @@ def union_of_boxes(boxes: list[tuple[np.ndarray, np.ndarray]], quantum: float) -
     return union if rebuilt is None else rebuilt  # snapping made it non-manifold (rare): keep the exact union
 
 
-def object_yaw(normals: np.ndarray, window: float = np.radians(5), min_share: float = 0.25) -> float:
+def object_yaw(normals: np.ndarray, points: np.ndarray | None = None, window: float = np.radians(5),
+               min_share: float = 0.25) -> float:  # fmt: skip
     """The turn about the vertical (stage +Y, radians in (-π/4, π/4]) that squares an object's sides with the grid:
     the 4-fold heading that most of its horizontal surface normals (n, 3) lie within ``window`` of (a histogram
-    of 0.5° bins, then the mean of those within it). 0 when under ``min_share`` of them do (round things: a vase, a
-    lamp; evenly spread headings put 11 % in any window), so those stay on the room's axes. (The 4-fold circular
-    mean of all of them was pulled 2-4° off a chair's sides by its rounded, fused edges.)"""
+    of 0.5° bins, then the mean of those within it). Where under ``min_share`` of them do (round things: a vase, a
+    lamp; evenly spread headings put 11 % in any window; a table, whose few side faces are its top's 4 cm edges and
+    its legs), the heading of the rectangle round the footprint of its ``points`` (n, 3) if that is a rectangle
+    (``footprint_yaw``), else 0: round things stay on the room's axes. (The 4-fold circular mean of all of them
+    was pulled 2-4° off a chair's sides by its rounded, fused edges.)"""
     horizontal = np.abs(normals[:, 1]) < 0.3
     if horizontal.sum() < 20:
-        return 0.0
+        return 0.0 if points is None else footprint_yaw(points)
     heading = np.arctan2(normals[horizontal, 2], normals[horizontal, 0])
     step = np.radians(0.5)
     bins = int(round(np.pi / 2 / step))
@@ -140,7 +144,7 @@ def object_yaw(normals: np.ndarray, window: float = np.radians(5), min_share: fl
     half = int(round(window / step))
     near = sum(np.roll(counts, k) for k in range(-half, half + 1))  # per 0.5° bin: normals within the window
     if near.max() < min_share * len(heading):
-        return 0.0
+        return 0.0 if points is None else footprint_yaw(points)
     top = near == near.max()  # one bin, or on a clean mesh a plateau of equal windows round one bin: its middle
     peak = int(np.argmax(top))
     left = next(k for k in range(bins) if not top[(peak - k - 1) % bins])
@@ -148,6 +152,29 @@ def object_yaw(normals: np.ndarray, window: float = np.radians(5), min_share: fl
     best = (peak + (right - left) / 2 + 0.5) * step
     offset = np.angle(np.exp(4j * (heading - best))) / 4  # (-π/4, π/4] from the nearest of the 4 axes at best
     return float(np.angle(np.exp(4j * (best + offset[np.abs(offset) < window].mean()))) / 4)
+
+
+def footprint_yaw(points: np.ndarray, min_fill: float = RECTANGULAR) -> float:
+    """The heading (radians in (-π/4, π/4]) of the smallest rectangle round the footprint (X-Z) of an object's
+    points (n, 3; its main part, ``voxel_fill.main_cluster`` on 5 cm cells), if the footprint's convex hull fills
+    ``min_fill`` of that rectangle (a table's top: 0.97-1; a disc: 0.79); else 0."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    main = main_cluster(np.floor(points / 0.05).astype(np.int64))
+    flat = thin_out(points[main], 0.01)[:, [0, 2]]
+    try:
+        hull = ConvexHull(flat)
+    except (QhullError, ValueError):
+        return 0.0
+    corners = flat[hull.vertices]
+    best, best_area = 0.0, np.inf
+    for edge in np.roll(corners, -1, axis=0) - corners:  # the smallest rectangle has a side along a hull edge
+        t = np.arctan2(edge[1], edge[0])
+        u, v = corners @ np.array([np.cos(t), np.sin(t)]), corners @ np.array([-np.sin(t), np.cos(t)])
+        area = float(np.ptp(u) * np.ptp(v))
+        if area < best_area - 1e-12:
+            best, best_area = float(np.angle(np.exp(4j * t)) / 4), area
+    return best if hull.volume >= min_fill * best_area else 0.0
 
 
 def _yaw_matrix(theta: float) -> np.ndarray:
@@ -205,7 +232,7 @@ def make_proxy(
             completed.append(revolved_side(points[at], normals[at], c, spacing, free_space))
             solids.append(revolved_solid(points[at], normals[at], c, spacing, free_space))
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
-    r = _yaw_matrix(object_yaw(normals))  # stage -> object frame: p_obj = r @ p - shift
+    r = _yaw_matrix(object_yaw(normals, points))  # stage -> object frame: p_obj = r @ p - shift
     if free_space is not None and options.complete_mirror:  # a chair's legs hidden in every frame
         turn = np.eye(4)
         turn[:3, :3] = r.T
