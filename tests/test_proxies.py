@@ -171,6 +171,10 @@ def test_grid_turns_with_the_sides_not_with_stray_normals():
     assert np.degrees(object_yaw(exact_normals)) == pytest.approx(15.876, abs=1e-6)
     round_thing = rng.uniform(0, 2 * np.pi, 2000)
     assert object_yaw(np.stack([np.cos(round_thing), np.zeros(2000), np.sin(round_thing)], 1)) == 0.0
+    # a fused side oblique to the TSDF's grid is faceted: its facets' normals lie 7° either side of its own (the
+    # window's peak alone is on one of them, 7° off)
+    faceted = np.vstack([heading(54.6 + 90 * k + d, 150) for k in range(4) for d in (-7.0, 7.0)])
+    assert np.degrees(object_yaw(faceted)) % 90 == pytest.approx(54.6, abs=1.5)  # measured 53.2
 
 
 @pytest.mark.parametrize("shape", ["table", "round table"])

@@ -44,6 +44,9 @@ from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, main_cluster, resting_on, s
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
 EPS = 1e-5
+# object_yaw: synth headings 0.69° off on average refined within 5°, 0.56° within 15°; recentring the window on its
+# mean till it stayed (a mean shift) drifted a 40-frame monitor from 0.45° to 2.7° off
+REFINE = np.radians(15)
 RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
 
 
@@ -129,7 +132,10 @@ def object_yaw(normals: np.ndarray, points: np.ndarray | None = None, window: fl
                min_share: float = 0.25) -> float:  # fmt: skip
     """The turn about the vertical (stage +Y, radians in (-π/4, π/4]) that squares an object's sides with the grid:
     the 4-fold heading that most of its horizontal surface normals (n, 3) lie within ``window`` of (a histogram
-    of 0.5° bins, then the mean of those within it). Where under ``min_share`` of them do (round things: a vase, a
+    of 0.5° bins), then the mean of those within ``REFINE`` of it: the fused mesh of a flat side oblique to the
+    TSDF's grid is faceted, its facets' normals in two clusters either side of the side's (a monitor at 54.6°:
+    48° and 62°; the window's peak alone said 50.6°, and a 4 cm screen 4° off fills 0.62 of its proxy, 0.85
+    squared). Where under ``min_share`` of them do (round things: a vase, a
     lamp; evenly spread headings put 11 % in any window; a table, whose few side faces are its top's 4 cm edges and
     its legs), the heading of the rectangle round the footprint of its ``points`` (n, 3) if that is a rectangle
     (``footprint_yaw``), else 0: round things stay on the room's axes. (The 4-fold circular mean of all of them
@@ -151,7 +157,8 @@ def object_yaw(normals: np.ndarray, points: np.ndarray | None = None, window: fl
     right = next(k for k in range(bins) if not top[(peak + k + 1) % bins])
     best = (peak + (right - left) / 2 + 0.5) * step
     offset = np.angle(np.exp(4j * (heading - best))) / 4  # (-π/4, π/4] from the nearest of the 4 axes at best
-    return float(np.angle(np.exp(4j * (best + offset[np.abs(offset) < window].mean()))) / 4)
+    near_best = np.abs(offset) < REFINE  # the fused surface's facets straddle a side's heading: take them all in
+    return float(np.angle(np.exp(4j * (best + offset[near_best].mean()))) / 4)
 
 
 def footprint_yaw(points: np.ndarray, min_fill: float = RECTANGULAR) -> float:
