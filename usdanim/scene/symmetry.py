@@ -12,12 +12,13 @@ from .voxel_fill import FreeSpace, main_cluster, thin_out
 NEAR = 0.02  # m: a mirrored point this close to a scanned one agrees with it
 # Share of the mirrored points that agree, at least, for a plane of symmetry. Synth chairs agree 0.73-0.95 across,
 # 0.30-0.45 front to back (their back); tables 0.61-0.82 (strays of the chairs pushed under them). Mean volume IoU
-# over 74 synth objects (without ``MIN_POINTS``): 0.795 unmirrored; 0.796 at 0.6, 0.800 at 0.7, 0.796 at 0.8
+# over 74 synth objects (without ``MIN_POINTS``, points thinned to 1 cm): 0.795 unmirrored; 0.796 at 0.6, 0.800 at
+# 0.7, 0.796 at 0.8. Thinned to 2 cm (``SPACING``) the planes are found in a third of the time, IoU within ±0.01
 MIN_AGREEMENT = 0.7
 SEARCH = 0.15  # the plane is looked for within this share of the object's extent either side of its middle
 COARSE, STEP = 0.02, 0.005  # m: between candidate planes, first and round the best of those
-SPACING = 0.01  # m: the points are thinned to this spacing to find the plane
-PROBES = 4000  # of them mirrored, at most
+SPACING = 0.02  # m: the points are thinned to this spacing to find the plane
+PROBES = 2000  # of them mirrored, at most
 MIN_POINTS = 5  # mirrored points per voxel, at least: a few stray images make a speck, not a part
 
 
