@@ -80,6 +80,13 @@ def test_degenerate_objects_give_a_proxy_or_a_clear_skip():
     outward = np.stack([np.cos(a), np.zeros(200), np.sin(a)], 1)
     for solid in (False, True):
         assert _is_closed(make_proxy(ring, ProxyOptions(solid_inside=solid), normals=outward).mesh)
+    # and with depth frames (carving, board edges, mirror planes, the footprint's heading): an empty instance too
+    views = free_space(ring_of_views([_box([-0.3, 0.0, -0.3], [0.3, 0.6, 0.3])], [0.0, 0.3, 0.0], 1.5, 1.2, 4))
+    with pytest.raises(ProxyError):
+        make_proxy(np.zeros((0, 3)), ProxyOptions(), [FLOOR], views, np.zeros((0, 3)))
+    assert _is_closed(make_proxy(np.array([[0.01, 0.3, 0.02]]), ProxyOptions(), [FLOOR], views, up).mesh)
+    assert _is_closed(make_proxy(flat, ProxyOptions(), [FLOOR], views, np.repeat(up, len(flat), axis=0)).mesh)
+    assert _is_closed(make_proxy(ring, ProxyOptions(), [FLOOR], views, outward).mesh)
 
 
 def test_proxies_layer_contract_and_quality(built_scene, synth_scan):

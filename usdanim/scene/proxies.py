@@ -225,6 +225,8 @@ def make_proxy(
     (``resting_on``); a round object is completed all round (``ProxyOptions.complete_round``)."""
     if normals is None or not options.fit_surface:
         return _make_proxy(points, options, blockers, free_space, normals)
+    if len(points) == 0:
+        raise ProxyError("no points")
     start = time.perf_counter()
     support = resting_on(points, normals)  # the table top round a vase's foot: the proxy stands on it
     stands_on = float(np.median(points[support, 1])) if support.any() else None
