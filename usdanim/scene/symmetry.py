@@ -22,13 +22,12 @@ PROBES = 2000  # of them mirrored, at most
 MIN_POINTS = 5  # mirrored points per voxel, at least: a few stray images make a speck, not a part
 
 
-def mirror_plane(points: np.ndarray, axis: int) -> tuple[float, float]:
-    """The vertical plane of symmetry across ``axis`` (0: x, 2: z) of the points (n, 3): (its offset along the axis
-    (m), the share of the points whose mirror image lies within ``NEAR`` of a point), the best of the planes within
-    ``SEARCH`` of the middle of the points' 1-99 % extent: ``COARSE`` apart, then ``STEP`` apart round the best.
-    The points thinned to ``SPACING``, at most ``PROBES`` of them mirrored (evenly through them)."""
-    sample = thin_out(points, SPACING)
-    tree = cKDTree(sample)
+def mirror_plane(sample: np.ndarray, tree: cKDTree, axis: int) -> tuple[float, float]:
+    """The vertical plane of symmetry across ``axis`` (0: x, 2: z) of an object's points thinned to ``SPACING``
+    (``sample`` (n, 3), and its ``tree``): (its offset along the axis (m), the share of the points whose mirror
+    image lies within ``NEAR`` of a point), the best of the planes within ``SEARCH`` of the middle of the points'
+    1-99 % extent: ``COARSE`` apart, then ``STEP`` apart round the best; at most ``PROBES`` of the points mirrored
+    (evenly through them)."""
     probes = sample[:: max(1, len(sample) // PROBES)]
     lo, hi = np.percentile(sample[:, axis], [1, 99])
     middle, reach = 0.5 * (lo + hi), SEARCH * (hi - lo)
@@ -61,8 +60,10 @@ def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpa
     if len(points) == 0:
         return added_points[0], added_normals[0]
     tree = cKDTree(points)
+    sample = thin_out(points, SPACING)
+    sample_tree = cKDTree(sample)
     for axis in (0, 2):
-        offset, agreement = mirror_plane(points, axis)
+        offset, agreement = mirror_plane(sample, sample_tree, axis)
         if agreement < MIN_AGREEMENT:
             continue
         mirrored = points.copy()
