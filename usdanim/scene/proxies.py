@@ -242,13 +242,14 @@ def make_proxy(
             solids.append(revolved_solid(points[at], normals[at], c, spacing, free_space))
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
     r = _yaw_matrix(object_yaw(normals, points))  # stage -> object frame: p_obj = r @ p - shift
+    points, normals = points @ r.T, normals @ r.T  # turned, not yet shifted
     if free_space is not None and options.complete_mirror:  # a chair's legs hidden in every frame
         turn = np.eye(4)
         turn[:3, :3] = r.T
         seen = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ turn)
-        extra, extra_normals = mirrored_unseen(points @ r.T, normals @ r.T, seen, options.voxel_size)
-        points, normals = np.vstack([points, extra @ r]), np.vstack([normals, extra_normals @ r])
-    shift = grid_offset(points @ r.T, normals @ r.T, options.voxel_size)
+        extra, extra_normals = mirrored_unseen(points, normals, seen, options.voxel_size)
+        points, normals = np.vstack([points, extra]), np.vstack([normals, extra_normals])
+    shift = grid_offset(points, normals, options.voxel_size)
     to_stage = np.eye(4)
     to_stage[:3, :3] = r.T
     to_stage[:3, 3] = r.T @ shift
@@ -257,7 +258,7 @@ def make_proxy(
         free = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ to_stage)
     turned = [(r @ n, d - (r @ n) @ shift) for n, d in (blockers or [])]
     level = None if stands_on is None else stands_on - shift[1]  # turning about +Y keeps heights
-    proxy = _make_proxy(points @ r.T - shift, options, turned, free, normals @ r.T, level, inside @ r.T - shift)
+    proxy = _make_proxy(points - shift, options, turned, free, normals, level, inside @ r.T - shift)
     proxy.mesh = TriMesh((proxy.mesh.vertices + shift) @ r, proxy.mesh.faces)
     below = [] if stands_on is None else [(np.array([0.0, 1.0, 0.0]), stands_on)]  # a vase's table top
     round_solids = [x for x in solids if x is not None]
