@@ -112,7 +112,8 @@ def edge_thickness(free_space: FreeSpace, top: float, lo: np.ndarray, hi: np.nda
     offset, count = _offsets(free_space, columns, outward, top - depths)
     seen = count >= MIN_FRAMES
     on = seen & (np.abs(np.nan_to_num(offset, nan=np.inf)) < ON_EDGE)
-    ending = np.isin(side, [s for s in range(4) if _edge_end(on[:, side == s], seen[:, side == s], edge, depths)])
+    ends = [s for s in range(4) if _edge_end(on[:, side == s], seen[:, side == s], edge, depths) is not None]
+    ending = np.isin(side, ends)
     return _edge_end(on[:, ending], seen[:, ending], edge, depths) if ending.any() else None
 
 
