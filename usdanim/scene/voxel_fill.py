@@ -323,9 +323,7 @@ def edge_on_boards(unseen: np.ndarray, occupied: np.ndarray, blocked: np.ndarray
     keep = (share >= EDGE_ON_SHARE) & (covered_over < EDGE_ON_COVER) & (covered_under < EDGE_ON_COVER)
     keep[0] = False
     boards = keep[labels]
-    column = np.zeros((3, 3, 3), dtype=bool)
-    column[1, :, 1] = True
-    runs, n = ndimage.label(boards, structure=column)
+    runs, n = ndimage.label(boards, structure=_along((1,)))
     thin = np.bincount(runs.ravel(), minlength=n + 1) <= EDGE_ON_LAYERS
     thin[0] = False
     return thin[runs]
@@ -350,10 +348,7 @@ def _shut_in(unseen: np.ndarray, surface: np.ndarray, axes: tuple[int, ...] = (0
     """The regions of the ``unseen`` voxels (X, Y, Z bool) connected along ``axes`` (all three: in space; X and Z:
     within each horizontal layer), and how much of each one's boundary along those axes ``surface`` voxels shut in:
     ((X, Y, Z) int labels 1..n, 0 outside; (n + 1,) share, [0] unused). The box's edge is open."""
-    structure = np.zeros((3, 3, 3), dtype=bool)
-    for axis in axes:
-        structure[tuple(slice(None) if a == axis else 1 for a in range(3))] = True
-    labels, n = ndimage.label(unseen, structure=structure)
+    labels, n = ndimage.label(unseen, structure=_along(axes))
     total = np.zeros(n + 1)
     shut = np.zeros(n + 1)
     for axis in axes:
@@ -368,3 +363,11 @@ def _shut_in(unseen: np.ndarray, surface: np.ndarray, axes: tuple[int, ...] = (0
             total += np.bincount(labels[face], minlength=n + 1)
             shut += np.bincount(labels[face & neighbour_surface], minlength=n + 1)
     return labels, shut / np.maximum(total, 1)
+
+
+def _along(axes: tuple[int, ...]) -> np.ndarray:
+    """(3, 3, 3) bool: the ``ndimage.label`` structure that connects voxels to their neighbours along ``axes``."""
+    structure = np.zeros((3, 3, 3), dtype=bool)
+    for axis in axes:
+        structure[tuple(slice(None) if a == axis else 1 for a in range(3))] = True
+    return structure
