@@ -645,3 +645,56 @@ def test_legs_no_frame_saw_mirror_the_seen_ones_and_the_back_stays_single(turn_d
     assert _volume_in(proxy.mesh, front) < 0.02
     unmirrored = make_proxy(pts[keep], ProxyOptions(complete_mirror=False), [FLOOR], fs, normals[keep])
     assert all(_volume_in(unmirrored.mesh, leg) < 0.1 for leg in parts[4:])
+
+
+def _placed(parts: list[trimesh.Trimesh], turn_deg: float, at) -> list[trimesh.Trimesh]:
+    """Copies of ``parts`` turned about +Y by ``turn_deg`` and moved to ``at`` (x, y, z)."""
+    out = []
+    for p in parts:
+        q = p.copy()
+        q.apply_transform(trimesh.transformations.rotation_matrix(np.radians(turn_deg), [0, 1, 0]))
+        q.apply_translation(at)
+        out.append(q)
+    return out
+
+
+def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
+    """Two chairs of one design at a table, the cameras on one side: the near chair is seen whole, the far one only
+    by its back above the table top and its legs under it (its seat is behind the table in every frame).
+    Registered onto the near chair's proxy, the far chair takes the near one's seat and legs, facing the table (its
+    back's seen face says which way); the near chair, seen whole, is left as it was, and the table is no twin of a
+    chair."""
+    from usdanim.scene.repeats import completed_by_twin
+
+    near = _placed(_chair(), 180.0 + 8.0, [0.1, 0.0, 0.72])  # back away from the table, a little askew
+    far = _placed(_chair(), -5.0, [-0.15, 0.0, -0.72])
+    table = [_box([-0.6, 0.71, -0.4], [0.6, 0.75, 0.4])]
+    table += [_box([x - 0.025, 0.0, z - 0.025], [x + 0.025, 0.71, z + 0.025]) for x in (-0.55, 0.55)
+              for z in (-0.35, 0.35)]  # fmt: skip
+    floor = _box([-4, -0.1, -4], [4, 0.0, 4])
+    meshes = [trimesh.util.concatenate(near), trimesh.util.concatenate(far), trimesh.util.concatenate(table), floor]
+    views = []
+    for a in np.radians(np.arange(25.0, 160.0, 15.0)):  # the near side only
+        eye = [2.2 * np.cos(a), 1.5, 2.2 * np.sin(a)]
+        views.append(depth_view(meshes, eye, [0.0, 0.5, 0.0]))
+    fs = free_space(views)
+    made = {}
+    for name, mesh in zip(("near", "far", "table"), meshes[:3], strict=True):
+        pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+        keep = visible(pts, views)
+        made[name] = (pts[keep], normals[keep], make_proxy(pts[keep], ProxyOptions(), [FLOOR], fs, normals[keep]))
+    truth = {k: trimesh.boolean.union(v, engine="manifold") for k, v in (("near", near), ("far", far))}
+    alone = _iou(made["far"][2].mesh, truth["far"])
+    assert alone < 0.75  # measured 0.67: its back, legs glimpsed under the table top, a sliver of its seat
+    pts, normals, own = made["far"]
+    done = completed_by_twin(own, pts, normals, [made["table"][2], made["near"][2]], fs, [FLOOR], 0.05, 500)
+    assert done is not None and _is_closed(done.mesh) and len(done.mesh.faces) <= 500
+    assert _iou(done.mesh, truth["far"]) > 0.88  # measured 0.93
+    seat = _placed([_box([-0.18, 0.41, -0.1], [0.18, 0.44, 0.18])], -5.0, [-0.15, 0.0, -0.72])[0]
+    assert _volume_in(done.mesh, seat) > 0.9
+    behind = _placed([_box([-0.18, 0.3, -0.6], [0.18, 0.44, -0.3])], -5.0, [-0.15, 0.0, -0.72])[0]
+    assert _volume_in(done.mesh, behind) < 0.02  # not a seat on the side away from the table
+    pts, normals, own = made["near"]
+    assert completed_by_twin(own, pts, normals, [made["far"][2]], fs, [FLOOR], 0.05, 500) is None
+    pts, normals, own = made["table"]
+    assert completed_by_twin(own, pts, normals, [made["near"][2]], fs, [FLOOR], 0.05, 500) is None

@@ -24,6 +24,7 @@ from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
 from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
 from .scene.proxies import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
+from .scene.repeats import completed_by_twin
 from .scene.room_proxies import RoomPart, room_parts
 
 
@@ -154,14 +155,39 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     blockers = proxy_blockers(model.segmentation.planes)
     out: dict[str, Proxy] = {}
     skipped = []
-    for obj in track(model.objects, "build: collision proxies"):
-        points, normals = sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
+    samples = [sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
+               for obj in model.objects]  # fmt: skip
+    for obj, (points, normals) in track(list(zip(model.objects, samples, strict=True)), "build: collision proxies"):
         try:
             out[obj.name] = make_proxy(points, proxy_options(options, obj.label), blockers, free, normals)
         except ProxyError as exc:
             skipped.append(f"{obj.name} ({exc})")
     if skipped:
         info(f"build: no proxy for {len(skipped)} objects: {', '.join(skipped)}")
+    return _with_twins(model, options, free, blockers, samples, out)
+
+
+def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, blockers: list[tuple[np.ndarray, float]],
+                samples: list[tuple[np.ndarray, np.ndarray]],
+                proxies: dict[str, Proxy]) -> dict[str, Proxy]:  # fmt: skip
+    """The ``proxies``, each completed by the proxy of another object of its label where that one does (a chair
+    behind the table, its seat and legs hidden by the table top, and a chair seen whole:
+    ``repeats.completed_by_twin``); the twins are the proxies as they were before any of this, so the order of the
+    objects does not matter."""
+    labels = [normalize(obj.label) for obj in model.objects]
+    out = dict(proxies)
+    completed = []
+    for k, obj in track(list(enumerate(model.objects)), "build: completing repeated objects"):
+        twins = [proxies[o.name] for j, o in enumerate(model.objects)
+                 if j != k and labels[j] == labels[k] and o.name in proxies]  # fmt: skip
+        if obj.name in proxies and twins:
+            done = completed_by_twin(proxies[obj.name], *samples[k], twins, free, blockers,
+                                     options.proxy_voxel_size, options.proxy_faces, options.voxel_size)  # fmt: skip
+            if done is not None:
+                out[obj.name] = done
+                completed.append(obj.name)
+    if completed:
+        info(f"build: {len(completed)} proxies completed by another object of their label: {', '.join(completed)}")
     return out
 
 

@@ -48,6 +48,7 @@ EPS = 1e-5
 # mean till it stayed (a mean shift) drifted a 40-frame monitor from 0.45° to 2.7° off
 REFINE = np.radians(15)
 RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
+TWIN_GAIN = 0.25  # share of a twin's proxy outside an object's own, at least, for it to complete it (``with_twin``)
 
 
 @dataclass(frozen=True)
@@ -288,6 +289,12 @@ def _with_round_sections(
         for normal, offset in blockers:  # a wall lamp's round shade does not go into the wall
             solid = solid.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
         result = (result - slab) + solid
+    return _closed_within(result, budget)
+
+
+def _closed_within(result: m3.Manifold, budget: int) -> tuple[TriMesh, int] | None:
+    """A boolean's ``result`` simplified losslessly, and decimated where that is over the face ``budget``: (its mesh,
+    its genus), or None where it is not a closed manifold within budget."""
     if result.status() != m3.Error.NoError or result.is_empty():
         return None
     simple = result.simplify(1e-6)
@@ -297,6 +304,24 @@ def _with_round_sections(
             return None
     out = manifold_to_mesh(simple)
     return (out, simple.genus()) if closed_surface(out) else None
+
+
+def with_twin(mesh: TriMesh, twin: TriMesh, blockers: list[tuple[np.ndarray, float]], budget: int,
+              min_gain: float = TWIN_GAIN) -> tuple[TriMesh, int] | None:  # fmt: skip
+    """The proxy of another instance of an object's label brought onto it (``twin``, stage frame:
+    ``repeats.twin_placement``) in place of its own proxy ``mesh``, cut to the room side of the ``blockers``
+    (floor, walls), within the face ``budget`` and closed: (mesh, genus); None where the twin adds under
+    ``min_gain`` of its volume to the object's own proxy (both were seen whole). The twin, not the union of the
+    two: the union carries the errors of both (a synth chair: its own proxy 0.70, the twin's 0.75, their union
+    0.62 before decimation)."""
+    own, other = mesh_to_manifold(mesh.vertices, mesh.faces), mesh_to_manifold(twin.vertices, twin.faces)
+    if own is None or other is None or other.volume() <= 0:
+        return None
+    for normal, offset in blockers:
+        other = other.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
+    if other.is_empty() or (other - own).volume() < min_gain * other.volume():
+        return None
+    return _closed_within(other, budget)
 
 
 def _make_proxy(

@@ -287,7 +287,12 @@ def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, top_points: np.ndarr
 def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
     """The first of the points (n, 3) in each cell of a ``spacing`` grid (rounded), in their order: enough for a
     hull, a fraction of the work."""
-    return points[np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]]
+    return points[thin_index(points, spacing)]
+
+
+def thin_index(points: np.ndarray, spacing: float) -> np.ndarray:
+    """(k,) the indices of ``thin_out``'s points."""
+    return np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]
 
 
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:

@@ -1,0 +1,209 @@
+"""Repeated objects: what no depth frame saw of one instance another instance of the same label shows. The chairs
+round a table are one design; one on the far side of the table has its back in the frames and its seat and legs
+behind the table top in every one, while a chair on the near side is seen whole. The partial one's points are
+registered onto the whole one's proxy (a turn about the vertical and a shift), and that proxy, brought back onto
+it, is its proxy. Stage frame (``+Y`` up, the floor at y = 0), metres."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.signal import fftconvolve
+from scipy.spatial import cKDTree
+
+from .mesh import TriMesh
+from .proxies import Proxy, sample_faces, with_twin
+from .voxel_fill import FreeSpace, main_cluster, resting_on, thin_index
+
+CELL = 0.02  # m: the registration's grid, and the spacing the points are thinned to
+TURNS = np.radians(np.arange(0.0, 360.0, 5.0))  # coarse turns tried; the fine turn is the refinement's
+DISTINCT = np.radians(20)  # coarse placements whose turns differ by this much are refined each
+CANDIDATES = 4  # distinct coarse placements refined
+ITERATIONS = 20  # of the refinement (point-to-point ICP, a turn about +Y and a shift)
+REACH = 0.05  # m: pairs farther apart than this are left out of a refinement step
+NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
+NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
+MIN_SHARE = 0.8  # of the partial instance's points on the registered whole one, at least
+MAX_SEEN_THROUGH = 0.3  # share of the whole one's surface, brought over, that the partial one's frames saw through
+ON_FLOOR = 0.05  # m: an instance whose lowest point is this near the floor stands on it, and so does its twin
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where one instance's points go on another's: ``p ↦ turn_matrix(turn) @ p + shift``. share: of the points
+    that land within ``NEAR`` of the other's."""
+
+    turn: float
+    shift: np.ndarray
+    share: float
+
+
+def main_part(points: np.ndarray, normals: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """An instance's points (n, 3) and normals (n, 3) without what it stands on (``voxel_fill.resting_on``) and
+    without stray faces away from its main part (``voxel_fill.main_cluster`` on ``voxel`` cells): what is
+    registered, and what is borrowed."""
+    keep = ~resting_on(points, normals)
+    points, normals = points[keep], normals[keep]
+    if len(points) == 0:
+        return points, normals
+    main = main_cluster(np.floor(points / voxel).astype(np.int64))
+    return points[main], normals[main]
+
+
+def turn_matrix(turn: float) -> np.ndarray:
+    """(3, 3): the turn about +Y by ``turn`` radians, from +X towards +Z."""
+    c, s = np.cos(turn), np.sin(turn)
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+
+
+def _occupancy(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the ``CELL`` grid's count of points per cell, float32; its lowest cell's index (3,))."""
+    ijk = np.floor(points / CELL).astype(np.int64)
+    lo = ijk.min(axis=0)
+    grid = np.zeros(tuple(ijk.max(axis=0) - lo + 1), dtype=np.float32)
+    np.add.at(grid, tuple((ijk - lo).T), 1.0)
+    return grid, lo
+
+
+def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool) -> list[tuple[float, np.ndarray]]:
+    """The best placements (turn, shift (3,)) of ``source`` (n, 3) on ``target`` (m, 3), one per ``DISTINCT``
+    turn, at most ``CANDIDATES``, best first: for each of ``TURNS``, the shift on the ``CELL`` grid that lands the
+    most of the source's points in or beside (26-neighbourhood) a target cell (a correlation, by FFT). ``level``:
+    no shift up or down (both stand on the floor)."""
+    near, near_lo = _occupancy(target)
+    near = ndimage.binary_dilation(near > 0, np.ones((3, 3, 3))).astype(np.float32)
+    scored = []
+    for turn in TURNS:
+        grid, lo = _occupancy(source @ turn_matrix(turn).T)
+        hits = fftconvolve(near, grid[::-1, ::-1, ::-1], mode="full")  # [k]: source cell i onto target i + k - s + 1
+        if level:  # the vertical shift that keeps heights: cell i + lo onto i + lo
+            k1 = lo[1] - near_lo[1] + grid.shape[1] - 1
+            if not 0 <= k1 < hits.shape[1]:
+                continue
+            flat = hits[:, k1, :]
+            k0, k2 = np.unravel_index(int(np.argmax(flat)), flat.shape)
+            k = np.array([k0, k1, k2])
+        else:
+            k = np.array(np.unravel_index(int(np.argmax(hits)), hits.shape))
+        shift = (k - (np.array(grid.shape) - 1) + near_lo - lo) * CELL
+        scored.append((float(hits[tuple(k)]), float(turn), shift.astype(np.float64)))
+    scored.sort(key=lambda s: -s[0])
+    chosen: list[tuple[float, np.ndarray]] = []
+    for _, turn, shift in scored:
+        if all(abs(np.angle(np.exp(1j * (turn - t)))) >= DISTINCT for t, _ in chosen):
+            chosen.append((turn, shift))
+        if len(chosen) == CANDIDATES:
+            break
+    return chosen
+
+
+def _pairs(moved: np.ndarray, moved_normals: np.ndarray, target_normals: np.ndarray, tree: cKDTree,
+           reach: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """For each moved point (n, 3; normals (n, 3)), its nearest of the ``NEIGHBOURS`` nearest target points
+    (``tree``) within ``reach`` whose normal (``target_normals``) is within 60° of its own: ((n,) bool: it has one,
+    (n,) its index). A chair's back is 4 cm thick: by distance alone its front face lies on the other's back face."""
+    distance, j = tree.query(moved, k=NEIGHBOURS, distance_upper_bound=reach)
+    found = np.isfinite(distance)
+    j = np.where(found, j, 0)
+    agree = found & (np.einsum("nc,nkc->nk", moved_normals, target_normals[j]) > 0.5)
+    first = np.argmax(agree, axis=1)  # the neighbours come nearest first
+    rows = np.arange(len(moved))
+    return agree[rows, first], j[rows, first]
+
+
+def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
+           tree: cKDTree, turn: float, shift: np.ndarray, level: bool) -> Placement:  # fmt: skip
+    """Point-to-point ICP from (``turn``, ``shift``): each step pairs the source points (n, 3) with target points
+    (``tree``) within ``REACH`` facing their way (``_pairs``) and takes the turn about +Y and the shift that best
+    lay the pairs on each other (no vertical shift change when ``level``); its share: of the source points with a
+    target point facing their way within ``NEAR``."""
+    shift = shift.copy()
+    for _ in range(ITERATIONS):
+        rotation = turn_matrix(turn)
+        moved = source @ rotation.T + shift
+        ok, j = _pairs(moved, source_normals @ rotation.T, target_normals, tree, REACH)
+        if ok.sum() < 10:
+            break
+        a, b = moved[ok], target[j[ok]]
+        ca, cb = a.mean(axis=0), b.mean(axis=0)
+        if level:
+            cb[1] = ca[1]
+        da, db = a - ca, b - cb
+        step = float(np.arctan2(np.sum(da[:, 0] * db[:, 2] - da[:, 2] * db[:, 0]),
+                                np.sum(da[:, 0] * db[:, 0] + da[:, 2] * db[:, 2])))  # fmt: skip
+        turn, shift = turn + step, turn_matrix(step) @ (shift - ca) + cb
+        if abs(step) < 1e-5 and np.linalg.norm(cb - ca) < 1e-5:
+            break
+    rotation = turn_matrix(turn)
+    ok, _ = _pairs(source @ rotation.T + shift, source_normals @ rotation.T, target_normals, tree, NEAR)
+    return Placement(float(np.angle(np.exp(1j * turn))), shift, float(np.mean(ok)))
+
+
+def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[np.ndarray, np.ndarray]],
+                   free_space: FreeSpace, voxel: float) -> tuple[int, Placement] | None:  # fmt: skip
+    """Which of the other instances of an object's label (``others``: points (m, 3) and normals (m, 3) on each one's
+    proxy) completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one.
+    On each, of the placements (``coarse_placements``, then ``refine``) that lay ``MIN_SHARE`` of them on it, the
+    one whose share less the share of the other's surface, brought back onto the object and more than a ``voxel``
+    from its points, that the object's frames (``free_space``) saw through, is highest, that last share at most
+    ``MAX_SEEN_THROUGH`` (a chair's back registers on another's facing either way; the normals tell which, and
+    where the frames saw into the space round it, what they saw). Of the twins with such a placement, the one with
+    the most surface: two chairs behind the table register best on each other, and complete each other least.
+    None where no twin has one."""
+    if len(points) == 0:
+        return None
+    tree = cKDTree(points)
+    thin = thin_index(points, CELL)
+    source, source_normals = points[thin], normals[thin]
+    best: tuple[float, int, Placement] | None = None  # (the twin's size, which, where)
+    for index, (other, other_normals) in enumerate(others):
+        if len(other) == 0:
+            continue
+        thin = thin_index(other, CELL)
+        target, target_normals = other[thin], other_normals[thin]
+        target_tree = cKDTree(target)
+        level = bool(other[:, 1].min() < ON_FLOOR)
+        chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
+        for turn, shift in coarse_placements(source, target, level):
+            placed = refine(source, source_normals, target, target_normals, target_tree, turn, shift, level)
+            if placed.share < MIN_SHARE:
+                continue
+            images = (target - placed.shift) @ turn_matrix(placed.turn)  # the other's surface on the object
+            distance, _ = tree.query(images, distance_upper_bound=voxel)
+            new = distance >= voxel
+            if not new.any():
+                continue
+            seen_through = float(np.mean(free_space.seen_free(images[new], max(0.5 * voxel, 0.03))))
+            score = placed.share - seen_through
+            if seen_through <= MAX_SEEN_THROUGH and (chosen is None or score > chosen[0] + 1e-9):
+                chosen = (score, placed)
+        size = len(target)  # its surface's area, in CELL squares
+        if chosen is not None and (best is None or size > best[0]):
+            best = (size, index, chosen[1])
+    return None if best is None else (best[1], best[2])
+
+
+def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twins: list[Proxy],
+                      free_space: FreeSpace, blockers: list[tuple[np.ndarray, float]], voxel: float,
+                      budget: int, spacing: float = CELL) -> Proxy | None:  # fmt: skip
+    """An object's ``proxy`` replaced by the proxy of the one of its ``twins`` (the proxies of the other instances of
+    its label) that completes it, brought onto it (``twin_placement`` of its surface ``points`` (n, 3; ``normals``
+    (n, 3)) onto each twin's proxy surface, sampled ``spacing`` apart; ``proxies.with_twin``: cut to the room side
+    of the ``blockers``, within the face ``budget``); None where no twin does. Its time includes the registration."""
+    start = time.perf_counter()
+    part = main_part(points, normals, voxel)
+    surfaces = [sample_faces(t.mesh.vertices, t.mesh.faces, spacing) for t in twins]
+    found = twin_placement(*part, surfaces, free_space, voxel)
+    if found is None:
+        return None
+    twin, placed = twins[found[0]], found[1]
+    brought = TriMesh((twin.mesh.vertices - placed.shift) @ turn_matrix(placed.turn), twin.mesh.faces)
+    united = with_twin(proxy.mesh, brought, blockers, budget)
+    if united is None:
+        return None
+    seconds = proxy.seconds + time.perf_counter() - start
+    return dataclasses.replace(proxy, mesh=united[0], genus=united[1], seconds=seconds)
