@@ -193,7 +193,8 @@ def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twi
     """An object's ``proxy`` replaced by the proxy of the one of its ``twins`` (the proxies of the other instances of
     its label) that completes it, brought onto it (``twin_placement`` of its surface ``points`` (n, 3; ``normals``
     (n, 3)) onto each twin's proxy surface, sampled ``spacing`` apart; ``proxies.with_twin``: cut to the room side
-    of the ``blockers``, within the face ``budget``); None where no twin does. Its time includes the registration."""
+    of the ``blockers``, within the face ``budget``; its voxel count and tolerance the twin's); None where no twin
+    does. Its time: the object's own proxy's and the registration's."""
     start = time.perf_counter()
     part = main_part(points, normals, voxel)
     surfaces = [sample_faces(t.mesh.vertices, t.mesh.faces, spacing) for t in twins]
@@ -206,4 +207,4 @@ def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twi
     if united is None:
         return None
     seconds = proxy.seconds + time.perf_counter() - start
-    return dataclasses.replace(proxy, mesh=united[0], genus=united[1], seconds=seconds)
+    return dataclasses.replace(twin, mesh=united[0], genus=united[1], seconds=seconds)  # the twin's voxels
