@@ -16,7 +16,7 @@ from scipy.signal import fftconvolve
 from scipy.spatial import cKDTree
 
 from .mesh import TriMesh
-from .proxies import Proxy, sample_faces, with_twin
+from .proxies import Proxy, _yaw_matrix, sample_faces, with_twin
 from .voxel_fill import FreeSpace, main_cluster, resting_on, thin_index
 
 CELL = 0.02  # m: the registration's grid, and the spacing the points are thinned to
@@ -55,9 +55,9 @@ def main_part(points: np.ndarray, normals: np.ndarray, voxel: float) -> tuple[np
 
 
 def turn_matrix(turn: float) -> np.ndarray:
-    """(3, 3): the turn about +Y by ``turn`` radians, from +X towards +Z."""
-    c, s = np.cos(turn), np.sin(turn)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+    """(3, 3): the turn about +Y by ``turn`` radians, from +X towards +Z (``proxies._yaw_matrix`` turns the other
+    way, heading ``theta`` to 0)."""
+    return _yaw_matrix(-turn)
 
 
 def _occupancy(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
