@@ -45,7 +45,7 @@ class Placement:
 def main_part(points: np.ndarray, normals: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """An instance's points (n, 3) and normals (n, 3) without what it stands on (``voxel_fill.resting_on``) and
     without stray faces away from its main part (``voxel_fill.main_cluster`` on ``voxel`` cells): what is
-    registered, and what is borrowed."""
+    registered onto its twins."""
     keep = ~resting_on(points, normals)
     points, normals = points[keep], normals[keep]
     if len(points) == 0:

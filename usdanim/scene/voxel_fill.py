@@ -285,8 +285,8 @@ def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, top_points: np.ndarr
 
 
 def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
-    """The first of the points (n, 3) in each cell of a ``spacing`` grid (rounded), in their order: enough for a
-    hull, a fraction of the work."""
+    """The first of the points (n, 3) in each cell of a ``spacing`` grid (rounded), in the cells' order: enough for
+    a hull, a fraction of the work."""
     return points[thin_index(points, spacing)]
 
 
