@@ -14,7 +14,7 @@ from usdanim.evaluation import evaluate
 from usdanim.scene.fusion import face_components
 from usdanim.scene.mesh import TriMesh
 from usdanim.scene.plane_classes import classify_planes
-from usdanim.scene.planes import segment_planes
+from usdanim.scene.planes import Plane, segment_planes
 from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
 from usdanim.usd.read import open_stage, scan_to_stage, subsets
 
@@ -119,6 +119,28 @@ def test_octree_segmentation_finds_floor_walls_ceiling_and_platform():
     assert by_area["ceiling"] == pytest.approx(12, rel=0.03)
     assert by_area["wall"] == pytest.approx(2 * 2.5 * 7, rel=0.03)
     assert by_area["horizontal"] == pytest.approx(0.64, rel=0.1)
+
+
+def _quad(x0, x1, y0, y1, z) -> tuple[np.ndarray, np.ndarray]:
+    """A vertical rectangle at depth ``z``: (4, 3) corners, (2, 3) faces."""
+    corners = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=float)
+    return corners, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+@pytest.mark.parametrize("gap", [0.015, 0.045, 0.2])
+def test_bookcase_back_before_a_wall_is_not_a_wall_but_the_walls_other_segment_is(gap):
+    """A bookcase's back, 1.8 m tall and 0.8 m wide, ``gap`` in front of the wall it stands against, has nothing
+    scanned 15 cm behind it; it is the bookcase's, not the room's (a wall there cuts the bookcase's proxy off at
+    its back). The same wall's other segment, split off by the bookcase and 5 mm behind the first, stays a wall."""
+    quads = [_quad(-2.0, 2.0, 0.0, 2.5, 3.0), _quad(-0.4, 0.4, 0.0, 1.8, 3.0 - gap - 0.025),
+             _quad(2.0, 3.0, 0.0, 2.5, 3.005)]  # fmt: skip
+    vertices = np.vstack([q[0] for q in quads])
+    faces = np.vstack([q[1] + 4 * k for k, q in enumerate(quads)])
+    face_plane = np.repeat(np.arange(3), 2)
+    planes = [Plane(np.array([0.0, 0.0, -1.0]), -float(v[:, 2].mean()), v.mean(axis=0),
+                    float(np.ptp(v[:, 0]) * np.ptp(v[:, 1]))) for v, _ in quads]  # fmt: skip
+    classify_planes(planes, face_plane, vertices, faces, np.array([1.5]))
+    assert [p.label for p in planes] == ["wall", "other", "wall"]
 
 
 def test_plane_segmentation_handles_empty_and_tiny_meshes():

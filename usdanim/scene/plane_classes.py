@@ -12,6 +12,10 @@ from .planes import Plane
 HORIZONTAL_COS = np.cos(np.deg2rad(10.0))
 VERTICAL_SIN = np.sin(np.deg2rad(10.0))
 PLANE_CLASSES = ("floor", "wall", "ceiling", "horizontal", "other")
+PARALLEL_COS = np.cos(np.deg2rad(5.0))
+# m: a vertical plane this far in front of a larger wall facing its way is furniture against it (nearer: another
+# segment of the same wall, split by what stands before it)
+IN_FRONT = (0.02, 0.25)
 
 
 def transform_plane(plane: Plane, m: np.ndarray) -> Plane:
@@ -55,4 +59,22 @@ def classify_planes(
             # nothing scanned behind it, and tall or large (scans rarely see the top of a wall)
             if behind.mean() < 0.03 and (extent >= 1.0 or plane.area >= 1.0):
                 plane.label = "wall"
+    for plane in _against_walls(planes):
+        plane.label = "other"
     return planes
+
+
+def _against_walls(planes: list[Plane]) -> list[Plane]:
+    """The wall-labelled planes that lie ``IN_FRONT`` in front of a larger wall facing the same way
+    (within 5°): the back of a bookcase 4 cm from the wall it stands against, 1.8 m tall and 0.84 m² (seed 31),
+    has nothing scanned 15 cm behind it, yet it is an object's face, not the room's."""
+    walls = [p for p in planes if p.label == "wall"]
+    out = []
+    for plane in walls:
+        for other in walls:
+            if other is plane or other.area <= plane.area or other.normal @ plane.normal < PARALLEL_COS:
+                continue
+            if IN_FRONT[0] < other.normal @ plane.centroid - other.offset < IN_FRONT[1]:
+                out.append(plane)
+                break
+    return out
