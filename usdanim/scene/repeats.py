@@ -29,6 +29,7 @@ NEAR = 0.02  # m: a registered point this close to the other instance, facing it
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
 MIN_SHARE = 0.8  # of the partial instance's points on the registered whole one, at least
 MAX_SEEN_THROUGH = 0.3  # share of the whole one's surface, brought over, that the partial one's frames saw through
+SCORE_MARGIN = 0.1  # twins whose placement scores this much under the best one's are not chosen (``twin_placement``)
 ON_FLOOR = 0.05  # m: an instance whose lowest point is this near the floor stands on it, and so does its twin
 
 
@@ -151,15 +152,17 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[n
     one whose share less the share of the other's surface, brought back onto the object and more than a ``voxel``
     from its points, that the object's frames (``free_space``) saw through, is highest, that last share at most
     ``MAX_SEEN_THROUGH`` (a chair's back registers on another's facing either way; the normals tell which, and
-    where the frames saw into the space round it, what they saw). Of the twins with such a placement, the one with
-    the most surface: two chairs behind the table register best on each other, and complete each other least.
-    None where no twin has one."""
+    where the frames saw into the space round it, what they saw). Of the twins with such a placement scoring within
+    ``SCORE_MARGIN`` of the best, the one with the most surface: two chairs behind the table register best on each
+    other, and complete each other least; but a twin whose only placement scores far below another's is placed
+    wrong (seed 19: a chair turned 180° on the larger twin, 0.57, against 0.87 on the other). None where no twin
+    has one."""
     if len(points) == 0:
         return None
     tree = cKDTree(points)
     thin = thin_index(points, CELL)
     source, source_normals = points[thin], normals[thin]
-    best: tuple[float, int, Placement] | None = None  # (the twin's size, which, where)
+    found: list[tuple[float, int, int, Placement]] = []  # per twin with a placement: (score, size, which, where)
     for index, (other, other_normals) in enumerate(others):
         if len(other) == 0:
             continue
@@ -181,10 +184,13 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[n
             score = placed.share - seen_through
             if seen_through <= MAX_SEEN_THROUGH and (chosen is None or score > chosen[0] + 1e-9):
                 chosen = (score, placed)
-        size = len(target)  # its surface's area, in CELL squares
-        if chosen is not None and (best is None or size > best[0]):
-            best = (size, index, chosen[1])
-    return None if best is None else (best[1], best[2])
+        if chosen is not None:
+            found.append((chosen[0], len(target), index, chosen[1]))  # its surface's area, in CELL squares
+    if not found:
+        return None
+    top = max(score for score, *_ in found)
+    _, _, index, placed = max((f for f in found if f[0] >= top - SCORE_MARGIN), key=lambda f: (f[1], -f[2]))
+    return index, placed
 
 
 def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twins: list[Proxy],
