@@ -18,6 +18,10 @@ CORNER = 0.05  # m: no samples this near a corner (legs stand there)
 ON_EDGE = 0.01  # m: a sample is on the edge when the frames saw a surface within this of it
 MIN_FRAMES = 3  # frames that face and see a sample, at least
 MIN_COLUMNS = 5  # sample columns seen in a height step, at least, for it to count
+# an object with this many boards measured, all within SHARED_SPREAD m of one thickness, is built of that board:
+# its other one-sided parts (a bookcase's back against the wall, its sides) take it (``part_thickness``)
+SHARED_BOARDS = 2
+SHARED_SPREAD = 0.01
 
 
 def board_tops(points: np.ndarray, normals: np.ndarray, band: float = 0.015,
@@ -150,12 +154,19 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
                    free_space: FreeSpace | None) -> np.ndarray:  # fmt: skip
     """(n,) m: how much material lies behind each surface point (n, 3; normals (n, 3)), for the unseen far side of
     one-sided parts: the ``prior`` part thickness, or under a board's top how far down the depth frames saw its
-    edges (``edge_thickness``) where that is within half to twice the prior (a 5 cm seat, a 2.5 cm shelf)."""
+    edges (``edge_thickness``) where that is within half to twice the prior (a 5 cm seat, a 2.5 cm shelf); where
+    ``SHARED_BOARDS`` boards or more agree (a bookcase's), every other point takes their median, not the prior."""
     thickness = np.full(len(points), prior)
     if free_space is None:
         return thickness
+    boards = np.zeros(len(points), dtype=bool)
+    measured_all = []
     for mask, top, lo, hi in board_tops(points, normals):
         measured = edge_thickness(free_space, top, lo, hi)
         if measured is not None and 0.5 * prior <= measured <= 2 * prior:
             thickness[mask] = measured
+            boards |= mask
+            measured_all.append(measured)
+    if len(measured_all) >= SHARED_BOARDS and np.ptp(measured_all) <= SHARED_SPREAD:
+        thickness[~boards] = float(np.median(measured_all))  # a bookcase: its back and sides are of its boards
     return thickness

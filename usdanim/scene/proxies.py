@@ -17,7 +17,8 @@
    (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again; an unseen underside sits a part's
    thickness below the seen top; where the depth frames saw the surface deeper than the fused mesh, or saw none
    (the far side of a thin board that TSDF fusion thickens), the facet follows them. Then cut to the convex hull
-   of what is known to be the object (``trim_to_hull``) and set down on the floor (``onto_floor``).
+   of what is known to be the object (``trim_to_hull``), set down on the floor (``onto_floor``) and cut at the
+   walls' planes (``_cut_at_walls``).
 5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
    only if that fails to stay closed, with growing tolerance.
 
@@ -363,6 +364,7 @@ def _make_proxy(
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space)
         manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
         manifold = onto_floor(manifold, floors, v)
+        manifold = _cut_at_walls(manifold, blockers)
         if not on_floor:
             up = np.array([0.0, 1.0, 0.0])  # not below what it stands on (a monitor's foot on a cabinet)
             if manifold.bounding_box()[1] < stands_on - 1e-3:
@@ -391,6 +393,18 @@ def _make_proxy(
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
     return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
+
+
+def _cut_at_walls(manifold: m3.Manifold, blockers: list[tuple[np.ndarray, float]]) -> m3.Manifold:
+    """The proxy cut at the planes of the walls among the ``blockers`` (normal, offset; grid frame): its voxels
+    reach into the wall by up to 60 % of one (``voxel_fill.WALL_CLEARANCE``) so that what stands against it keeps
+    its back. The proxy itself where a cut would leave nothing."""
+    for normal, offset in blockers:
+        if abs(normal[1]) < 0.5:
+            cut = manifold.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
+            if not cut.is_empty():
+                manifold = cut
+    return manifold
 
 
 def _backing_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], reach: float = 0.6,

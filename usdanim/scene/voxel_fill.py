@@ -10,6 +10,10 @@ import numpy as np
 from scipy import ndimage
 
 STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
+FLOOR_CLEARANCE = 0.25  # voxel: voxels whose centre lies under this above the floor are not the object's
+# voxel: nor those whose centre lies more than this behind a wall; the proxy is cut at the wall's plane instead
+# (``proxies._cut_at_walls``): a bookcase's back 1.6 cm off the wall lies in the voxel the wall runs through
+WALL_CLEARANCE = -0.1
 SUPPORT_MARGIN = 0.01  # m: upward faces this close to an object's bottom are what it stands on (``resting_on``)
 SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
 SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette``)
@@ -177,7 +181,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     (``slab_rectangles``: a seat half under a table) or, with ``solid_inside``, every voxel within the hull of the
     points and their shadows on the planes ``cast_on`` (default: the blockers; the floor, and the walls for
     furniture that stands against one) that no camera saw through (space carving), and the voxels of points known to
-    be inside it (``filled`` (k, 3)); never what lies behind the floor or a wall, or below the ``support`` height
+    be inside it (``filled`` (k, 3)); never what lies behind the floor or a wall (``FLOOR_CLEARANCE``,
+    ``WALL_CLEARANCE``), or below the ``support`` height
     (m) it stands on (a table top, which also closes off the unseen inside of a stack of books on it). Points within
     ``STRUCTURE_MARGIN`` of the floor or a wall are dropped first.
 
@@ -216,8 +221,9 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     centres = np.stack(np.meshgrid(*[origin[a] + (np.arange(shape[a]) + 0.5) * voxel for a in range(3)],
                                    indexing="ij"), -1)  # fmt: skip
     blocked = np.zeros(shape, dtype=bool)
-    for normal, offset in blockers:
-        blocked |= centres @ normal < offset + 0.25 * voxel
+    for normal, offset in blockers:  # the floor: a quarter voxel clear of it; a wall: see WALL_CLEARANCE
+        clearance = FLOOR_CLEARANCE if abs(normal[1]) >= 0.5 else WALL_CLEARANCE
+        blocked |= centres @ normal < offset + clearance * voxel
     if support is not None:
         blocked |= centres[..., 1] < support - 0.25 * voxel
     inbox = np.zeros(shape, dtype=bool)
