@@ -27,7 +27,10 @@ ITERATIONS = 20  # of the refinement (point-to-point ICP, a turn about +Y and a 
 REACH = 0.05  # m: pairs farther apart than this are left out of a refinement step
 NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
-MIN_SHARE = 0.8  # of the partial instance's points on the registered whole one, at least
+# of the partial instance's points on the registered whole one, at least: a chair seen between the table's legs and
+# over its top lays 0.70 of them on the chair seen whole (seed 37; 0.58 seed 7, whose completion scores 0.69); what
+# keeps a wrong twin out is what the frames saw through and SCORE_MARGIN, not a high share
+MIN_SHARE = 0.65
 MAX_SEEN_THROUGH = 0.3  # share of the whole one's surface, brought over, that the partial one's frames saw through
 SCORE_MARGIN = 0.1  # twins whose placement scores this much under the best one's are not chosen (``twin_placement``)
 ON_FLOOR = 0.05  # m: an instance whose lowest point is this near the floor stands on it, and so does its twin
