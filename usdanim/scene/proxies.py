@@ -40,7 +40,7 @@ from .mesh import TriMesh
 from .raycast import distances_to_mesh
 from .revolve import revolved_side, revolved_solid, round_sections, vertical_axis
 from .symmetry import mirrored_unseen
-from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, main_cluster, resting_on, solid_voxels, thin_out
+from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, is_wall, main_cluster, resting_on, solid_voxels, thin_out
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
@@ -288,7 +288,7 @@ def _with_round_sections(
         slab = m3.Manifold.cube([hi[0] - lo[0] + 2.0, top - bottom, hi[2] - lo[2] + 2.0])
         slab = slab.translate([lo[0] - 1.0, bottom, lo[2] - 1.0])
         for normal, offset in blockers:  # a wall lamp's round shade does not go into the wall
-            solid = solid.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
+            solid = _room_side(solid, normal, offset)
         result = (result - slab) + solid
     return _closed_within(result, budget)
 
@@ -319,7 +319,7 @@ def with_twin(mesh: TriMesh, twin: TriMesh, blockers: list[tuple[np.ndarray, flo
     if own is None or other is None or other.volume() <= 0:
         return None
     for normal, offset in blockers:
-        other = other.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
+        other = _room_side(other, normal, offset)
     if other.is_empty() or (other - own).volume() < min_gain * other.volume():
         return None
     return _closed_within(other, budget)
@@ -400,11 +400,17 @@ def _cut_at_walls(manifold: m3.Manifold, blockers: list[tuple[np.ndarray, float]
     reach into the wall by up to 60 % of one (``voxel_fill.WALL_CLEARANCE``) so that what stands against it keeps
     its back. The proxy itself where a cut would leave nothing."""
     for normal, offset in blockers:
-        if abs(normal[1]) < 0.5:
-            cut = manifold.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
+        if is_wall(normal):
+            cut = _room_side(manifold, normal, offset)
             if not cut.is_empty():
                 manifold = cut
     return manifold
+
+
+def _room_side(manifold: m3.Manifold, normal: np.ndarray, offset: float) -> m3.Manifold:
+    """What of the manifold lies on the room side of a blocker plane (unit ``normal`` (3,) into the room; normal ·
+    p >= ``offset``)."""
+    return manifold.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
 
 
 def _backing_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], reach: float = 0.6,
@@ -413,7 +419,7 @@ def _backing_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]],
     percentile of its points' distances (n, 3; a few points of a wall its mask took in do not count), if within
     ``reach``, and any other as near within ``corner`` m (a corner unit). A sofa 40 cm from a side wall is not
     filled out to it (seed 29: 9 cm past its arm where the depth frames saw nothing, p95 4.3 voxels)."""
-    walls = [(n, d) for n, d in blockers if abs(n[1]) < 0.5]
+    walls = [(n, d) for n, d in blockers if is_wall(n)]
     if not walls or len(points) == 0:
         return []
     near = np.array([np.percentile(points @ n - d, 5) for n, d in walls])

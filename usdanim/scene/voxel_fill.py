@@ -136,6 +136,11 @@ def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel:
     return np.vstack([np.zeros((0, 3)), *first, *second])
 
 
+def is_wall(normal: np.ndarray) -> bool:
+    """Whether a blocker plane's unit ``normal`` (3,) is a wall's (near horizontal), not the floor's."""
+    return bool(abs(normal[1]) < 0.5)
+
+
 def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_MARGIN) -> np.ndarray:
     """(n,) bool: upward-facing points (n, 3; normals (n, 3), +Y up) within ``margin`` of the object's lowest
     point: the table top around a vase's foot, which the object's mask took in (an object's own underside faces
@@ -222,7 +227,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
                                    indexing="ij"), -1)  # fmt: skip
     blocked = np.zeros(shape, dtype=bool)
     for normal, offset in blockers:  # the floor: a quarter voxel clear of it; a wall: see WALL_CLEARANCE
-        clearance = FLOOR_CLEARANCE if abs(normal[1]) >= 0.5 else WALL_CLEARANCE
+        clearance = WALL_CLEARANCE if is_wall(normal) else FLOOR_CLEARANCE
         blocked |= centres @ normal < offset + clearance * voxel
     if support is not None:
         blocked |= centres[..., 1] < support - 0.25 * voxel
