@@ -24,7 +24,7 @@ from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
 from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
 from .scene.proxies import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
-from .scene.repeats import completed_by_twin
+from .scene.repeats import completed_by_twin, proxy_surface
 from .scene.room_proxies import RoomPart, room_parts
 
 
@@ -175,14 +175,17 @@ def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, block
     ``repeats.completed_by_twin``); the twins are the proxies as they were before any of this, so the order of the
     objects does not matter."""
     labels = [normalize(obj.label) for obj in model.objects]
+    repeated = {obj.name for k, obj in enumerate(model.objects) if obj.name in proxies and labels.count(labels[k]) > 1}
+    # each sampled once, not once per object it is a twin of (at the build's voxel size, as before)
+    surfaces = {name: proxy_surface(proxies[name], options.voxel_size) for name in repeated}
     out = dict(proxies)
     completed = []
     for k, obj in track(list(enumerate(model.objects)), "build: completing repeated objects"):
-        twins = [proxies[o.name] for j, o in enumerate(model.objects)
-                 if j != k and labels[j] == labels[k] and o.name in proxies]  # fmt: skip
+        twins = [o.name for j, o in enumerate(model.objects) if j != k and labels[j] == labels[k] and o.name in proxies]
         if obj.name in proxies and twins:
-            done = completed_by_twin(proxies[obj.name], *samples[k], twins, free, blockers,
-                                     options.proxy_voxel_size, options.proxy_faces, options.voxel_size)  # fmt: skip
+            done = completed_by_twin(proxies[obj.name], *samples[k], [proxies[t] for t in twins], free, blockers,
+                                     options.proxy_voxel_size, options.proxy_faces,
+                                     [surfaces[t] for t in twins])  # fmt: skip
             if done is not None:
                 out[obj.name] = done
                 completed.append(obj.name)

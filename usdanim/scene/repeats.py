@@ -196,17 +196,26 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[n
     return index, placed
 
 
+Surface = tuple[np.ndarray, np.ndarray]  # points (m, 3) and their normals (m, 3)
+
+
+def proxy_surface(proxy: Proxy, spacing: float = CELL) -> Surface:
+    """A proxy's surface as ``twin_placement`` takes it: points ``spacing`` apart or nearer, and their normals."""
+    return sample_faces(proxy.mesh.vertices, proxy.mesh.faces, spacing)
+
+
 def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twins: list[Proxy],
                       free_space: FreeSpace, blockers: list[tuple[np.ndarray, float]], voxel: float,
-                      budget: int, spacing: float = CELL) -> Proxy | None:  # fmt: skip
+                      budget: int, surfaces: list[Surface] | None = None) -> Proxy | None:  # fmt: skip
     """An object's ``proxy`` replaced by the proxy of the one of its ``twins`` (the proxies of the other instances of
     its label) that completes it, brought onto it (``twin_placement`` of its surface ``points`` (n, 3; ``normals``
-    (n, 3)) onto each twin's proxy surface, sampled ``spacing`` apart; ``proxies.with_twin``: cut to the room side
-    of the ``blockers``, within the face ``budget``; its voxel count and tolerance the twin's); None where no twin
-    does. Its time: the object's own proxy's and the registration's."""
+    (n, 3)) onto each twin's ``proxy_surface``, given in ``surfaces`` where the caller has them; ``proxies.with_twin``:
+    cut to the room side of the ``blockers``, within the face ``budget``; its voxel count and tolerance the twin's);
+    None where no twin does. Its time: the object's own proxy's and the registration's."""
     start = time.perf_counter()
     part = main_part(points, normals, voxel)
-    surfaces = [sample_faces(t.mesh.vertices, t.mesh.faces, spacing) for t in twins]
+    if surfaces is None:
+        surfaces = [proxy_surface(t) for t in twins]
     found = twin_placement(*part, surfaces, free_space, voxel)
     if found is None:
         return None
