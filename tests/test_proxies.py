@@ -10,7 +10,8 @@ from depth_views import depth_view, free_space, ring_of_views, visible
 from pxr import UsdGeom, UsdPhysics
 
 from usdanim.evaluation import _occupancy, evaluate
-from usdanim.scene.proxies import ProxyError, ProxyOptions, make_proxy, sample_faces
+from usdanim.scene.facet_fit import manifold_to_mesh
+from usdanim.scene.proxies import ProxyError, ProxyOptions, _decimate, make_proxy, sample_faces
 from usdanim.usd.read import open_stage
 
 
@@ -632,6 +633,52 @@ def test_bookcase_against_a_wall_keeps_its_back_and_its_boards_thickness():
     assert _volume_in(proxy.mesh, parts[2]) > 0.9  # the back (measured 0.95)
     assert all(_volume_in(proxy.mesh, board) > 0.9 for board in parts[3:])
     assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.62
+
+
+@pytest.mark.parametrize("t", [0.015, 0.018])
+def test_bookcase_of_thin_boards_takes_their_thickness_not_the_prior(t):
+    """A bookcase of 1.5 or 1.8 cm boards: the depth frames read its board edges 1-3 mm thin, and a reading under
+    half the 4 cm prior was refused, so its back and sides took 4 cm behind their seen faces (IoU 0.30 and 0.36);
+    taking the boards' thickness: 0.69 for both."""
+    parts = _shelf(boards=(0.075, 0.5, 0.95, 1.4), t=t)
+    shelf = trimesh.util.concatenate(parts)
+    wall_z = -0.165 - 0.016
+    scene = [shelf, _box([-3, 0, wall_z - 0.1], [3, 2.5, wall_z]), _box([-3, -0.1, -3], [3, 0.0, 3])]
+    around = np.radians(np.linspace(-50, 50, 7))
+    views = [depth_view(scene, [1.8 * np.sin(a), 1.6, 1.8 * np.cos(a)], [0.0, 0.7, 0.0]) for a in around]
+    pts, normals = sample_faces(np.asarray(shelf.vertices), np.asarray(shelf.faces), 0.01)
+    keep = visible(pts, views)
+    blockers = [FLOOR, (np.array([0.0, 0.0, 1.0]), wall_z)]
+    proxy = make_proxy(pts[keep], ProxyOptions(), blockers, free_space(views), normals[keep])
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.62
+
+
+def test_decimation_keeps_thin_boards():
+    """A bookcase of 2.5 cm boards whose edges step by up to 2 cm every 10 cm, as a fitted voxel proxy's do (964
+    triangles): decimated to 500 it stays closed and keeps its boards (IoU with itself 0.99; fast-simplification
+    alone, as before: 0.74)."""
+    rng = np.random.default_rng(0)
+
+    def box(lo, hi):
+        return m3.Manifold.cube(list(np.subtract(hi, lo))).translate(list(lo))
+
+    solid = m3.Manifold()
+    for y in (0.05, 0.48, 0.91, 1.34, 1.77):
+        for x in np.arange(-0.4, 0.4, 0.1):
+            solid += box([x, y, 0.0], [x + 0.1, y + 0.025, 0.28 + rng.uniform(0, 0.02)])
+    for x in (-0.425, 0.4):
+        for y in np.arange(0.0, 1.8, 0.15):
+            solid += box([x, y, 0.0], [x + 0.025, y + 0.15, 0.29 + rng.uniform(0, 0.02)])
+    for y in np.arange(0.0, 1.8, 0.15):
+        solid += box([-0.4, y, -rng.uniform(0, 0.005)], [0.4, y + 0.15, 0.025])
+    solid = solid.simplify(1e-6)
+    assert solid.num_tri() > 900
+    result, tolerance = _decimate(solid, 500)
+    assert result is not None and result.num_tri() <= 500 and _is_closed(manifold_to_mesh(result))
+    common = (result ^ solid).volume()
+    assert common / (result.volume() + solid.volume() - common) > 0.95
+    assert 0 <= tolerance < 0.01
 
 
 def _chair(turn_deg: float = 0.0) -> list[trimesh.Trimesh]:

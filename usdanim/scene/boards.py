@@ -22,6 +22,10 @@ MIN_COLUMNS = 5  # sample columns seen in a height step, at least, for it to cou
 # its other one-sided parts (a bookcase's back against the wall, its sides) take it (``part_thickness``)
 SHARED_BOARDS = 2
 SHARED_SPREAD = 0.01
+# a measured board thickness within this share of the prior is taken (a 1.5 cm bookcase board, a 7 cm seat): the
+# edges read 1-5 mm thin (seeds 29-41: 2.0-2.1 cm for 2.5 cm boards), and with half the prior as the lower bound a
+# bookcase's 2 cm reading was refused and its back and sides took the 4 cm prior
+MEASURED = (0.3, 2.0)
 
 
 def board_tops(points: np.ndarray, normals: np.ndarray, band: float = 0.015,
@@ -154,7 +158,7 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
                    free_space: FreeSpace | None) -> np.ndarray:  # fmt: skip
     """(n,) m: how much material lies behind each surface point (n, 3; normals (n, 3)), for the unseen far side of
     one-sided parts: the ``prior`` part thickness, or under a board's top how far down the depth frames saw its
-    edges (``edge_thickness``) where that is within half to twice the prior (a 5 cm seat, a 2.5 cm shelf); where
+    edges (``edge_thickness``) where that is within ``MEASURED`` of the prior (a 5 cm seat, a 2.5 cm shelf); where
     ``SHARED_BOARDS`` boards or more agree (a bookcase's), every other point takes their median, not the prior."""
     thickness = np.full(len(points), prior)
     if free_space is None:
@@ -163,7 +167,7 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
     measured_all = []
     for mask, top, lo, hi in board_tops(points, normals):
         measured = edge_thickness(free_space, top, lo, hi)
-        if measured is not None and 0.5 * prior <= measured <= 2 * prior:
+        if measured is not None and MEASURED[0] * prior <= measured <= MEASURED[1] * prior:
             thickness[mask] = measured
             boards |= mask
             measured_all.append(measured)

@@ -19,8 +19,9 @@
    (the far side of a thin board that TSDF fusion thickens), the facet follows them. Then cut to the convex hull
    of what is known to be the object (``trim_to_hull``), set down on the floor (``onto_floor``) and cut at the
    walls' planes (``_cut_at_walls``).
-5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse, and
-   only if that fails to stay closed, with growing tolerance.
+5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse (the
+   closed result of three implementations that keeps most of the solid: ``_decimate``), and only if none stays
+   closed, with growing tolerance.
 
 Step 1 lives in ``voxel_fill``, step 4 in ``facet_fit``.
 """
@@ -34,6 +35,7 @@ from dataclasses import dataclass
 import manifold3d as m3
 import numpy as np
 
+from ..open3d_lib import open3d
 from .boards import part_thickness
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
@@ -446,23 +448,55 @@ def onto_floor(manifold: m3.Manifold, floors: list[tuple[np.ndarray, float]], vo
 
 
 def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, float]:
-    """Quadric edge collapse (fast-simplification) to just under ``budget`` triangles, rebuilt as a manifold;
-    (None, 0) when the result is not a closed manifold within budget. Error-ordered collapse keeps thin parts (a
-    table top, a chair leg) that a uniform tolerance large enough for the budget would flatten. The tolerance
-    returned is the largest distance of the result's vertices from the surface before decimation (m)."""
+    """Quadric edge collapse to just under ``budget`` triangles, rebuilt as a manifold: of the results of three
+    implementations that are closed manifolds within budget (Open3D's, VTK's with its volume-preserving constraint,
+    fast-simplification's), the one that keeps most of the solid (volume IoU with it); (None, 0) when none is.
+    Error-ordered collapse keeps thin parts (a table top, a chair leg) that a uniform tolerance large enough for the
+    budget would flatten, and the implementations differ most on them (a bookcase's 2.5 cm boards from 1404
+    triangles: IoU 0.96, -, 0.74). The tolerance returned is the largest distance of the result's vertices from the
+    surface before decimation (m)."""
+    mesh = manifold_to_mesh(manifold)
+    target = int(0.95 * budget)
+    best, best_iou = None, -1.0
+    for simplify in (_open3d_quadric, _vtk_quadric, _fast_quadric):
+        vertices, faces = simplify(mesh, target)
+        result = mesh_to_manifold(vertices, faces) if len(faces) else None
+        if result is None or result.num_tri() > budget or not closed_surface(manifold_to_mesh(result)):
+            continue
+        common = (result ^ manifold).volume()  # ^: intersection
+        iou = common / max(result.volume() + manifold.volume() - common, 1e-12)
+        if iou > best_iou:
+            best, best_iou = result, iou
+    if best is None:
+        return None, 0.0
+    return best, float(distances_to_mesh(manifold_to_mesh(best).vertices, mesh).max())
+
+
+def _open3d_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
+    """Open3D's quadric decimation of ``mesh`` to ``target`` triangles: (vertices (n, 3), triangles (m, 3))."""
+    o3d = open3d()
+    legacy = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
+                                       o3d.utility.Vector3iVector(mesh.faces.astype(np.int32)))  # fmt: skip
+    out = legacy.simplify_quadric_decimation(target)
+    return np.asarray(out.vertices), np.asarray(out.triangles)
+
+
+def _vtk_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
+    """VTK's quadric decimation with its volume-preserving constraint (``vtkQuadricDecimation``) to ``target``
+    triangles."""
+    import pyvista as pv
+
+    poly = pv.PolyData(mesh.vertices, np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel())
+    out = poly.decimate(1.0 - target / len(mesh.faces), volume_preservation=True)
+    return np.asarray(out.points, dtype=np.float64), out.faces.reshape(-1, 4)[:, 1:]
+
+
+def _fast_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
+    """fast-simplification's quadric decimation (aggressiveness 7) to ``target`` triangles."""
     import fast_simplification
 
-    mesh = manifold_to_mesh(manifold)
-    target = 1.0 - 0.95 * budget / len(mesh.faces)
-    vertices, faces = fast_simplification.simplify(mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32),
-                                                   target_reduction=target, agg=7)  # fmt: skip
-    result = mesh_to_manifold(vertices, faces)
-    if result is None or result.num_tri() > budget:
-        return None, 0.0
-    out = manifold_to_mesh(result)
-    if not closed_surface(out):
-        return None, 0.0
-    return result, float(distances_to_mesh(out.vertices, mesh).max())
+    return fast_simplification.simplify(mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32),
+                                        target_reduction=1.0 - target / len(mesh.faces), agg=7)  # fmt: skip
 
 
 def closed_surface(mesh: TriMesh) -> bool:
