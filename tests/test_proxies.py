@@ -681,6 +681,32 @@ def test_decimation_keeps_thin_boards():
     assert 0 <= tolerance < 0.01
 
 
+def test_side_panel_the_frames_glimpsed_is_mirrored_onto_where_they_saw_it():
+    """A bookcase whose +x side panel the fused mesh lost (the depth frames have holes on it at grazing incidence,
+    but for glimpses: 15 % of its pixels), and the boards' last 5 mm next to it: its plane of symmetry, found from
+    what is left, lies 2 cm off, which put the mirrored -x side 4 cm inside the bookcase, where the frames saw
+    through, and it was dropped (its volume in the proxy 0.0, IoU 0.70); moved onto where the glimpses saw it: 0.90,
+    IoU 0.80."""
+    parts = _shelf(boards=(0.075, 0.5, 0.95, 1.4))
+    shelf = trimesh.util.concatenate(parts)
+    floor = _box([-3, -0.1, -3], [3, 0.0, 3])
+    without_side = trimesh.util.concatenate([p for k, p in enumerate(parts) if k != 1])
+    rng = np.random.default_rng(0)
+    views = []
+    for a in np.radians(np.linspace(-60, 60, 9)):
+        eye, target = [1.8 * np.sin(a), 1.5, 1.8 * np.cos(a)], [0.0, 0.7, 0.0]
+        depth, pose = depth_view([shelf, floor], eye, target)
+        behind, _ = depth_view([without_side, floor], eye, target)
+        on_side = (depth > 0) & (depth < behind)
+        views.append((np.where(on_side & (rng.random(depth.shape) > 0.15), 0, depth).astype(np.uint16), pose))
+    pts, normals = sample_faces(np.asarray(shelf.vertices), np.asarray(shelf.faces), 0.01)
+    keep = visible(pts, views) & (pts[:, 0] < 0.4 - 0.025 - 0.005)
+    proxy = make_proxy(pts[keep], ProxyOptions(), [FLOOR], free_space(views), normals[keep])
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    assert _volume_in(proxy.mesh, parts[1]) > 0.8 and _volume_in(proxy.mesh, parts[0]) > 0.9
+    assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.75
+
+
 def _chair(turn_deg: float = 0.0) -> list[trimesh.Trimesh]:
     """A 44 cm seat at 45 cm on four 4 cm legs, a back along its -z side, turned about +Y."""
     parts = [_box([-0.22, 0.40, -0.22], [0.22, 0.45, 0.22]), _box([-0.22, 0.45, -0.22], [0.22, 0.92, -0.18])]

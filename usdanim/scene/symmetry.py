@@ -1,6 +1,6 @@
 """Mirror symmetry of furniture: the parts no depth frame saw (a chair's far legs, behind its near legs and its
-seat in every frame; a shelf's side panel in the shadow of the rest) mirror the parts they did see. Object's own
-frame (its sides along x and z, ``+Y`` up), metres."""
+seat in every frame; a shelf's side panel in the shadow of the rest, or seen in glimpses) mirror the parts they did
+see. Object's own frame (its sides along x and z, ``+Y`` up), metres."""
 
 from __future__ import annotations
 
@@ -20,6 +20,15 @@ COARSE, STEP = 0.02, 0.005  # m: between candidate planes, first and round the b
 SPACING = 0.02  # m: the points are thinned to this spacing to find the plane
 PROBES = 2000  # of them mirrored, at most
 MIN_POINTS = 5  # mirrored points per voxel, at least: a few stray images make a speck, not a part
+# the mirror images moved onto what the depth frames saw of them (``_plane_correction``)
+FACING = 0.7  # |normal · axis| over this: an image facing along the mirror's axis
+REFINE_REACH = 0.05  # m: surfaces seen this near an image, at most
+REFINE_MIN = 20  # images that some frame saw a surface near, at least
+# of the images, at least this share more lie where no frame saw past them once moved, or they stay: a shelf's
+# mirrored side 2 cm inside it, where the frames saw through (seeds 19, 31: 13 % and 95 %), not a chair's leg a
+# centimetre off what the frames glimpsed of it (ten synth scans' chairs: -2 % to 4 %, moved 0.6-1.3 IoU points
+# worse)
+REFINE_GAIN = 0.08
 
 
 def mirror_plane(sample: np.ndarray, tree: cKDTree, axis: int) -> tuple[float, float]:
@@ -46,14 +55,32 @@ def mirror_plane(sample: np.ndarray, tree: cKDTree, axis: int) -> tuple[float, f
     return best_of(np.arange(best[0] - COARSE + STEP, best[0] + COARSE - 1e-9, STEP), best)
 
 
+def _plane_correction(images: np.ndarray, normals: np.ndarray, axis: int, free_space: FreeSpace) -> float:
+    """How far along ``axis`` (m) the mirror images (k, 3; normals (k, 3)) of an object's points go to lie where the
+    depth frames saw their surface: the median, over the images facing along the axis (``FACING``) that some frames
+    saw a surface within ``REFINE_REACH`` of (``FreeSpace.surface_offsets``), of that surface's offset along the
+    axis; 0 where under ``REFINE_MIN`` such images. A shelf's side panel the frames saw in glimpses only (holes at
+    grazing incidence) has its plane of symmetry found from its boards' ends, a centimetre off, which put the
+    mirrored panel inside the shelf, where the frames saw through (seeds 19 and 31)."""
+    facing = np.nonzero(np.abs(normals[:, axis]) > FACING)[0]
+    facing = facing[:: max(1, len(facing) // PROBES)]
+    if len(facing) < REFINE_MIN:
+        return 0.0
+    offset, _ = free_space.surface_offsets(images[facing], normals[facing])
+    seen = np.isfinite(offset) & (np.abs(offset) < REFINE_REACH)
+    if seen.sum() < REFINE_MIN:
+        return 0.0
+    return float(np.median(-offset[seen] * normals[facing[seen], axis]))
+
+
 def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpace,
                     voxel: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The mirror images (k, 3; normals (k, 3)) of an object's points (n, 3; normals (n, 3)) across each vertical
     plane of symmetry of its main part (``mirror_plane`` across x, then z; ``MIN_AGREEMENT``) that land more than a
     ``voxel`` from every scanned point (nearer, they add nothing the voxels lack, and would pull the fitted facets
-    off the scan), where no depth frame saw past them (``free_space``, by half a voxel or 3 cm), at least
-    ``MIN_POINTS`` to a voxel: a chair's hidden legs, not a second back in front of its seat, which the frames saw
-    through."""
+    off the scan), moved along the axis onto what the depth frames saw of them (``_plane_correction``), where no
+    depth frame saw past them (``free_space``, by half a voxel or 3 cm), at least ``MIN_POINTS`` to a voxel: a
+    chair's hidden legs, not a second back in front of its seat, which the frames saw through."""
     added_points, added_normals = [np.zeros((0, 3))], [np.zeros((0, 3))]
     main = main_cluster(np.floor(points / voxel).astype(np.int64))  # not stray faces of something beside it
     points, normals = points[main], normals[main]
@@ -72,7 +99,17 @@ def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpa
         turned[:, axis] = -normals[:, axis]
         distance, _ = tree.query(mirrored, distance_upper_bound=voxel)
         new = distance >= voxel
-        new[new] = ~free_space.seen_free(mirrored[new], max(0.5 * voxel, 0.03))
+        margin = max(0.5 * voxel, 0.03)
+        kept = ~free_space.seen_free(mirrored[new], margin)
+        shift = _plane_correction(mirrored[new], turned[new], axis, free_space)
+        if shift != 0.0:  # taken where the plane was off: the images then lie where the frames saw past them
+            moved = mirrored[new]
+            moved[:, axis] += shift
+            kept_moved = ~free_space.seen_free(moved, margin)
+            if kept_moved.sum() - kept.sum() >= REFINE_GAIN * len(moved):
+                mirrored[:, axis] += shift
+                kept = kept_moved
+        new[new] = kept
         _, owner, count = np.unique(np.floor(mirrored[new] / voxel).astype(np.int64), axis=0, return_inverse=True,
                                     return_counts=True)  # fmt: skip
         new[new] = count[owner.ravel()] >= MIN_POINTS
