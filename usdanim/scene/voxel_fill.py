@@ -302,21 +302,31 @@ def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
 
 
 def thin_index(points: np.ndarray, spacing: float) -> np.ndarray:
-    """(k,) the indices of ``thin_out``'s points."""
-    return np.unique(np.round(points / spacing).astype(np.int64), axis=0, return_index=True)[1]
+    """(k,) the indices of ``thin_out``'s points: the first in each cell, in the cells' (x, y, z) order."""
+    cells = np.round(points / spacing).astype(np.int64)
+    if len(cells) == 0:
+        return np.zeros(0, dtype=np.int64)
+    cells -= cells.min(axis=0)
+    size = cells.max(axis=0) + 1
+    key = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]  # ordered as the cells (x, then y, then z)
+    return np.unique(key, return_index=True)[1]
 
 
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
     """(X, Y, Z) bool: the voxel centres (X, Y, Z, 3) inside the convex hull of ``points`` (n, 3), so that a box
     turned 45° to the grid does not fill the corners of its axis-aligned box; all True when the points span no
     volume."""
-    from scipy.spatial import Delaunay, QhullError
+    from scipy.spatial import ConvexHull, QhullError
 
     try:
-        hull = Delaunay(thin_out(points, spacing))
+        hull = ConvexHull(thin_out(points, spacing))
     except (QhullError, ValueError):
         return np.ones(centres.shape[:3], dtype=bool)
-    return (hull.find_simplex(centres.reshape(-1, 3)) >= 0).reshape(centres.shape[:3])
+    flat = centres.reshape(-1, 3)
+    inside = np.ones(len(flat), dtype=bool)
+    for normal_offset in np.array_split(hull.equations, max(1, len(hull.equations) // 64)):  # facets: n · p + d <= 0
+        inside &= np.all(flat @ normal_offset[:, :3].T + normal_offset[:, 3] <= 1e-9, axis=1)
+    return inside.reshape(centres.shape[:3])
 
 
 def edge_on_boards(unseen: np.ndarray, occupied: np.ndarray, blocked: np.ndarray) -> np.ndarray:
