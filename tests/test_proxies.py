@@ -612,13 +612,10 @@ def test_board_seen_edge_on_is_solid_and_the_shelf_stays_open():
         assert _volume_in(proxy.mesh, _box([-0.35, lo, -0.1], [0.35, hi, 0.15])) < 0.02
 
 
-def test_bookcase_against_a_wall_keeps_its_back_and_its_boards_thickness():
-    """A bookcase whose back stands 1.6 cm off the wall, seen from the front and above (1.6 m): its back lies in the
-    voxels the wall runs through, and is kept there, cut at the wall's plane (before: blocked a quarter voxel short
-    of the wall, half of the back was left, 0.49); its back and sides, each seen from one side only, take the
-    thickness measured at its boards' edges (2.5 cm), not the 4 cm prior, which filled the gap to the wall (IoU
-    0.50 with the prior, 0.67 with the boards' thickness; 0.56 before either)."""
-    parts = _shelf(boards=(0.075, 0.5, 0.95, 1.4))
+def _bookcase_before_a_wall(t: float = 0.025):
+    """A bookcase of ``t`` m boards whose back stands 1.6 cm off the wall, seen by seven cameras at 1.6 m, in front
+    and above: (its parts, its proxy, the wall's z)."""
+    parts = _shelf(boards=(0.075, 0.5, 0.95, 1.4), t=t)
     shelf = trimesh.util.concatenate(parts)
     wall_z = -0.165 - 0.016
     scene = [shelf, _box([-3, 0, wall_z - 0.1], [3, 2.5, wall_z]), _box([-3, -0.1, -3], [3, 0.0, 3])]
@@ -628,6 +625,16 @@ def test_bookcase_against_a_wall_keeps_its_back_and_its_boards_thickness():
     keep = visible(pts, views)
     blockers = [FLOOR, (np.array([0.0, 0.0, 1.0]), wall_z)]
     proxy = make_proxy(pts[keep], ProxyOptions(), blockers, free_space(views), normals[keep])
+    return parts, proxy, wall_z
+
+
+def test_bookcase_against_a_wall_keeps_its_back_and_its_boards_thickness():
+    """A bookcase whose back stands 1.6 cm off the wall, seen from the front and above (1.6 m): its back lies in the
+    voxels the wall runs through, and is kept there, cut at the wall's plane (before: blocked a quarter voxel short
+    of the wall, half of the back was left, 0.49); its back and sides, each seen from one side only, take the
+    thickness measured at its boards' edges (2.5 cm), not the 4 cm prior, which filled the gap to the wall (IoU
+    0.50 with the prior, 0.67 with the boards' thickness; 0.56 before either)."""
+    parts, proxy, wall_z = _bookcase_before_a_wall()
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
     assert proxy.mesh.vertices[:, 2].min() >= wall_z - 1e-6  # nothing in the wall
     assert _volume_in(proxy.mesh, parts[2]) > 0.9  # the back (measured 0.95)
@@ -640,16 +647,7 @@ def test_bookcase_of_thin_boards_takes_their_thickness_not_the_prior(t):
     """A bookcase of 1.5 or 1.8 cm boards: the depth frames read its board edges 1-3 mm thin, and a reading under
     half the 4 cm prior was refused, so its back and sides took 4 cm behind their seen faces (IoU 0.30 and 0.36);
     taking the boards' thickness: 0.69 for both."""
-    parts = _shelf(boards=(0.075, 0.5, 0.95, 1.4), t=t)
-    shelf = trimesh.util.concatenate(parts)
-    wall_z = -0.165 - 0.016
-    scene = [shelf, _box([-3, 0, wall_z - 0.1], [3, 2.5, wall_z]), _box([-3, -0.1, -3], [3, 0.0, 3])]
-    around = np.radians(np.linspace(-50, 50, 7))
-    views = [depth_view(scene, [1.8 * np.sin(a), 1.6, 1.8 * np.cos(a)], [0.0, 0.7, 0.0]) for a in around]
-    pts, normals = sample_faces(np.asarray(shelf.vertices), np.asarray(shelf.faces), 0.01)
-    keep = visible(pts, views)
-    blockers = [FLOOR, (np.array([0.0, 0.0, 1.0]), wall_z)]
-    proxy = make_proxy(pts[keep], ProxyOptions(), blockers, free_space(views), normals[keep])
+    parts, proxy, _ = _bookcase_before_a_wall(t)
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
     assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.62
 
