@@ -26,8 +26,8 @@ REFINE_REACH = 0.05  # m: surfaces seen this near an image, at most
 REFINE_MIN = 20  # images that some frame saw a surface near, at least
 # of the images, at least this share more lie where no frame saw past them once moved, or they stay: a shelf's
 # mirrored side 2 cm inside it, where the frames saw through (seeds 19, 31: 13 % and 95 %), not a chair's leg a
-# centimetre off what the frames glimpsed of it (ten synth scans' chairs: -2 % to 4 %, moved 0.6-1.3 IoU points
-# worse)
+# centimetre off what the frames glimpsed of it (ten synth scans' chairs: -2 % to +4 %; moved all the same, three
+# of them lost 0.02-0.08 of volume IoU)
 REFINE_GAIN = 0.08
 
 
