@@ -46,6 +46,18 @@ class Placement:
     share: float
 
 
+@dataclass(frozen=True)
+class Surface:
+    """A proxy's surface as ``twin_placement`` registers onto it (``proxy_surface``): points (m, 3) thinned to
+    ``CELL``, their normals (m, 3), their k-d tree, and the height (m) of the lowest point before thinning. Made once
+    per proxy, not once per object it is tried on."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    tree: cKDTree
+    lowest: float
+
+
 def main_part(points: np.ndarray, normals: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """An instance's points (n, 3) and normals (n, 3) without what it stands on (``voxel_fill.resting_on``) and
     without stray faces away from its main part (``voxel_fill.main_cluster`` on ``voxel`` cells): what is
@@ -147,10 +159,10 @@ def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, t
     return Placement(float(np.angle(np.exp(1j * turn))), shift, float(np.mean(ok)))
 
 
-def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[np.ndarray, np.ndarray]],
-                   free_space: FreeSpace, voxel: float) -> tuple[int, Placement] | None:  # fmt: skip
-    """Which of the other instances of an object's label (``others``: points (m, 3) and normals (m, 3) on each one's
-    proxy) completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one.
+def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface], free_space: FreeSpace,
+                   voxel: float) -> tuple[int, Placement] | None:  # fmt: skip
+    """Which of the other instances of an object's label (``others``: each one's proxy's surface, ``proxy_surface``)
+    completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one.
     On each, of the placements (``coarse_placements``, then ``refine``) that lay ``MIN_SHARE`` of them on it, the
     one whose share less the share of the other's surface, brought back onto the object and more than a ``voxel``
     from its points, that the object's frames (``free_space``) saw through, is highest, that last share at most
@@ -166,13 +178,11 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[n
     thin = thin_index(points, CELL)
     source, source_normals = points[thin], normals[thin]
     found: list[tuple[float, int, int, Placement]] = []  # per twin with a placement: (score, size, which, where)
-    for index, (other, other_normals) in enumerate(others):
-        if len(other) == 0:
+    for index, other in enumerate(others):
+        if len(other.points) == 0:
             continue
-        thin = thin_index(other, CELL)
-        target, target_normals = other[thin], other_normals[thin]
-        target_tree = cKDTree(target)
-        level = bool(other[:, 1].min() < ON_FLOOR)
+        target, target_normals, target_tree = other.points, other.normals, other.tree
+        level = bool(other.lowest < ON_FLOOR)
         chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
         for turn, shift in coarse_placements(source, target, level):
             placed = refine(source, source_normals, target, target_normals, target_tree, turn, shift, level)
@@ -196,12 +206,12 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[tuple[n
     return index, placed
 
 
-Surface = tuple[np.ndarray, np.ndarray]  # points (m, 3) and their normals (m, 3)
-
-
 def proxy_surface(proxy: Proxy, spacing: float = CELL) -> Surface:
-    """A proxy's surface as ``twin_placement`` takes it: points ``spacing`` apart or nearer, and their normals."""
-    return sample_faces(proxy.mesh.vertices, proxy.mesh.faces, spacing)
+    """A proxy's surface as ``twin_placement`` takes it: sampled ``spacing`` apart or nearer, thinned to ``CELL``."""
+    points, normals = sample_faces(proxy.mesh.vertices, proxy.mesh.faces, spacing)
+    thin = thin_index(points, CELL)
+    lowest = float(points[:, 1].min()) if len(points) else np.inf
+    return Surface(points[thin], normals[thin], cKDTree(points[thin]), lowest)
 
 
 def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twins: list[Proxy],
