@@ -457,19 +457,22 @@ def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, f
     surface before decimation (m)."""
     mesh = manifold_to_mesh(manifold)
     target = int(0.95 * budget)
-    best, best_iou = None, -1.0
+    best, best_mesh, best_iou = None, None, -1.0
     for simplify in (_open3d_quadric, _vtk_quadric, _fast_quadric):
         vertices, faces = simplify(mesh, target)
         result = mesh_to_manifold(vertices, faces) if len(faces) else None
-        if result is None or result.num_tri() > budget or not closed_surface(manifold_to_mesh(result)):
+        if result is None or result.num_tri() > budget:
+            continue
+        out = manifold_to_mesh(result)
+        if not closed_surface(out):
             continue
         common = (result ^ manifold).volume()  # ^: intersection
         iou = common / max(result.volume() + manifold.volume() - common, 1e-12)
         if iou > best_iou:
-            best, best_iou = result, iou
+            best, best_mesh, best_iou = result, out, iou
     if best is None:
         return None, 0.0
-    return best, float(distances_to_mesh(manifold_to_mesh(best).vertices, mesh).max())
+    return best, float(distances_to_mesh(best_mesh.vertices, mesh).max())
 
 
 def _open3d_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:

@@ -100,13 +100,13 @@ def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpa
         distance, _ = tree.query(mirrored, distance_upper_bound=voxel)
         new = distance >= voxel
         margin = max(0.5 * voxel, 0.03)
-        kept = ~free_space.seen_free(mirrored[new], margin)
-        shift = _plane_correction(mirrored[new], turned[new], axis, free_space)
+        images = mirrored[new]  # a copy
+        kept = ~free_space.seen_free(images, margin)
+        shift = _plane_correction(images, turned[new], axis, free_space)
         if shift != 0.0:  # taken where the plane was off: the images then lie where the frames saw past them
-            moved = mirrored[new]
-            moved[:, axis] += shift
-            kept_moved = ~free_space.seen_free(moved, margin)
-            if kept_moved.sum() - kept.sum() >= REFINE_GAIN * len(moved):
+            images[:, axis] += shift
+            kept_moved = ~free_space.seen_free(images, margin)
+            if kept_moved.sum() - kept.sum() >= REFINE_GAIN * len(images):
                 mirrored[:, axis] += shift
                 kept = kept_moved
         new[new] = kept
