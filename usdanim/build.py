@@ -18,7 +18,7 @@ from .scan.reader import ReadOptions, ScanFolder
 from .scene.fusion import FusionOptions, TsdfFusion
 from .scene.gravity import Alignment, align
 from .scene.instances import InstanceMap, InstanceOptions
-from .scene.labels import AGAINST_WALL, SOLID, normalize
+from .scene.labels import AGAINST_WALL, BOARDS, SOLID, normalize
 from .scene.mesh import TriMesh
 from .scene.objects import SceneObject, assign_faces, make_objects
 from .scene.plane_classes import classify_planes, transform_plane
@@ -145,7 +145,8 @@ def proxy_options(options: BuildOptions, label: str) -> ProxyOptions:
     through for boxy furniture (``labels.SOLID``), back to the wall for what stands against one."""
     label = normalize(label)
     return ProxyOptions(options.proxy_voxel_size, options.proxy_faces, options.proxy_voxel_size,
-                        solid_inside=label in SOLID, against_wall=label in AGAINST_WALL)  # fmt: skip
+                        solid_inside=label in SOLID, against_wall=label in AGAINST_WALL,
+                        boards=label in BOARDS)  # fmt: skip
 
 
 def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) -> dict[str, Proxy]:

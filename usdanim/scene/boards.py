@@ -165,12 +165,29 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
         return thickness
     boards = np.zeros(len(points), dtype=bool)
     measured_all = []
-    for mask, top, lo, hi in board_tops(points, normals):
-        measured = edge_thickness(free_space, top, lo, hi)
-        if measured is not None and MEASURED[0] * prior <= measured <= MEASURED[1] * prior:
-            thickness[mask] = measured
-            boards |= mask
-            measured_all.append(measured)
+    for mask, measured in measured_boards(points, normals, prior, free_space):
+        thickness[mask] = measured
+        boards |= mask
+        measured_all.append(measured)
     if len(measured_all) >= SHARED_BOARDS and np.ptp(measured_all) <= SHARED_SPREAD:
         thickness[~boards] = float(np.median(measured_all))  # a bookcase: its back and sides are of its boards
     return thickness
+
+
+def measured_boards(points: np.ndarray, normals: np.ndarray, prior: float,
+                    free_space: FreeSpace) -> list[tuple[np.ndarray, float]]:  # fmt: skip
+    """(member mask (n,), thickness m) of each board top among the points (n, 3; normals (n, 3); ``board_tops``)
+    whose edges the depth frames saw (``edge_thickness``) within ``MEASURED`` of the ``prior`` thickness."""
+    out = []
+    for mask, top, lo, hi in board_tops(points, normals):
+        measured = edge_thickness(free_space, top, lo, hi)
+        if measured is not None and MEASURED[0] * prior <= measured <= MEASURED[1] * prior:
+            out.append((mask, measured))
+    return out
+
+
+def board_thickness(points: np.ndarray, normals: np.ndarray, prior: float, free_space: FreeSpace) -> float:
+    """How thick the boards of an object built of one board are (m): the median of its ``measured_boards``, the
+    ``prior`` where none was measured."""
+    measured = [m for _, m in measured_boards(points, normals, prior, free_space)]
+    return float(np.median(measured)) if measured else prior

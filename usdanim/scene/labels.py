@@ -44,6 +44,8 @@ SOLID = {"sofa", "bed", "cabinet", "box", "nightstand", "ottoman", "refrigerator
 AGAINST_WALL = {"sofa", "bed", "cabinet", "nightstand", "refrigerator", "fridge", "washing machine", "dishwasher",
                 "oven", "stove", "piano", "counter", "kitchen counter", "kitchen cabinet", "file cabinet",
                 "chest of drawers", "tv stand", "bathtub", "toilet"}  # fmt: skip
+# Objects built of flat boards: their proxies are one box per board where the boards account for the scan.
+BOARDS = {"shelf", "shelving unit", "book shelf", "book case"}
 _IRREGULAR = {"shelves": "shelf", "people": "person", "mice": "mouse", "leaves": "leaf", "glasses": "glass"}
 _KEEP_S = {"glass", "bus", "grass", "dress", "class", "lens", "canvas", "mattress", "ottoman"}
 

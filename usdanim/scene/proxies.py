@@ -23,7 +23,8 @@
    closed result of three implementations that keeps most of the solid: ``_decimate``), and only if none stays
    closed, with growing tolerance.
 
-Step 1 lives in ``voxel_fill``, step 4 in ``facet_fit``.
+Step 1 lives in ``voxel_fill``, step 4 in ``facet_fit``. An object built of boards (``ProxyOptions.boards``: a
+bookcase) is one box per board instead (``assembly``), where its boards account for its scan.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ import manifold3d as m3
 import numpy as np
 
 from ..open3d_lib import open3d
-from .boards import part_thickness
+from .assembly import board_assembly
+from .boards import board_thickness, part_thickness
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
@@ -51,6 +53,7 @@ EPS = 1e-5
 # mean till it stayed (a mean shift) drifted a 40-frame monitor from 0.45° to 2.7° off
 REFINE = np.radians(15)
 RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
+BOARD_PRIOR = 0.025  # m: a board assembly's board thickness where its edges give none (``boards.board_thickness``)
 TWIN_GAIN = 0.25  # share of a twin's proxy outside an object's own, at least, for it to complete it (``with_twin``)
 
 
@@ -70,19 +73,24 @@ class ProxyOptions:
     one_sided_thickness: float | None = 0.04
     # a round object (``revolve.vertical_axis``) seen from one side is completed all round as a surface of revolution
     complete_round: bool = True
+    # the object is built of boards (a bookcase): its proxy is one box per board where they account for its scan
+    # (``assembly.board_assembly``), its voxel proxy where they do not
+    boards: bool = False
     # what no depth frame saw mirrors what they did across the object's vertical planes of symmetry (``symmetry``)
     complete_mirror: bool = True
 
 
 @dataclass
 class Proxy:
-    """A watertight proxy. mesh: stage frame. tolerance: simplification tolerance used (m). seconds: time."""
+    """A watertight proxy. mesh: stage frame. voxels: solid voxels it was made of. tolerance: simplification
+    tolerance used (m). seconds: time."""
 
     mesh: TriMesh
     voxels: int
     tolerance: float
     seconds: float
     genus: int
+    boards: int = 0  # boxes it is the union of, where it is a board assembly (``voxels`` is then 0)
 
 
 class ProxyError(ValueError):
@@ -247,12 +255,19 @@ def make_proxy(
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
     r = _yaw_matrix(object_yaw(normals, points))  # stage -> object frame: p_obj = r @ p - shift
     points, normals = points @ r.T, normals @ r.T  # turned, not yet shifted
-    if free_space is not None and options.complete_mirror:  # a chair's legs hidden in every frame
+    seen = None  # the depth frames, in the object's frame
+    if free_space is not None:
         turn = np.eye(4)
         turn[:3, :3] = r.T
         seen = dataclasses.replace(free_space, world_to_cam=free_space.world_to_cam @ turn)
+    if seen is not None and options.complete_mirror:  # a chair's legs hidden in every frame
         extra, extra_normals = mirrored_unseen(points, normals, seen, options.voxel_size)
         points, normals = np.vstack([points, extra]), np.vstack([normals, extra_normals])
+    if options.boards and seen is not None:  # a bookcase: one box per board, not 5 cm voxels for 2.5 cm boards
+        assembled = _board_proxy(points, normals, r, blockers or [], seen, options)
+        if assembled is not None:
+            assembled.seconds = time.perf_counter() - start
+            return assembled
     shift = grid_offset(points, normals, options.voxel_size)
     to_stage = np.eye(4)
     to_stage[:3, :3] = r.T
@@ -271,6 +286,29 @@ def make_proxy(
         proxy.mesh, proxy.genus = round_proxy
     proxy.seconds = time.perf_counter() - start  # the round completion and the grid's turn and shift included
     return proxy
+
+
+def _board_proxy(points: np.ndarray, normals: np.ndarray, r: np.ndarray, blockers: list[tuple[np.ndarray, float]],
+                 seen: FreeSpace, options: ProxyOptions) -> Proxy | None:  # fmt: skip
+    """The proxy of an object built of boards (``assembly.board_assembly``), from its points (n, 3; normals (n, 3))
+    turned into its own frame by ``r`` (stage → object), the depth frames ``seen`` in that frame, cut to the room side
+    of the ``blockers`` (stage frame); None where the boards do not account for the object, or their union is not a
+    closed manifold within the face budget."""
+    turned = [(r @ n, d) for n, d in blockers]
+    thickness = board_thickness(points, normals, BOARD_PRIOR, seen)
+    assembled = board_assembly(points, normals, thickness, turned, seen)
+    if assembled is None:
+        return None
+    solid, count = assembled
+    for normal, offset in turned:
+        cut = _room_side(solid, normal, offset)
+        if not cut.is_empty():
+            solid = cut
+    result = _closed_within(solid, options.face_budget)
+    if result is None:
+        return None
+    mesh, genus = result
+    return Proxy(TriMesh(mesh.vertices @ r, mesh.faces), 0, 0.0, 0.0, genus, count)
 
 
 def _with_round_sections(

@@ -65,6 +65,21 @@ class FreeSpace:
             free |= ok & (d > 0) & (z < d - margin)
         return free
 
+    def seen_past_share(self, points: np.ndarray, margin: float, occluded: float = 0.05) -> np.ndarray:
+        """(n,) the share of the frames that have the point (n, 3) in view, not behind something more than
+        ``occluded`` m in front of it, which saw more than ``margin`` past it (0 where none has it in view): a vote
+        that depth noise does not tip, where ``seen_free``'s any frame of hundreds does."""
+        past = np.zeros(len(points))
+        view = np.zeros(len(points))
+        for depth, m in zip(self.depths, self.world_to_cam, strict=True):
+            _, z, u, v, ok = self._pixels(points, m)
+            d = np.zeros(len(points), dtype=np.float32)
+            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
+            ok &= (d > 0) & (d > z - occluded)
+            view += ok
+            past += ok & (z < d - margin)
+        return np.where(view > 0, past / np.maximum(view, 1), 0.0)
+
     def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05, min_cos: float = 0.3,
                         at_silhouettes: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """((n,) m, (n,) int): per point (n, 3) with an outward direction (n, 3), how far in front of the surface

@@ -33,6 +33,8 @@ def write_proxies_layer(path: str | Path, proxies: dict[str, Proxy], room: list[
         mesh = _define_proxy_mesh(stage, f"{OBJECTS}/{name}/Proxy", proxies[name].mesh, UsdPhysics.Tokens.none)
         prim = mesh.GetPrim()
         prim.SetCustomDataByKey("usdanim:voxels", proxies[name].voxels)
+        if proxies[name].boards:
+            prim.SetCustomDataByKey("usdanim:boards", proxies[name].boards)
         prim.SetCustomDataByKey("usdanim:genus", proxies[name].genus)
     UsdGeom.Scope.Define(stage, ROOM)
     for part in room:

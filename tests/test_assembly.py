@@ -1,0 +1,93 @@
+"""Board assemblies: a bookcase's proxy as one box per board (``usdanim.scene.assembly``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from depth_views import depth_view, free_space, visible
+from test_proxies import FLOOR, _box, _iou, _is_closed, _shelf, _volume_in
+
+from usdanim.build import BuildOptions, proxy_options
+from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
+
+TOPS = (0.075, 0.5, 0.95, 1.4, 1.8)  # board tops (m): the last above the cameras
+
+
+def _scan(parts, wall_z: float, lost=None, eye_height: float = 1.5):
+    """What seven cameras at ``eye_height`` in front of a bookcase (its ``parts``, standing before a wall at
+    ``wall_z``) see of it: (surface points, their normals, the depth frames); ``lost``: a part whose points the
+    fused mesh does not have (the depth frames still see it)."""
+    shelf = trimesh.util.concatenate(parts)
+    scene = [shelf, _box([-3, 0, wall_z - 0.1], [3, 2.5, wall_z]), _box([-3, -0.1, -3], [3, 0.0, 3])]
+    around = np.radians(np.linspace(-50, 50, 7))
+    views = [depth_view(scene, [2.4 * np.sin(a), eye_height, 2.4 * np.cos(a)], [0.0, 0.9, 0.0]) for a in around]
+    pts, normals = sample_faces(np.asarray(shelf.vertices), np.asarray(shelf.faces), 0.01)
+    keep = visible(pts, views)
+    if lost is not None:
+        lo, hi = lost.bounds
+        keep &= ~np.all((pts >= lo - 0.003) & (pts <= hi + 0.003), axis=1)
+    return pts[keep], normals[keep], free_space(views)
+
+
+def _bookcase(t: float = 0.025):
+    parts = _shelf(boards=TOPS, t=t)
+    wall_z = -0.165 - 0.01
+    return parts, wall_z, [FLOOR, (np.array([0.0, 0.0, 1.0]), wall_z)]
+
+
+@pytest.mark.parametrize("t", [0.018, 0.025])
+def test_bookcase_proxy_is_a_box_per_board(t):
+    """A bookcase of ``t`` m boards before a wall: as boards its proxy has volume IoU 0.90 / 0.96 with it (measured),
+    its 5 cm voxel proxy 0.79 / 0.71; closed, within budget, nothing in the wall, every part of it there."""
+    parts, wall_z, blockers = _bookcase(t)
+    pts, normals, frames = _scan(parts, wall_z)
+    proxy = make_proxy(pts, ProxyOptions(boards=True), blockers, frames, normals)
+    voxels = make_proxy(pts, ProxyOptions(), blockers, frames, normals)
+    truth = trimesh.boolean.union(parts, engine="manifold")
+    assert proxy.boards >= len(parts) and proxy.voxels == 0 and voxels.boards == 0
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    assert proxy.mesh.vertices[:, 2].min() >= wall_z - 1e-6
+    assert all(_volume_in(proxy.mesh, part) > 0.8 for part in parts)
+    iou = _iou(proxy.mesh, truth)
+    assert iou > 0.85 and iou > _iou(voxels.mesh, truth) + 0.08
+
+
+def test_top_board_the_fused_mesh_lost_is_found_by_its_edge_in_the_depth_frames():
+    """The top board, above the cameras, is missing from the fused mesh (the frames saw its 2.5 cm front edge, 1.5
+    pixels tall): the depth frames' profile up the open front finds it, and all of it is in the proxy (IoU 0.93;
+    where the profile missed it, as before its rows between edge and open space were allowed for, it was not there
+    at all: 0.87)."""
+    parts, wall_z, blockers = _bookcase()
+    top = parts[-1]
+    pts, normals, frames = _scan(parts, wall_z, lost=top)
+    lo, hi = top.bounds
+    assert not np.any(np.all((pts > lo - 0.002) & (pts < hi + 0.002), axis=1))  # nothing of it among the points
+    proxy = make_proxy(pts, ProxyOptions(boards=True), blockers, frames, normals)
+    assert proxy.boards > 0
+    assert _volume_in(proxy.mesh, top) > 0.9
+    assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.88
+
+
+def test_an_object_not_built_of_boards_keeps_its_voxel_proxy():
+    """A 'shelf' that is a solid drum (a round side all round): its faces are no boards and cover too little of it,
+    so its proxy is the voxel proxy, the same as without ``boards``."""
+    drum = trimesh.creation.cylinder(radius=0.3, height=0.8, sections=48)
+    drum.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+    drum.apply_translation([0.0, 0.4, 0.0])
+    around = np.radians(np.arange(0, 360, 45))
+    views = [depth_view([drum], [2.0 * np.sin(a), 1.5, 2.0 * np.cos(a)], [0.0, 0.4, 0.0]) for a in around]
+    pts, normals = sample_faces(np.asarray(drum.vertices), np.asarray(drum.faces), 0.01)
+    keep = visible(pts, views)
+    frames = free_space(views)
+    with_boards = make_proxy(pts[keep], ProxyOptions(boards=True), [FLOOR], frames, normals[keep])
+    without = make_proxy(pts[keep], ProxyOptions(), [FLOOR], frames, normals[keep])
+    assert with_boards.boards == 0 and with_boards.voxels > 0
+    assert np.array_equal(with_boards.mesh.vertices, without.mesh.vertices)
+    assert np.array_equal(with_boards.mesh.faces, without.mesh.faces)
+
+
+@pytest.mark.parametrize("label,boards", [("Bookcase", True), ("bookshelves", True), ("shelf", True),
+                                          ("chair", False), ("cabinet", False)])  # fmt: skip
+def test_bookcases_and_shelves_are_built_as_boards(label, boards):
+    assert proxy_options(BuildOptions(), label).boards is boards
