@@ -91,3 +91,20 @@ def test_an_object_not_built_of_boards_keeps_its_voxel_proxy():
                                           ("chair", False), ("cabinet", False)])  # fmt: skip
 def test_bookcases_and_shelves_are_built_as_boards(label, boards):
     assert proxy_options(BuildOptions(), label).boards is boards
+
+
+def test_proxies_layer_says_which_proxies_are_boards(tmp_path):
+    """``usdanim:boards`` (the box count) on a board assembly's proxy prim, not on a voxel proxy's."""
+    from pxr import Usd
+
+    from usdanim.usd.proxies_layer import write_proxies_layer
+
+    parts, wall_z, blockers = _bookcase()
+    pts, normals, frames = _scan(parts, wall_z)
+    proxies = {"shelf_00": make_proxy(pts, ProxyOptions(boards=True), blockers, frames, normals),
+               "shelf_01": make_proxy(pts, ProxyOptions(), blockers, frames, normals)}  # fmt: skip
+    write_proxies_layer(tmp_path / "proxies.usda", proxies, [])
+    stage = Usd.Stage.Open(str(tmp_path / "proxies.usda"))
+    boards = stage.GetPrimAtPath("/World/Objects/shelf_00/Proxy").GetCustomDataByKey("usdanim:boards")
+    assert boards == proxies["shelf_00"].boards >= 8
+    assert stage.GetPrimAtPath("/World/Objects/shelf_01/Proxy").GetCustomDataByKey("usdanim:boards") is None
