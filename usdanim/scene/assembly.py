@@ -98,6 +98,7 @@ def faces(points: np.ndarray, normals: np.ndarray) -> list[Face]:
 
 def _parts(p: np.ndarray, axis: int, sign: int, others: list[int]) -> list[Face]:
     """The faces among the points ``p`` (n, 3) of one level across ``axis``: its connected parts (``faces``)."""
+    corner = p[:, others].min(axis=0)
     ij = np.floor(p[:, others] / CELL).astype(np.int64)
     ij -= ij.min(axis=0)
     occupied = np.zeros(tuple(ij.max(axis=0) + 1), dtype=bool)
@@ -113,7 +114,7 @@ def _parts(p: np.ndarray, axis: int, sign: int, others: list[int]) -> list[Face]
         if np.min(hi2 - lo2) < MIN_WIDTH or np.max(hi2 - lo2) < MIN_LENGTH:
             continue
         cells = ij[owner == group]
-        a, b = np.floor((lo2 - p[:, others].min(axis=0)) / CELL), np.floor((hi2 - p[:, others].min(axis=0)) / CELL)
+        a, b = np.floor((lo2 - corner) / CELL), np.floor((hi2 - corner) / CELL)
         inside = np.all((cells >= a) & (cells <= b), axis=1)
         fill = len(np.unique(cells[inside], axis=0)) / float(np.prod(b - a + 1))
         if fill < MIN_FILL:
@@ -219,12 +220,12 @@ def _unseen(lo: np.ndarray, hi: np.ndarray, free_space: FreeSpace | None, step: 
 
 
 def join(found: list[Board], structure: list[tuple[int, int, float]], free_space: FreeSpace | None,
-         points: np.ndarray) -> None:  # fmt: skip
+         extent: np.ndarray) -> None:  # fmt: skip
     """Each board's ends (in place) reach on through the nearest board across them that spans them (a shelf to the
     sides and the back it stands between), or to the floor or a wall (``_structure``), where the gap is under
     ``JOIN`` or unseen (``_unseen``): only the front of a shelf board in the lower half is in view, the back of it
-    hidden by the board above. Ends within ``JOIN`` of the object's extent (its points' 1-99 %) go to it."""
-    extent = np.percentile(points, [1, 99], axis=0)
+    hidden by the board above. Ends within ``JOIN`` of the object's ``extent`` ((2, 3): its points' 1 and 99th
+    percentile) go to it, and none goes past it by more."""
     for _ in range(2):  # a board lengthened may now span another's end
         for board in found:
             a = board.axis
@@ -324,6 +325,7 @@ def _edge_runs(found: list[Board], free_space: FreeSpace, extent: np.ndarray, b:
     on = np.where(valid, (seen & (np.abs(np.nan_to_num(offset) - at) < EDGE_ON)).sum(axis=1) / np.maximum(rows, 1), 0)
     past = np.where(valid, (seen & (np.nan_to_num(offset) > at + EDGE_PAST)).sum(axis=1) / np.maximum(rows, 1), 0)
     out = []
+    depth = float(np.median([h.hi[b] - h.lo[b] for h in found if h.axis == 1]))  # an edge's board: as deep as these
     index = np.nonzero(valid)[0]  # rows too few columns are seen in (hidden behind a board in front) do not count
     edge = on[index] >= 0.5
     for k in np.nonzero(edge & ~np.concatenate([[False], edge[:-1]]))[0]:
@@ -342,7 +344,6 @@ def _edge_runs(found: list[Board], free_space: FreeSpace, extent: np.ndarray, b:
             continue  # a board the mesh has
         lo, hi = np.zeros(3), np.zeros(3)
         front = plane + (at if end else -at)
-        depth = float(np.median([h.hi[b] - h.lo[b] for h in found if h.axis == 1]))  # as deep as the others
         lo[b], hi[b] = (front - depth, front) if end else (front, front + depth)
         lo[c], hi[c] = across
         lo[1], hi[1] = y0, y1
@@ -355,23 +356,23 @@ def _box_distance(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
     return np.linalg.norm(np.maximum(np.maximum(lo - points, points - hi), 0.0), axis=1)
 
 
-def explains(found: list[Board], points: np.ndarray, free_space: FreeSpace | None) -> tuple[float, float]:
-    """How well the boards account for the object: (the share of its points (n, 3) within ``COVER_DISTANCE`` of a
-    board, the share of the boards' volume (sampled on a 2 cm grid through each one's middle) that the depth frames
-    saw through)."""
+def covered(found: list[Board], points: np.ndarray) -> float:
+    """The share of the object's points (n, 3) within ``COVER_DISTANCE`` of a board."""
     if not found:
-        return 0.0, 1.0
+        return 0.0
     distance = np.min([_box_distance(points, b.lo, b.hi) for b in found], axis=0)
-    cover = float(np.mean(distance <= COVER_DISTANCE))
-    if free_space is None:
-        return cover, 0.0
-    samples = []
-    for board in found:
-        axes = [np.arange(board.lo[k] + 0.01, board.hi[k], 0.02) for k in range(3)]
-        axes[board.axis] = np.array([0.5 * (board.lo[board.axis] + board.hi[board.axis])])
-        samples.append(np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3))
-    grid = np.vstack(samples)
-    return cover, float(np.mean(free_space.seen_past_share(grid, SEEN_MARGIN) >= 0.5)) if len(grid) else 1.0
+    return float(np.mean(distance <= COVER_DISTANCE))
+
+
+def seen_through(board: Board, free_space: FreeSpace | None) -> tuple[int, int]:
+    """(samples the depth frames saw through, samples) of the board's volume, on a 2 cm grid through its middle:
+    seen through where half the frames having a sample in view saw ``SEEN_MARGIN`` past it."""
+    axes = [np.arange(board.lo[k] + 0.01, board.hi[k], 0.02) for k in range(3)]
+    axes[board.axis] = np.array([0.5 * (board.lo[board.axis] + board.hi[board.axis])])
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    if free_space is None or len(grid) == 0:
+        return 0, len(grid)
+    return int(np.count_nonzero(free_space.seen_past_share(grid, SEEN_MARGIN) >= 0.5)), len(grid)
 
 
 def solid(found: list[Board]) -> m3.Manifold:
@@ -385,23 +386,30 @@ def board_assembly(points: np.ndarray, normals: np.ndarray, thickness: float,
                    free_space: FreeSpace | None) -> tuple[m3.Manifold, int] | None:  # fmt: skip
     """The object's points (n, 3; normals (n, 3); thinned to ``SPACING``) as boards ``thickness`` thick: one per
     face (``faces``, ``boards``), their ends on to the boards they meet (``join``), those only the depth frames saw
-    by their edges (``edge_boards``); a board that the frames saw through over ``MAX_SEEN_THROUGH_BOARD`` of it goes.
-    If they account for the object (``explains``: ``MIN_COVER`` of its points near them, under ``MAX_SEEN_THROUGH``
-    of them seen through): (their union, how many); else None. ``blockers``: floor and walls (unit normal into the
-    room, offset), which no face on them makes a board and which boards reach to."""
+    by their edges (``edge_boards``); a board that the frames saw through over ``MAX_SEEN_THROUGH_BOARD`` of it goes
+    (``seen_through``). If they account for the object (``MIN_COVER`` of its points near them, ``covered``; under
+    ``MAX_SEEN_THROUGH`` of their volume seen through): (their union, how many); else None. ``blockers``: floor and
+    walls (unit normal into the room, offset), which no face on them makes a board and which boards reach to."""
     index = thin_index(points, SPACING)
     p, n = points[index], normals[index]
     structure = _structure(blockers)
     found = [f for f in faces(p, n) if not _on_structure(f, structure)]
     made = boards(found, thickness, free_space)
-    join(made, structure, free_space, p)
-    extra = edge_boards(made, free_space, np.percentile(p, [1, 99], axis=0))
+    extent = np.percentile(p, [1, 99], axis=0)
+    join(made, structure, free_space, extent)
+    extra = edge_boards(made, free_space, extent)
     if extra:
         made += extra
-        join(made, structure, free_space, p)
-    made = [b for b in made if explains([b], p, free_space)[1] <= MAX_SEEN_THROUGH_BOARD]
-    cover, seen = explains(made, p, free_space)
-    if cover < MIN_COVER or seen > MAX_SEEN_THROUGH:
+        join(made, structure, free_space, extent)
+    kept = []  # (board, samples seen through, samples)
+    for board in made:
+        through, samples = seen_through(board, free_space)
+        if free_space is None or (samples > 0 and through / samples <= MAX_SEEN_THROUGH_BOARD):
+            kept.append((board, through, samples))
+    made = [board for board, _, _ in kept]
+    samples = sum(s for _, _, s in kept)
+    share = 0.0 if free_space is None else (sum(t for _, t, _ in kept) / samples if samples else 1.0)
+    if covered(made, p) < MIN_COVER or share > MAX_SEEN_THROUGH:
         return None
     return solid(made), len(made)
 

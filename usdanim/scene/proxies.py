@@ -300,11 +300,7 @@ def _board_proxy(points: np.ndarray, normals: np.ndarray, r: np.ndarray, blocker
     if assembled is None:
         return None
     solid, count = assembled
-    for normal, offset in turned:
-        cut = _room_side(solid, normal, offset)
-        if not cut.is_empty():
-            solid = cut
-    result = _closed_within(solid, options.face_budget)
+    result = _closed_within(_cut_at(solid, turned), options.face_budget)
     if result is None:
         return None
     mesh, genus = result
@@ -438,12 +434,17 @@ def _make_proxy(
 def _cut_at_walls(manifold: m3.Manifold, blockers: list[tuple[np.ndarray, float]]) -> m3.Manifold:
     """The proxy cut at the planes of the walls among the ``blockers`` (normal, offset; grid frame): its voxels
     reach into the wall by up to 60 % of one (``voxel_fill.WALL_CLEARANCE``) so that what stands against it keeps
-    its back. The proxy itself where a cut would leave nothing."""
+    its back."""
+    return _cut_at(manifold, [(normal, offset) for normal, offset in blockers if is_wall(normal)])
+
+
+def _cut_at(manifold: m3.Manifold, blockers: list[tuple[np.ndarray, float]]) -> m3.Manifold:
+    """The proxy cut to the room side of each of the ``blockers`` (normal, offset) in turn, but for a cut that would
+    leave nothing."""
     for normal, offset in blockers:
-        if is_wall(normal):
-            cut = _room_side(manifold, normal, offset)
-            if not cut.is_empty():
-                manifold = cut
+        cut = _room_side(manifold, normal, offset)
+        if not cut.is_empty():
+            manifold = cut
     return manifold
 
 

@@ -4,6 +4,7 @@ wall. Stage frame, metres."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,14 +56,20 @@ class FreeSpace:
         ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
         return p, z, u, v, ok
 
-    def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
-        """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
-        free = np.zeros(len(points), dtype=bool)
+    def _depths_at(self, points: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Per frame, for the points (n, 3): ((n,) their depth z in it, (n,) float32 the frame's depth at their pixel,
+        (n,) bool: in view, with a depth there)."""
         for depth, m in zip(self.depths, self.world_to_cam, strict=True):
             _, z, u, v, ok = self._pixels(points, m)
             d = np.zeros(len(points), dtype=np.float32)
             d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            free |= ok & (d > 0) & (z < d - margin)
+            yield z, d, ok & (d > 0)
+
+    def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
+        """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
+        free = np.zeros(len(points), dtype=bool)
+        for z, d, ok in self._depths_at(points):
+            free |= ok & (z < d - margin)
         return free
 
     def seen_past_share(self, points: np.ndarray, margin: float, occluded: float = 0.05) -> np.ndarray:
@@ -71,11 +78,8 @@ class FreeSpace:
         that depth noise does not tip, where ``seen_free``'s any frame of hundreds does."""
         past = np.zeros(len(points))
         view = np.zeros(len(points))
-        for depth, m in zip(self.depths, self.world_to_cam, strict=True):
-            _, z, u, v, ok = self._pixels(points, m)
-            d = np.zeros(len(points), dtype=np.float32)
-            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            ok &= (d > 0) & (d > z - occluded)
+        for z, d, ok in self._depths_at(points):
+            ok &= d > z - occluded
             view += ok
             past += ok & (z < d - margin)
         return np.where(view > 0, past / np.maximum(view, 1), 0.0)
