@@ -741,6 +741,33 @@ def test_legs_no_frame_saw_mirror_the_seen_ones_and_the_back_stays_single(turn_d
     assert all(_volume_in(unmirrored.mesh, leg) < 0.1 for leg in parts[4:])
 
 
+def test_legs_cut_off_from_their_seat_are_kept_and_a_stray_piece_beside_it_is_not(monkeypatch):
+    """A chair whose back legs the fused mesh has only up to 28 cm, and the seat's underside only at its front (seed
+    7: the back of the seat hidden by the chair's own back in every frame): the legs' voxels are cut off from the
+    rest by two empty layers, and each has 4 % of the points, under the 10 % a stray cluster is dropped at; they
+    hang under the seat and are kept. A stray piece of something beside the chair (a table's corner) is not."""
+    import usdanim.scene.voxel_fill as voxel_fill
+
+    parts = _chair()
+    stray = _box([0.33, 0.50, -0.05], [0.43, 0.60, 0.05])
+    mesh = trimesh.util.concatenate(parts + [stray])
+    views = ring_of_views([mesh, _box([-3, -0.1, -3], [3, 0.0, 3])], [0.0, 0.4, 0.0], 1.8, 1.5, 12)
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    back_legs = (pts[:, 2] < -0.15) & (pts[:, 1] < 0.40) & (np.abs(pts[:, 0]) > 0.15)
+    lost = (back_legs & (pts[:, 1] > 0.28)) | ((np.abs(pts[:, 1] - 0.40) < 1e-6) & (pts[:, 2] < 0.05))
+    keep = visible(pts, views) & ~lost
+    fs = free_space(views)
+    proxy = make_proxy(pts[keep], ProxyOptions(), [FLOOR], fs, normals[keep])
+    assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
+    back = [leg for leg in parts[2:] if leg.bounds[0][2] < -0.15]
+    seen = [_box(leg.bounds[0], [leg.bounds[1][0], 0.28, leg.bounds[1][2]]) for leg in back]  # their scanned part
+    assert len(back) == 2 and all(_volume_in(proxy.mesh, leg) > 0.98 for leg in seen)  # measured 1.0
+    assert _volume_in(proxy.mesh, stray) < 0.02  # measured 0
+    monkeypatch.setattr(voxel_fill, "HANGING_SHARE", 2.0)  # no cluster hangs: the legs' voxels are dropped
+    without = make_proxy(pts[keep], ProxyOptions(), [FLOOR], fs, normals[keep])
+    assert all(_volume_in(without.mesh, leg) < 0.1 for leg in seen)  # measured 0
+
+
 def _placed(parts: list[trimesh.Trimesh], turn_deg: float, at) -> list[trimesh.Trimesh]:
     """Copies of ``parts`` turned about +Y by ``turn_deg`` and moved to ``at`` (x, y, z)."""
     out = []

@@ -22,6 +22,7 @@ SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette`
 EDGE_ON_SHARE = 0.7  # of a layer region's outline shut in by the object, at least
 EDGE_ON_COVER = 0.5  # of a layer region under or over the object's occupied voxels, less than this
 EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
+HANGING_SHARE = 0.8  # of a small cluster's cells under the object's main part: it hangs from it (``main_cluster``)
 
 
 @dataclass
@@ -176,9 +177,12 @@ def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_
     return support if not support.all() else np.zeros(len(points), dtype=bool)
 
 
-def main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
+def main_cluster(ijk: np.ndarray, min_share: float = 0.1, hanging: bool = False) -> np.ndarray:
     """(n,) bool: the points (voxel indices ``ijk``) in 26-connected clusters holding at least ``min_share`` of
-    them (stray faces that the object subset picked up far from the object are dropped)."""
+    them (stray faces that the object subset picked up far from the object are dropped). With ``hanging``, also
+    those of a smaller cluster ``HANGING_SHARE`` of whose cells lie under those clusters' cells (a kept cell higher
+    in the same column): a chair's back legs, seen up to 34 cm, under a seat whose underside no frame saw at the
+    back (seed 7: 1000 points each, 4 % of the chair's), not a table's edge or a stray face beside it."""
     lo = ijk.min(axis=0)
     shape = tuple(ijk.max(axis=0) - lo + 1)
     if np.prod(shape) > 50_000_000:
@@ -189,8 +193,16 @@ def main_cluster(ijk: np.ndarray, min_share: float = 0.1) -> np.ndarray:
     if n <= 1:
         return np.ones(len(ijk), dtype=bool)
     point_label = labels[tuple((ijk - lo).T)]
-    share = np.bincount(point_label, minlength=n + 1) / len(ijk)
-    return share[point_label] >= min_share
+    main = np.bincount(point_label, minlength=n + 1) / len(ijk) >= min_share
+    main[0] = False
+    if hanging:
+        over = np.zeros(shape, dtype=bool)  # a kept cell strictly higher in the column (+Y, axis 1)
+        over[:, :-1] = np.flip(np.logical_or.accumulate(np.flip(main[labels][:, 1:], axis=1), axis=1), axis=1)
+        cells = np.bincount(labels.ravel(), minlength=n + 1)
+        under = np.bincount(labels[over & occ], minlength=n + 1)
+        main |= under >= HANGING_SHARE * cells
+        main[0] = False
+    return main[point_label]
 
 
 def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarray, float]],
@@ -223,7 +235,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     points = points[~on_structure]
     normals = None if normals is None else normals[~on_structure]
     ijk = np.floor(points / voxel).astype(np.int64)
-    keep = main_cluster(ijk)
+    keep = main_cluster(ijk, hanging=True)  # not a chair's legs whose tops are cut off from its seat
     ijk = ijk[keep]
     if normals is not None:
         behind = np.floor((points[keep] - depth_behind[keep, None] * normals[keep]) / voxel).astype(np.int64)
