@@ -108,3 +108,38 @@ def test_proxies_layer_says_which_proxies_are_boards(tmp_path):
     boards = stage.GetPrimAtPath("/World/Objects/shelf_00/Proxy").GetCustomDataByKey("usdanim:boards")
     assert boards == proxies["shelf_00"].boards >= 8
     assert stage.GetPrimAtPath("/World/Objects/shelf_01/Proxy").GetCustomDataByKey("usdanim:boards") is None
+
+
+def test_boards_go_where_the_depth_frames_saw_them_not_where_the_fusion_put_them():
+    """TSDF fusion puts a thin board's top 2-4 mm under where the frames saw it (synth bookcases; the frames within
+    1 mm of the true tops), and below the fused tops the edges read that much thin: here every fused top is 4 mm
+    low. The boards' thickness is read from where the frames saw the tops, and the boards are put there."""
+    from usdanim.scene.boards import board_thickness, measured_boards
+
+    parts, wall_z, blockers = _bookcase()
+    pts, normals, frames = _scan(parts, wall_z)
+    low = pts - np.where(normals[:, 1:2] > 0.9, [0.0, 0.004, 0.0], 0.0)
+    fused = [m for _, m in measured_boards(low, normals, 0.025, frames)]
+    assert fused and all(abs(m - 0.021) < 0.0015 for m in fused)  # what the fused tops give: 4 mm thin
+    assert abs(board_thickness(low, normals, 0.025, frames) - 0.025) < 0.0015
+    proxy = make_proxy(low, ProxyOptions(boards=True), blockers, frames, normals)
+    assert proxy.boards > 0
+    boards = [p for p in parts if p.extents[1] < 0.03]  # the horizontal boards
+    assert len(boards) == len(TOPS) and all(_volume_in(proxy.mesh, b) > 0.9 for b in boards)
+    assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.9
+
+
+def test_the_back_reaches_up_to_the_top_board_only_the_depth_frames_saw():
+    """The fused mesh has neither the top board (above the cameras) nor the back above 1.45 m (too few frames
+    fused it): the top board is found by its edge in the depth frames, and the back goes on up to it through the
+    space no frame saw through, not stopping at the highest of its points."""
+    parts, wall_z, blockers = _bookcase()
+    top, back = parts[-1], parts[2]
+    upper = _box([back.bounds[0][0], 1.45, back.bounds[0][2]], back.bounds[1])
+    pts, normals, frames = _scan(parts, wall_z, lost=top)
+    lo, hi = upper.bounds
+    keep = ~np.all((pts >= lo - [0, 0, 0.003]) & (pts <= hi + [0, 0, 0.003]), axis=1)
+    pts, normals = pts[keep], normals[keep]
+    proxy = make_proxy(pts, ProxyOptions(boards=True), blockers, frames, normals)
+    assert proxy.boards > 0
+    assert _volume_in(proxy.mesh, top) > 0.9 and _volume_in(proxy.mesh, upper) > 0.9

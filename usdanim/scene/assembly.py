@@ -13,6 +13,7 @@ import manifold3d as m3
 import numpy as np
 from scipy import ndimage
 
+from .boards import seen_plane
 from .voxel_fill import FreeSpace, thin_index
 
 SPACING = 0.01  # m: the points are thinned to this spacing
@@ -394,12 +395,17 @@ def board_assembly(points: np.ndarray, normals: np.ndarray, thickness: float,
     p, n = points[index], normals[index]
     structure = _structure(blockers)
     found = [f for f in faces(p, n) if not _on_structure(f, structure)]
+    if free_space is not None:
+        onto_frames(found, free_space)
     made = boards(found, thickness, free_space)
     extent = np.percentile(p, [1, 99], axis=0)
     join(made, structure, free_space, extent)
     extra = edge_boards(made, free_space, extent)
     if extra:
         made += extra
+        extent = extent.copy()  # up to the boards only the frames saw: a back reaches the top board they found
+        extent[0, 1] = min(extent[0, 1], min(b.lo[1] for b in extra))
+        extent[1, 1] = max(extent[1, 1], max(b.hi[1] for b in extra))
         join(made, structure, free_space, extent)
     kept = []  # (board, samples seen through, samples)
     for board in made:
@@ -412,6 +418,25 @@ def board_assembly(points: np.ndarray, normals: np.ndarray, thickness: float,
     if covered(made, p) < MIN_COVER or share > MAX_SEEN_THROUGH:
         return None
     return solid(made), len(made)
+
+
+def onto_frames(found: list[Face], free_space: FreeSpace) -> None:
+    """Each face (in place) where the depth frames saw it (``boards.seen_plane``), not where the fusion put it; one
+    they did not see (a top above the cameras or seen at too grazing an angle), as far as the median of the faces
+    facing its way that they saw (at least two): the fusion's bias, 2-4 mm down for the synth bookcases' tops."""
+    moves: dict[tuple[int, int], list[float]] = {}
+    unseen = []
+    for face in found:
+        at = seen_plane(free_space, face.axis, face.sign, face.offset, face.lo, face.hi)
+        if at is None:
+            unseen.append(face)
+            continue
+        moves.setdefault((face.axis, face.sign), []).append(at - face.offset)
+        face.offset = at
+    for face in unseen:
+        seen = moves.get((face.axis, face.sign), [])
+        if len(seen) >= 2:
+            face.offset += float(np.median(seen))
 
 
 def _on_structure(face: Face, structure: list[tuple[int, int, float]]) -> bool:

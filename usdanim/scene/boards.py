@@ -22,10 +22,42 @@ MIN_COLUMNS = 5  # sample columns seen in a height step, at least, for it to cou
 # its other one-sided parts (a bookcase's back against the wall, its sides) take it (``part_thickness``)
 SHARED_BOARDS = 2
 SHARED_SPREAD = 0.01
-# a measured board thickness within this share of the prior is taken (a 1.5 cm bookcase board, a 7 cm seat): the
-# edges read 1-5 mm thin (seeds 29-41: 2.0-2.1 cm for 2.5 cm boards), and with half the prior as the lower bound a
-# bookcase's 2 cm reading was refused and its back and sides took the 4 cm prior
+# a measured board thickness within this share of the prior is taken (a 1.5 cm bookcase board, a 7 cm seat): below
+# the fused tops the edges read 2-5 mm thin (seeds 29-41: 2.0-2.1 cm for 2.5 cm boards; the fused tops lie that much
+# low), and with half the prior as the lower bound a bookcase's 2 cm reading was refused and its back and sides took
+# the 4 cm prior
 MEASURED = (0.3, 2.0)
+# where the depth frames saw a face (``seen_plane``)
+PLANE_SPACING = 0.02  # m: sample grid over the face
+PLANE_SAMPLES = 600  # samples, at most
+PLANE_REACH = 0.015  # m: samples whose surface the frames saw farther off than this have no say
+PLANE_FRAMES = 2  # frames that face and see a sample, at least
+PLANE_MIN = 10  # samples with a say, at least
+
+
+def seen_plane(free_space: FreeSpace, axis: int, sign: int, offset: float, lo: np.ndarray,
+               hi: np.ndarray) -> float | None:  # fmt: skip
+    """Where the depth frames saw a flat face across ``axis`` (0-2, its outward normal along ``sign`` · axis) that
+    the fused mesh has at ``offset`` over the rectangle ``lo``-``hi`` (3,; the ``axis`` entries unused): the face's
+    position (m along the axis) moved by the median of ``FreeSpace.surface_offsets`` on a ``PLANE_SPACING`` grid
+    over it (at most ``PLANE_SAMPLES``), those within ``PLANE_REACH`` that ``PLANE_FRAMES`` frames saw; None where
+    under ``PLANE_MIN`` samples are. TSDF fusion puts a thin board's top 2-4 mm under where the frames saw it
+    (synth bookcases, seeds 19-41; the frames within 1 mm of the true tops)."""
+    others = [k for k in range(3) if k != axis]
+    grids = [np.arange(lo[k] + 0.5 * PLANE_SPACING, hi[k], PLANE_SPACING) for k in others]
+    if any(len(g) == 0 for g in grids):
+        return None
+    flat = np.stack(np.meshgrid(*grids, indexing="ij"), axis=-1).reshape(-1, 2)
+    flat = flat[:: max(1, len(flat) // PLANE_SAMPLES)]
+    points = np.zeros((len(flat), 3))
+    points[:, others[0]], points[:, others[1]], points[:, axis] = flat[:, 0], flat[:, 1], offset
+    outward = np.zeros_like(points)
+    outward[:, axis] = sign
+    off, count = free_space.surface_offsets(points, outward)
+    near = (count >= PLANE_FRAMES) & (np.abs(np.nan_to_num(off, nan=np.inf)) < PLANE_REACH)
+    if near.sum() < PLANE_MIN:
+        return None
+    return float(offset - sign * np.median(off[near]))  # a positive offset: the point lies off the seen surface
 
 
 def board_tops(points: np.ndarray, normals: np.ndarray, band: float = 0.015,
@@ -174,12 +206,22 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
     return thickness
 
 
-def measured_boards(points: np.ndarray, normals: np.ndarray, prior: float,
-                    free_space: FreeSpace) -> list[tuple[np.ndarray, float]]:  # fmt: skip
+def measured_boards(points: np.ndarray, normals: np.ndarray, prior: float, free_space: FreeSpace,
+                    onto_frames: bool = False) -> list[tuple[np.ndarray, float]]:  # fmt: skip
     """(member mask (n,), thickness m) of each board top among the points (n, 3; normals (n, 3); ``board_tops``)
-    whose edges the depth frames saw (``edge_thickness``) within ``MEASURED`` of the ``prior`` thickness."""
+    whose edges the depth frames saw (``edge_thickness``) within ``MEASURED`` of the ``prior`` thickness: below
+    the fused top (the material behind the fused surface, as ``part_thickness`` takes it), or with ``onto_frames``
+    below where the frames saw the top (``seen_plane``; a board assembly's faces are put there)."""
+    tops = board_tops(points, normals)
+    if onto_frames:  # each top where the frames saw it; the others moved as far as those were (the fusion's bias)
+        seen = [seen_plane(free_space, 1, 1, top, np.array([lo[0], 0, lo[1]]), np.array([hi[0], 0, hi[1]]))
+                for _, top, lo, hi in tops]  # fmt: skip
+        moves = [at - top for at, (_, top, _, _) in zip(seen, tops, strict=True) if at is not None]
+        move = float(np.median(moves)) if moves else 0.0
+        tops = [(mask, top + move if at is None else at, lo, hi)
+                for at, (mask, top, lo, hi) in zip(seen, tops, strict=True)]  # fmt: skip
     out = []
-    for mask, top, lo, hi in board_tops(points, normals):
+    for mask, top, lo, hi in tops:
         measured = edge_thickness(free_space, top, lo, hi)
         if measured is not None and MEASURED[0] * prior <= measured <= MEASURED[1] * prior:
             out.append((mask, measured))
@@ -187,7 +229,7 @@ def measured_boards(points: np.ndarray, normals: np.ndarray, prior: float,
 
 
 def board_thickness(points: np.ndarray, normals: np.ndarray, prior: float, free_space: FreeSpace) -> float:
-    """How thick the boards of an object built of one board are (m): the median of its ``measured_boards``, the
-    ``prior`` where none was measured."""
-    measured = [m for _, m in measured_boards(points, normals, prior, free_space)]
+    """How thick the boards of an object built of one board are (m): the median of its ``measured_boards`` (from
+    where the frames saw their tops), the ``prior`` where none was measured."""
+    measured = [m for _, m in measured_boards(points, normals, prior, free_space, onto_frames=True)]
     return float(np.median(measured)) if measured else prior
