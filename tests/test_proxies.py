@@ -185,6 +185,30 @@ def test_grid_turns_with_the_sides_not_with_stray_normals():
     assert np.degrees(object_yaw(faceted)) % 90 == pytest.approx(54.6, abs=1.5)  # measured 53.2
 
 
+def test_grid_squares_with_where_the_sides_lie_where_their_normals_lean():
+    """A bookcase turned 25° whose fused facets' normals all lean 1.5° off its sides (synth chairs, monitors and
+    bookcases: 0.9-2.6° off): the normals say 26.5°; the turn that lays its sides' points flattest says 25°. With
+    true normals, or for a round thing, the turn stays where the normals put it."""
+    from usdanim.scene.proxies import flattest_yaw, object_yaw
+
+    turn = trimesh.transformations.rotation_matrix(np.radians(25.0), [0, 1, 0])
+    parts = [p.copy() for p in _shelf()]
+    for p in parts:
+        p.apply_transform(turn)
+    mesh = trimesh.util.concatenate(parts)
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    lean = trimesh.transformations.rotation_matrix(np.radians(1.5), [0, 1, 0])[:3, :3]
+    leaning = normals @ lean.T
+    exact = object_yaw(normals, pts)  # headings: -25°
+    heading = object_yaw(leaning, pts)
+    assert np.degrees(exact) == pytest.approx(-25.0, abs=0.2) and np.degrees(heading) == pytest.approx(-26.5, abs=0.2)
+    assert np.degrees(flattest_yaw(pts, leaning, heading)) == pytest.approx(-25.0, abs=0.15)  # measured -25.0
+    assert flattest_yaw(pts, normals, exact) == exact
+    drum = trimesh.creation.cylinder(radius=0.3, height=0.8, sections=128)
+    dp, dn = sample_faces(np.asarray(drum.vertices), np.asarray(drum.faces), 0.01)
+    assert flattest_yaw(dp, dn, 0.3) == 0.3
+
+
 @pytest.mark.parametrize("shape", ["table", "round table"])
 def test_grid_squares_with_a_tables_outline_where_its_side_normals_say_nothing(shape):
     """A table's few side faces (its top's 4 cm edges, its legs) come out of the fusion rounded, their normals

@@ -44,7 +44,16 @@ from .mesh import TriMesh
 from .raycast import distances_to_mesh
 from .revolve import revolved_side, revolved_solid, round_sections, vertical_axis
 from .symmetry import mirrored_unseen
-from .voxel_fill import STRUCTURE_MARGIN, FreeSpace, is_wall, main_cluster, resting_on, solid_voxels, thin_out
+from .voxel_fill import (
+    STRUCTURE_MARGIN,
+    FreeSpace,
+    is_wall,
+    main_cluster,
+    resting_on,
+    solid_voxels,
+    thin_index,
+    thin_out,
+)
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
@@ -54,6 +63,13 @@ EPS = 1e-5
 REFINE = np.radians(15)
 RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
 BOARD_PRIOR = 0.025  # m: a board assembly's board thickness where its edges give none (``boards.board_thickness``)
+# flattest_yaw
+SHARPEN_REACH = np.radians(2.0)
+SHARPEN_GAIN = 1.2  # times as flat, at least
+SHARPEN_STEP = np.radians(0.1)
+SHARPEN_SPACING = 0.005  # m
+SHARPEN_BIN = 0.002  # m
+FACING_AXIS = 0.9  # |normal · axis| over this: a point on a side across that axis
 TWIN_GAIN = 0.25  # share of a twin's proxy outside an object's own, at least, for it to complete it (``with_twin``)
 
 
@@ -196,6 +212,32 @@ def footprint_yaw(points: np.ndarray, min_fill: float = RECTANGULAR) -> float:
     return best if hull.volume >= min_fill * best_area else 0.0
 
 
+def flattest_yaw(points: np.ndarray, normals: np.ndarray, around: float) -> float:
+    """The turn about the vertical (radians) within ``SHARPEN_REACH`` of ``around`` (``object_yaw``'s), in
+    ``SHARPEN_STEP`` steps, that lays the object's sides flattest, where it lays them ``SHARPEN_GAIN`` times as flat
+    as ``around`` does (else ``around``): of the points (n, 3; thinned to ``SHARPEN_SPACING``) whose normals (n, 3)
+    face along x or z in the turned frame, the counts per ``SHARPEN_BIN`` of position along that axis, squared,
+    summed, over the points. Where a side's facets lean off its plane the normals mislead: ``object_yaw`` was 0.9-2.6°
+    off seven synth chairs, monitors and bookcases, this within 0.6° (a 1 m bookcase back 1° off spreads over
+    1.7 cm, more than half its boards' thickness); a monitor and a table whose sides it laid only 1.1 times as flat
+    it would have put 0.4-0.8° farther off."""
+    keep = thin_index(points, SHARPEN_SPACING)
+    points, normals = points[keep], normals[keep]
+    steps = np.arange(-SHARPEN_REACH, SHARPEN_REACH + 1e-9, SHARPEN_STEP)
+    scores = np.zeros(len(steps))
+    for k, step in enumerate(steps):
+        r = _yaw_matrix(around + step)
+        turned, facing = points @ r.T, normals @ r.T
+        for axis in (0, 2):
+            along = turned[np.abs(facing[:, axis]) > FACING_AXIS, axis]
+            if len(along):
+                counts = np.bincount(np.floor((along - along.min()) / SHARPEN_BIN).astype(np.int64))
+                scores[k] += float(np.sum(counts.astype(np.float64) ** 2)) / len(along)
+    best = int(np.argmax(scores))
+    at = int(np.argmin(np.abs(steps)))  # around itself
+    return float(around + steps[best]) if scores[best] >= SHARPEN_GAIN * scores[at] else around
+
+
 def _yaw_matrix(theta: float) -> np.ndarray:
     """(3, 3) rotation about +Y by ``theta`` that takes a heading theta (in the X-Z plane, atan2(z, x)) to 0."""
     c, s = np.cos(theta), np.sin(theta)
@@ -253,7 +295,9 @@ def make_proxy(
             completed.append(revolved_side(points[at], normals[at], c, spacing, free_space))
             solids.append(revolved_solid(points[at], normals[at], c, spacing, free_space))
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
-    r = _yaw_matrix(object_yaw(normals, points))  # stage -> object frame: p_obj = r @ p - shift
+    yaw = object_yaw(normals, points)
+    yaw = flattest_yaw(points, normals, yaw)  # where the fused facets lean off the sides' planes
+    r = _yaw_matrix(yaw)  # stage -> object frame: p_obj = r @ p - shift
     points, normals = points @ r.T, normals @ r.T  # turned, not yet shifted
     seen = None  # the depth frames, in the object's frame
     if free_space is not None:
