@@ -116,3 +116,52 @@ def test_shelf_board_thickness_from_its_front_edge_between_side_panels(width, de
     assert [round(top[1], 3) for top in tops] == [0.3, 0.7]
     for _, top, lo, hi in tops:
         assert edge_thickness(fs, top, lo, hi) == pytest.approx(t, abs=0.004)
+
+
+def test_material_behind_a_thin_part_stops_at_its_far_side():
+    """A 2.5 cm lamp pole seen all round takes the 4 cm of a one-sided part behind each of its sides (on synth
+    scans 3 cm poles came out 7-10 cm thick): behind each side the material stops at the pole's other side. A board
+    seen from above only keeps the prior, and a 4 cm leg, no thinner than it, too."""
+    from usdanim.scene.boards import to_far_side
+
+    pole = trimesh.creation.box(extents=(0.025, 1.0, 0.025))
+    leg = trimesh.creation.box(extents=(0.04, 1.0, 0.04))
+    leg.apply_translation([1.0, 0.0, 0.0])
+    board = trimesh.creation.box(extents=(0.4, 0.02, 0.4))
+    board.apply_translation([-1.0, 0.0, 0.0])
+    mesh = trimesh.util.concatenate([pole, leg, board])
+    points, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    keep = ~((points[:, 0] < -0.5) & (normals[:, 1] < 0.5))  # of the board, only its top
+    points, normals = points[keep], normals[keep]
+    thickness = to_far_side(points, normals, np.full(len(points), 0.04))
+    sides = (np.abs(normals[:, 1]) < 0.1) & (np.abs(points[:, 1]) < 0.45)  # the sides, clear of the ends
+    on_pole = sides & (np.abs(points[:, 0]) < 0.1)
+    assert np.mean(np.abs(thickness[on_pole] - 0.025) < 0.001) > 0.99  # all but points at its very corners
+    assert np.all(thickness[sides & (points[:, 0] > 0.5)] == 0.04)
+    assert np.all(thickness[points[:, 0] < -0.5] == 0.04)
+
+
+def test_a_lamps_pole_is_as_thin_as_scanned(monkeypatch):
+    """The proxy of a 3 cm pole on a base, seen all round: its cross-section is the pole's (9 cm², measured 9),
+    where with 4 cm of material behind each side it was 25 cm²."""
+    import usdanim.scene.boards as boards
+    from usdanim.evaluation import _occupancy
+
+    pole = trimesh.creation.box(extents=(0.03, 1.0, 0.03))
+    pole.apply_translation([0.012, 0.53, -0.007])
+    base = trimesh.creation.box(extents=(0.25, 0.03, 0.25))
+    base.apply_translation([0.012, 0.015, -0.007])
+    mesh = trimesh.util.concatenate([pole, base])
+    around = np.radians(np.arange(0, 360, 45))
+    views = free_space([depth_view([mesh], [2.0 * np.sin(a), 1.5, 2.0 * np.cos(a)], [0.0, 0.5, 0.0]) for a in around])
+    points, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    step = 0.0025
+    grid = np.stack(np.meshgrid(np.arange(-0.15, 0.15, step), [0.6], np.arange(-0.15, 0.15, step)), -1).reshape(-1, 3)
+
+    def section() -> float:
+        proxy = make_proxy(points, ProxyOptions(0.05, 500), FLOOR, views, normals)
+        return float(_occupancy(proxy.mesh, grid).sum() * step * step)
+
+    assert section() < 1.3 * 0.03 * 0.03
+    monkeypatch.setattr(boards, "FAR_SIDE_THINNER", 1.0)  # never the far side
+    assert section() > 2 * 0.03 * 0.03

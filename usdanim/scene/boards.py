@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
-from .voxel_fill import FreeSpace
+from .voxel_fill import FreeSpace, thin_index
 
 MIN_POINTS = 40  # upward points of a board top, at least
 MIN_SIDE = 0.10  # m: a board is at least this wide both ways
@@ -27,6 +28,12 @@ SHARED_SPREAD = 0.01
 # low), and with half the prior as the lower bound a bookcase's 2 cm reading was refused and its back and sides took
 # the 4 cm prior
 MEASURED = (0.3, 2.0)
+# how deep the material behind a point goes at most: to the object's far side (``to_far_side``)
+FAR_SIDE_ACROSS = 0.02  # m: a point facing the other way this near the line straight behind
+FAR_SIDE_STEP = 0.01  # m: along that line
+FAR_SIDE_FACING = -0.5  # cos between the normals of a point and of the far side behind it, at most
+FAR_SIDE_THINNER = 0.01  # m: the far side is taken where it is this much nearer than the part's thickness
+FAR_SIDE_SPACING = 0.01  # m: the points looked through, thinned to this
 # where the depth frames saw a face (``seen_plane``)
 PLANE_SPACING = 0.02  # m: sample grid over the face
 PLANE_SAMPLES = 600  # samples, at most
@@ -191,10 +198,11 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
     """(n,) m: how much material lies behind each surface point (n, 3; normals (n, 3)), for the unseen far side of
     one-sided parts: the ``prior`` part thickness, or under a board's top how far down the depth frames saw its
     edges (``edge_thickness``) where that is within ``MEASURED`` of the prior (a 5 cm seat, a 2.5 cm shelf); where
-    ``SHARED_BOARDS`` boards or more agree (a bookcase's), every other point takes their median, not the prior."""
+    ``SHARED_BOARDS`` boards or more agree (a bookcase's), every other point takes their median, not the prior;
+    never past the object's far side (``to_far_side``: a lamp's pole)."""
     thickness = np.full(len(points), prior)
     if free_space is None:
-        return thickness
+        return to_far_side(points, normals, thickness)
     boards = np.zeros(len(points), dtype=bool)
     measured_all = []
     for mask, measured in measured_boards(points, normals, prior, free_space):
@@ -203,7 +211,36 @@ def part_thickness(points: np.ndarray, normals: np.ndarray, prior: float,
         measured_all.append(measured)
     if len(measured_all) >= SHARED_BOARDS and np.ptp(measured_all) <= SHARED_SPREAD:
         thickness[~boards] = float(np.median(measured_all))  # a bookcase: its back and sides are of its boards
-    return thickness
+    return to_far_side(points, normals, thickness)
+
+
+def to_far_side(points: np.ndarray, normals: np.ndarray, thickness: np.ndarray) -> np.ndarray:
+    """(n,) m: the material behind each point (n, 3; normals (n, 3)), ``thickness`` (n,) m, but only as deep as the
+    object's far side where that is ``FAR_SIDE_THINNER`` or more nearer: a point facing the other way straight
+    behind it (within ``FAR_SIDE_ACROSS`` of the line, looked for every ``FAR_SIDE_STEP`` along it among the points
+    thinned to ``FAR_SIDE_SPACING``). A 3 cm lamp pole took the 4 cm of a seat behind each side and came out 7-10 cm
+    thick (synth lamps 0.74-0.75 -> 0.77-0.80); a seat seen from above only, with nothing under it, keeps its 4 cm."""
+    thickness = np.asarray(thickness, dtype=np.float64).copy()
+    if len(points) == 0:
+        return thickness
+    sub = thin_index(points, FAR_SIDE_SPACING)
+    near, near_normals = points[sub], normals[sub]
+    tree = cKDTree(near)
+    k = list(range(1, min(8, len(near)) + 1))  # a list: (n, k) however few points
+    far = np.full(len(points), np.inf)
+    for depth in np.arange(FAR_SIDE_STEP, float(thickness.max()) + 1e-9, FAR_SIDE_STEP):
+        open_ = np.isinf(far) & (depth <= thickness + 1e-9)
+        if not open_.any():
+            break
+        p, n = points[open_], normals[open_]
+        distance, j = tree.query(p - depth * n, k=k, distance_upper_bound=FAR_SIDE_ACROSS)
+        found = np.isfinite(distance)
+        j = np.where(found, j, 0)
+        step = near[j] - p[:, None, :]
+        along = -np.einsum("nkc,nc->nk", step, n)  # how far behind the point, along its inward normal
+        back = found & (np.einsum("nkc,nc->nk", near_normals[j], n) < FAR_SIDE_FACING) & (along > 0.005)
+        far[open_] = np.where(back, along, np.inf).min(axis=1)
+    return np.where(far <= thickness - FAR_SIDE_THINNER, far, thickness)
 
 
 def measured_boards(points: np.ndarray, normals: np.ndarray, prior: float, free_space: FreeSpace,
