@@ -207,6 +207,8 @@ def test_grid_squares_with_where_the_sides_lie_where_their_normals_lean():
     drum = trimesh.creation.cylinder(radius=0.3, height=0.8, sections=128)
     dp, dn = sample_faces(np.asarray(drum.vertices), np.asarray(drum.faces), 0.01)
     assert flattest_yaw(dp, dn, 0.3) == 0.3
+    up = np.tile([0.0, 1.0, 0.0], (len(pts), 1))  # a flat thing seen from above only: no sides to go by
+    assert flattest_yaw(pts, up, 0.3) == 0.3
 
 
 @pytest.mark.parametrize("shape", ["table", "round table"])

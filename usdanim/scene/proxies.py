@@ -64,11 +64,11 @@ REFINE = np.radians(15)
 RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
 BOARD_PRIOR = 0.025  # m: a board assembly's board thickness where its edges give none (``boards.board_thickness``)
 # flattest_yaw
-SHARPEN_REACH = np.radians(2.0)
-SHARPEN_GAIN = 1.2  # times as flat, at least
-SHARPEN_STEP = np.radians(0.1)
-SHARPEN_SPACING = 0.005  # m
-SHARPEN_BIN = 0.002  # m
+FLAT_REACH = np.radians(2.0)
+FLAT_GAIN = 1.2  # times as flat, at least
+FLAT_STEP = np.radians(0.1)
+FLAT_SPACING = 0.005  # m
+FLAT_BIN = 0.002  # m
 FACING_AXIS = 0.9  # |normal · axis| over this: a point on a side across that axis
 TWIN_GAIN = 0.25  # share of a twin's proxy outside an object's own, at least, for it to complete it (``with_twin``)
 
@@ -213,17 +213,17 @@ def footprint_yaw(points: np.ndarray, min_fill: float = RECTANGULAR) -> float:
 
 
 def flattest_yaw(points: np.ndarray, normals: np.ndarray, around: float) -> float:
-    """The turn about the vertical (radians) within ``SHARPEN_REACH`` of ``around`` (``object_yaw``'s), in
-    ``SHARPEN_STEP`` steps, that lays the object's sides flattest, where it lays them ``SHARPEN_GAIN`` times as flat
-    as ``around`` does (else ``around``): of the points (n, 3; thinned to ``SHARPEN_SPACING``) whose normals (n, 3)
-    face along x or z in the turned frame, the counts per ``SHARPEN_BIN`` of position along that axis, squared,
+    """The turn about the vertical (radians) within ``FLAT_REACH`` of ``around`` (``object_yaw``'s), in
+    ``FLAT_STEP`` steps, that lays the object's sides flattest, where it lays them ``FLAT_GAIN`` times as flat
+    as ``around`` does (else ``around``): of the points (n, 3; thinned to ``FLAT_SPACING``) whose normals (n, 3)
+    face along x or z in the turned frame, the counts per ``FLAT_BIN`` of position along that axis, squared,
     summed, over the points. Where a side's facets lean off its plane the normals mislead: ``object_yaw`` was 0.9-2.6°
     off seven synth chairs, monitors and bookcases, this within 0.6° (a 1 m bookcase back 1° off spreads over
     1.7 cm, more than half its boards' thickness); a monitor and a table whose sides it laid only 1.1 times as flat
     it would have put 0.4-0.8° farther off."""
-    keep = thin_index(points, SHARPEN_SPACING)
+    keep = thin_index(points, FLAT_SPACING)
     points, normals = points[keep], normals[keep]
-    steps = np.arange(-SHARPEN_REACH, SHARPEN_REACH + 1e-9, SHARPEN_STEP)
+    steps = np.arange(-FLAT_REACH, FLAT_REACH + 1e-9, FLAT_STEP)
     scores = np.zeros(len(steps))
     for k, step in enumerate(steps):
         r = _yaw_matrix(around + step)
@@ -231,11 +231,13 @@ def flattest_yaw(points: np.ndarray, normals: np.ndarray, around: float) -> floa
         for axis in (0, 2):
             along = turned[np.abs(facing[:, axis]) > FACING_AXIS, axis]
             if len(along):
-                counts = np.bincount(np.floor((along - along.min()) / SHARPEN_BIN).astype(np.int64))
+                counts = np.bincount(np.floor((along - along.min()) / FLAT_BIN).astype(np.int64))
                 scores[k] += float(np.sum(counts.astype(np.float64) ** 2)) / len(along)
     best = int(np.argmax(scores))
     at = int(np.argmin(np.abs(steps)))  # around itself
-    return float(around + steps[best]) if scores[best] >= SHARPEN_GAIN * scores[at] else around
+    if scores[at] > 0 and scores[best] >= FLAT_GAIN * scores[at]:
+        return float(around + steps[best])
+    return around  # as flat, or no sides to go by
 
 
 def _yaw_matrix(theta: float) -> np.ndarray:
