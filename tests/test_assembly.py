@@ -143,3 +143,23 @@ def test_the_back_reaches_up_to_the_top_board_only_the_depth_frames_saw():
     proxy = make_proxy(pts, ProxyOptions(boards=True), blockers, frames, normals)
     assert proxy.boards > 0
     assert _volume_in(proxy.mesh, top) > 0.9 and _volume_in(proxy.mesh, upper) > 0.9
+
+
+def test_a_side_panel_keeps_the_face_the_frames_saw_not_a_mirror_image_off_its_other_side():
+    """Synth seed 19's right side panel: its outer face is in the fused mesh only as a strip along its front edge
+    (the frames saw it there), its inner face over the upper part is a mirror image of the other panel's, 1.6 cm
+    off into the compartments, which no frame saw. They are one board's two sides (they overlap along one side,
+    over 90 % of the strip's width), and the board goes behind the face the frames saw, over both their extents;
+    before, two boards, the larger behind the mirror image (bookcase 0.79 -> 0.81, seed 29's 0.80 -> 0.91)."""
+    from usdanim.scene.assembly import Face, boards
+
+    t = 0.025
+    inner = Face(0, -1, 0.359, np.array([0.0, 0.6, -0.14]), np.array([0.0, 1.2, 0.165]), 1000)
+    outer = Face(0, 1, 0.4, np.array([0.0, 0.05, 0.12]), np.array([0.0, 1.0, 0.165]), 300, seen=True)
+    made = boards([inner, outer], t)
+    assert len(made) == 1
+    board = made[0]
+    assert board.face is outer
+    assert np.allclose(board.lo, [0.4 - t, 0.05, -0.14]) and np.allclose(board.hi, [0.4, 1.2, 0.165])
+    unseen = Face(0, 1, 0.4, outer.lo.copy(), outer.hi.copy(), 300)  # neither seen: the larger face's board
+    assert boards([inner, unseen], t)[0].face is inner

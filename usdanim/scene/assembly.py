@@ -58,6 +58,7 @@ class Face:
     lo: np.ndarray
     hi: np.ndarray
     count: int
+    seen: bool = False  # placed where the depth frames saw it (``onto_frames``)
 
 
 @dataclass
@@ -133,9 +134,11 @@ def _overlap(a_lo: float, a_hi: float, b_lo: float, b_hi: float) -> float:
 def boards(found: list[Face], thickness: float, free_space: FreeSpace | None = None) -> list[Board]:
     """One box per board: behind each face (largest first) ``thickness`` deep, over its extent. A face is an
     existing board's, and widens it, where it lies on that board's far side (facing the other way, at most
-    ``THICKENED`` more than a thickness behind its face, over half of the smaller one's area: fused surfaces of a
-    thin board seen from both sides lie 0-4 cm too far apart, so the board keeps the face with more points and the
-    thickness, not the gap between its faces), or is a fainter copy of its face (facing its way, within
+    ``THICKENED`` more than a thickness behind its face, over half of the smaller one's area or of its span along
+    one side: fused surfaces of a thin board seen from both sides lie 0-4 cm too far apart, so the board keeps the
+    face with more points and the thickness, not the gap between its faces, unless only the other one was where the
+    depth frames saw it (``onto_frames``: an inner face mirrored from the other side panel, 1.6 cm off, where the
+    frames saw the outer one), then that one), or is a fainter copy of its face (facing its way, within
     ``2 BAND``, over half of the smaller one), or lies in its plane (within ``BAND``) beside it, the gap between them
     under ``2 JOIN`` or unseen (``_unseen``): the back of a bookcase, seen between its shelves."""
     out: list[Board] = []
@@ -151,15 +154,25 @@ def boards(found: list[Face], thickness: float, free_space: FreeSpace | None = N
             continue
         mine.lo[others] = np.minimum(mine.lo[others], face.lo[others])
         mine.hi[others] = np.maximum(mine.hi[others], face.hi[others])
+        if face.seen and not mine.face.seen and face.sign != mine.face.sign:
+            mine.face = face  # its other side, which the frames saw: the board goes behind that one
+            mine.lo[a], mine.hi[a] = lo[a], hi[a]
     return out
 
 
-def _overlapping(board: Board, face: Face) -> bool:
-    """Whether the face's extent and the board's overlap over half the smaller one's area."""
+def _overlapping(board: Board, face: Face, across_one: bool = False) -> bool:
+    """Whether the face's extent and the board's overlap over half the smaller one's area; with ``across_one``, or
+    overlap at all and over half the smaller one's span along one of the two axes: a side panel's outer face that
+    the frames saw only in a strip along its front edge, and its inner face above it."""
     others = [b for b in range(3) if b != face.axis]
-    area = np.prod([_overlap(face.lo[b], face.hi[b], board.lo[b], board.hi[b]) for b in others])
+    spans = [_overlap(face.lo[b], face.hi[b], board.lo[b], board.hi[b]) for b in others]
     smaller = min(np.prod(face.hi[others] - face.lo[others]), np.prod(board.hi[others] - board.lo[others]))
-    return bool(area > 0.5 * smaller)
+    if np.prod(spans) > 0.5 * smaller:
+        return True
+    if not across_one or min(spans) <= 0:
+        return False
+    sizes = [min(face.hi[b] - face.lo[b], board.hi[b] - board.lo[b]) for b in others]
+    return bool(max(span / max(size, 1e-9) for span, size in zip(spans, sizes, strict=True)) >= 0.5)
 
 
 def _same_board(board: Board, face: Face, lo: np.ndarray, hi: np.ndarray, thickness: float,
@@ -171,7 +184,7 @@ def _same_board(board: Board, face: Face, lo: np.ndarray, hi: np.ndarray, thickn
     others = [b for b in range(3) if b != a]
     if board.face.sign != face.sign:
         depth = board.face.sign * (board.face.offset - face.offset)  # how far behind the board's face
-        return -BAND <= depth <= thickness + THICKENED and _overlapping(board, face)
+        return -BAND <= depth <= thickness + THICKENED and _overlapping(board, face, across_one=True)
     if abs(board.face.offset - face.offset) > 2 * BAND:
         return False
     if abs(board.face.offset - face.offset) > BAND:  # a second, fainter copy of a face a centimetre off
@@ -432,7 +445,7 @@ def onto_frames(found: list[Face], free_space: FreeSpace) -> None:
             unseen.append(face)
             continue
         moves.setdefault((face.axis, face.sign), []).append(at - face.offset)
-        face.offset = at
+        face.offset, face.seen = at, True
     for face in unseen:
         seen = moves.get((face.axis, face.sign), [])
         if len(seen) >= 2:
