@@ -32,3 +32,22 @@ def test_a_board_seen_from_both_sides_keeps_its_thickness():
     # measured 9 mm (a 5.6 cm board); with Open3D's default truncation of 8 voxels 8 cm (a ghost slab 20 cm thick)
     assert _fused_offset(options) < 0.012
     assert _fused_offset(dataclasses.replace(options, trunc_voxels=8.0)) > 0.04
+
+
+def test_a_small_part_apart_from_the_rest_survives_in_a_large_room():
+    # a lamp shade over a pole too thin to fuse is a mesh component of its own, of a few hundred faces: a share of
+    # the room's faces (the first rule here, 0.2 %) dropped it wherever the room was large (synth seed 47: 966 faces
+    # of 535,000, its lamp's proxy 0.06 volume IoU)
+    room = trimesh.creation.box(extents=(5.0, 2.6, 5.0))
+    room.apply_translation([0.0, 1.3, 0.0])
+    shade = trimesh.creation.box(extents=(0.12, 0.12, 0.12))
+    shade.apply_translation([0.0, 1.4, 0.0])
+    fusion = TsdfFusion(K)
+    for i, (depth, pose) in enumerate(ring_of_views([room, shade], [0.0, 1.4, 0.0], 1.2, 1.6, 24)):
+        grey = np.full((*depth.shape, 3), 128, dtype=np.uint8)
+        fusion.integrate(Frame(i, str(i), depth, 1000.0, grey, K, K, pose))
+    mesh = fusion.extract()
+    # the shade's sides and top (the cameras look down on it) are on the fused mesh, within 1.5 cm
+    samples, _ = trimesh.sample.sample_surface_even(shade, 2000, seed=0)
+    seen = samples[samples[:, 1] > 1.4 - 0.06 + 1e-3]
+    assert np.mean(distances_to_mesh(seen, mesh) < 0.015) > 0.9

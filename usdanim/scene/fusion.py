@@ -26,7 +26,9 @@ class FusionOptions:
     # seed 3, 300 frames: mesh accuracy 6.4 → 3.4 mm and F-score 0.983 → 0.998 from 8 to 3.
     trunc_voxels: float = 3.0
     device: str = "CPU:0"
-    min_component_fraction: float = 0.002  # components smaller than this share of all faces are dropped
+    # Components of fewer faces are dropped as floating noise (at 2 cm voxels 200 faces are about 0.04 m2). A fixed
+    # count, not a share of the room: a lamp shade over a pole too thin to fuse is a component of its own, 966 faces
+    # of the 535,000 of synth seed 47's room, and 0.2 % of them dropped it.
     min_component_faces: int = 200
 
 
@@ -84,8 +86,7 @@ class TsdfFusion:
         faces = np.asarray(mesh.triangles)
         component = face_components(faces, len(mesh.vertices))
         counts = np.bincount(component)
-        keep_min = max(self.options.min_component_faces, self.options.min_component_fraction * len(faces))
-        mesh.remove_triangles_by_mask(counts[component] < keep_min)
+        mesh.remove_triangles_by_mask(counts[component] < self.options.min_component_faces)
         mesh.remove_unreferenced_vertices()
         mesh.compute_vertex_normals()
         return canonical_order(
