@@ -807,14 +807,10 @@ def _placed(parts: list[trimesh.Trimesh], turn_deg: float, at) -> list[trimesh.T
     return out
 
 
-def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
-    """Two chairs of one design at a table, the cameras on one side: the near chair is seen whole, the far one only
-    by its back above the table top and its legs under it (its seat is behind the table in every frame).
-    Registered onto the near chair's proxy, the far chair takes the near one's seat and legs, facing the table (its
-    back's seen face says which way); the near chair, seen whole, is left as it was, and the table is no twin of a
-    chair."""
-    from usdanim.scene.repeats import completed_by_twin
-
+def _chairs_at_a_table():
+    """Two chairs of one design at a table, the cameras on one side (``test_chair_behind_a_table_...``): (name →
+    (visible points, their normals, proxy) for "near", "far" and "table"; the FreeSpace; the near and the far
+    chair's parts)."""
     near = _placed(_chair(), 180.0 + 8.0, [0.1, 0.0, 0.72])  # back away from the table, a little askew
     far = _placed(_chair(), -5.0, [-0.15, 0.0, -0.72])
     table = [_box([-0.6, 0.71, -0.4], [0.6, 0.75, 0.4])]
@@ -832,6 +828,43 @@ def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
         pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
         keep = visible(pts, views)
         made[name] = (pts[keep], normals[keep], make_proxy(pts[keep], ProxyOptions(), [FLOOR], fs, normals[keep]))
+    return made, fs, near, far
+
+
+def test_a_placement_is_made_exact_on_the_twins_planes():
+    """The seen sides of a chair (the back of its back, its seat's top and one side, 1 cm samples) placed from 1.4 cm
+    and 1 degree off onto the same chair's surface sampled 2 cm apart: point to point it stops millimetres off
+    (measured 2.1 mm, 0.12 degrees), on the planes it is exact."""
+    from scipy.spatial import cKDTree
+
+    import usdanim.scene.repeats as repeats
+    from usdanim.scene.voxel_fill import thin_index
+
+    chair = trimesh.util.concatenate([_box([-0.22, 0.40, -0.22], [0.22, 0.45, 0.22]),
+                                      _box([-0.22, 0.45, -0.22], [0.22, 0.92, -0.18])])  # fmt: skip
+    target, target_normals = sample_faces(np.asarray(chair.vertices), np.asarray(chair.faces), 0.02)
+    thin = thin_index(target, repeats.CELL)
+    target, target_normals = target[thin], target_normals[thin]
+    source, source_normals = sample_faces(np.asarray(chair.vertices), np.asarray(chair.faces), 0.01)
+    seen = (source_normals[:, 2] < -0.9) | (source_normals[:, 1] > 0.9) | (source_normals[:, 0] > 0.9)
+    source, source_normals = source[seen], source_normals[seen]
+    tree = cKDTree(target)
+    start = repeats.refine(source, source_normals, target, target_normals, tree, np.radians(1.0),
+                           np.array([0.01, 0.0, 0.01]), True)  # fmt: skip
+    placed = repeats.onto_planes(source, source_normals, target, target_normals, tree, start, True)
+    assert np.linalg.norm(placed.shift) < 1e-4 and abs(placed.turn) < np.radians(0.01)
+    assert placed.share > 0.95
+
+
+def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
+    """Two chairs of one design at a table, the cameras on one side: the near chair is seen whole, the far one only
+    by its back above the table top and its legs under it (its seat is behind the table in every frame).
+    Registered onto the near chair's proxy, the far chair takes the near one's seat and legs, facing the table (its
+    back's seen face says which way); the near chair, seen whole, is left as it was, and the table is no twin of a
+    chair."""
+    from usdanim.scene.repeats import completed_by_twin
+
+    made, fs, near, far = _chairs_at_a_table()
     truth = {k: trimesh.boolean.union(v, engine="manifold") for k, v in (("near", near), ("far", far))}
     alone = _iou(made["far"][2].mesh, truth["far"])
     assert alone < 0.75  # measured 0.67: its back, legs glimpsed under the table top, a sliver of its seat

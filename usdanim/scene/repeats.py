@@ -25,6 +25,8 @@ DISTINCT = np.radians(20)  # coarse placements whose turns differ by this much a
 CANDIDATES = 4  # distinct coarse placements refined
 ITERATIONS = 20  # of the refinement (point-to-point ICP, a turn about +Y and a shift)
 REACH = 0.05  # m: pairs farther apart than this are left out of a refinement step
+PLANE_ITERATIONS = 30  # of its second stage, point-to-plane
+PLANE_REACH = 0.03  # m: the same for that stage
 NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
 # of the partial instance's points on the registered whole one, at least: a chair seen between the table's legs and
@@ -154,9 +156,45 @@ def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, t
         turn, shift = turn + step, turn_matrix(step) @ (shift - ca) + cb
         if abs(step) < 1e-5 and np.linalg.norm(cb - ca) < 1e-5:
             break
+    return _placement(source, source_normals, target_normals, tree, turn, shift)
+
+
+def _placement(source: np.ndarray, source_normals: np.ndarray, target_normals: np.ndarray, tree: cKDTree,
+               turn: float, shift: np.ndarray) -> Placement:  # fmt: skip
+    """The ``Placement`` (turn, ``shift`` (3,)) with its share."""
     rotation = turn_matrix(turn)
     ok, _ = _pairs(source @ rotation.T + shift, source_normals @ rotation.T, target_normals, tree, NEAR)
     return Placement(float(np.angle(np.exp(1j * turn))), shift, float(np.mean(ok)))
+
+
+def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
+                tree: cKDTree, placed: Placement, level: bool) -> Placement:  # fmt: skip
+    """A ``refine``d placement made exact: point-to-plane ICP from it, each step the linearised least-squares turn
+    about +Y (about the pairs' centre) and shift (no vertical one when ``level``) that bring the source points,
+    paired as ``refine`` pairs them within ``PLANE_REACH``, onto their target points' planes. A twin's proxy is
+    flat-sided; matched point to point, the seen sides of a chair stop where the two samplings balance, not where
+    the surfaces meet (eight synth chairs behind tables 1.0-1.9 cm off their true place, 0.3-1.8 cm on the planes).
+    Only the chosen placement is so refined: refining every candidate let a wrong one outscore the right (synth
+    seed 37)."""
+    turn, shift = placed.turn, placed.shift.copy()
+    generator = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])  # d turn_matrix / d turn at 0
+    columns = [0, 1, 3] if level else [0, 1, 2, 3]
+    for _ in range(PLANE_ITERATIONS):
+        rotation = turn_matrix(turn)
+        moved = source @ rotation.T + shift
+        ok, j = _pairs(moved, source_normals @ rotation.T, target_normals, tree, PLANE_REACH)
+        if ok.sum() < 10:
+            break
+        p, q, n = moved[ok], target[j[ok]], target_normals[j[ok]]
+        centre = p.mean(axis=0)
+        a = np.column_stack([np.einsum("nc,nc->n", n, (p - centre) @ generator.T), n])[:, columns]
+        x, *_ = np.linalg.lstsq(a, -np.einsum("nc,nc->n", n, p - q), rcond=None)
+        step, move = float(x[0]), np.zeros(3)
+        move[[0, 2] if level else [0, 1, 2]] = x[1:]
+        turn, shift = turn + step, turn_matrix(step) @ (shift - centre) + centre + move
+        if abs(step) < 1e-6 and np.linalg.norm(move) < 1e-6:
+            break
+    return _placement(source, source_normals, target_normals, tree, turn, shift)
 
 
 def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface], free_space: FreeSpace,
@@ -203,7 +241,9 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
         return None
     top = max(score for score, *_ in found)
     _, _, index, placed = max((f for f in found if f[0] >= top - SCORE_MARGIN), key=lambda f: (f[1], -f[2]))
-    return index, placed
+    other = others[index]
+    level = bool(other.lowest < ON_FLOOR)
+    return index, onto_planes(source, source_normals, other.points, other.normals, other.tree, placed, level)
 
 
 def proxy_surface(proxy: Proxy, spacing: float = CELL) -> Surface:
