@@ -880,3 +880,23 @@ def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
     assert completed_by_twin(own, pts, normals, [made["far"][2]], fs, [FLOOR], 0.05, 500) is None
     pts, normals, own = made["table"]
     assert completed_by_twin(own, pts, normals, [made["near"][2]], fs, [FLOOR], 0.05, 500) is None
+
+
+def test_the_floor_reaches_the_wall_behind_what_stands_against_it():
+    """A 4 x 4 m floor whose strip behind a sofa against the wall (0.8 x 1.5 m) no frame saw: a notch open to the wall,
+    not a hole, which the outline left out (synth rooms: 13-41 % of the floor). The wall's foot closes it; the
+    outline stays on the room side of the wall's far face."""
+    from usdanim.scene.room_proxies import outline
+
+    g = np.arange(-2.0, 2.0, 0.02) + 0.01
+    x, z = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    seen = ~((x > 1.2) & (np.abs(z) < 0.75))
+    floor = np.column_stack([x[seen], z[seen]])
+    wall = np.column_stack([np.full(200, 2.02), np.linspace(-2.0, 2.0, 200)])
+    closed, open_ = outline(floor, wall), outline(floor)
+    assert 16.0 - 0.2 < closed.area() < 16.0 + 4.0 * 0.05 + 0.2  # measured 16.20 (out to the wall's cells)
+    assert abs(open_.area() - (16.0 - 0.8 * 1.5)) < 0.2  # measured 14.82
+    inside = m3.CrossSection.square((0.2, 0.2)).translate((1.5, -0.1))
+    assert (closed ^ inside).area() > 0.99 * 0.04 and (open_ ^ inside).area() < 0.01 * 0.04
+    beyond = m3.CrossSection.square((0.5, 4.0)).translate((2.1, -2.0))
+    assert (closed ^ beyond).area() == 0.0

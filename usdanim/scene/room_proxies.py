@@ -24,14 +24,23 @@ class RoomPart:
     mesh: TriMesh
 
 
-def outline(points_xz: np.ndarray, cell: float = 0.05, simplify: float = 0.03) -> m3.CrossSection:
+def outline(points_xz: np.ndarray, bounds_xz: np.ndarray | None = None, cell: float = 0.05,
+            simplify: float = 0.03) -> m3.CrossSection:  # fmt: skip
     """The outline of points on a plane (n, 2: x, z) as a polygon: occupancy at ``cell``, holes (furniture
-    standing on it) filled, the largest region kept, simplified by ``simplify`` metres."""
+    standing on it) filled, the largest region kept, simplified by ``simplify`` metres. ``bounds_xz`` (m, 2): points
+    of what bounds it (the walls, seen from above), which close its holes where the points reach them; the outline
+    keeps to the points' own extent."""
     ij = np.floor(points_xz / cell).astype(np.int64)
     lo = ij.min(axis=0) - 3
-    grid = np.zeros(tuple(ij.max(axis=0) - lo + 4), dtype=bool)
+    shape = tuple(ij.max(axis=0) - lo + 4)
+    grid = np.zeros(shape, dtype=bool)
     grid[tuple((ij - lo).T)] = True
-    grid = ndimage.binary_closing(grid, iterations=2)
+    bound = np.zeros(shape, dtype=bool)
+    if bounds_xz is not None and len(bounds_xz):
+        kl = np.floor(bounds_xz / cell).astype(np.int64) - lo
+        inside = np.all((kl >= 0) & (kl < shape), axis=1)
+        bound[tuple(kl[inside].T)] = True
+    grid = ndimage.binary_closing(grid | bound, iterations=2)
     grid = ndimage.binary_fill_holes(grid)
     labels, n = ndimage.label(grid)
     if n > 1:
@@ -79,7 +88,10 @@ def room_parts(
     parts: list[RoomPart] = []
     floor = np.isin(face_plane, [i for i, p in enumerate(planes) if p.label == "floor"])
     if floor.any():
-        parts.append(RoomPart("Floor", slab(outline(centroids[floor][:, [0, 2]]), 0.0)))
+        # the walls' feet close the floor's outline: floor no frame saw between a wall and what stands before it
+        # (behind a lamp in a corner) is a notch open to the wall, not a hole, and would be left out
+        walls = np.isin(face_plane, [i for i, p in enumerate(planes) if p.label == "wall"])
+        parts.append(RoomPart("Floor", slab(outline(centroids[floor][:, [0, 2]], centroids[walls][:, [0, 2]]), 0.0)))
     k = 0
     for i, p in enumerate(planes):
         if p.label == "wall" and p.area >= min_wall_area:
