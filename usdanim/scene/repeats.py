@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -139,24 +140,41 @@ def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, t
     (``tree``) within ``REACH`` facing their way (``_pairs``) and takes the turn about +Y and the shift that best
     lay the pairs on each other (no vertical shift change when ``level``); its share: of the source points with a
     target point facing their way within ``NEAR``."""
-    shift = shift.copy()
-    for _ in range(ITERATIONS):
-        rotation = turn_matrix(turn)
-        moved = source @ rotation.T + shift
-        ok, j = _pairs(moved, source_normals @ rotation.T, target_normals, tree, REACH)
-        if ok.sum() < 10:
-            break
-        a, b = moved[ok], target[j[ok]]
-        ca, cb = a.mean(axis=0), b.mean(axis=0)
+
+    def step(p: np.ndarray, q: np.ndarray, _: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        ca, cb = p.mean(axis=0), q.mean(axis=0)
         if level:
             cb[1] = ca[1]
-        da, db = a - ca, b - cb
-        step = float(np.arctan2(np.sum(da[:, 0] * db[:, 2] - da[:, 2] * db[:, 0]),
+        da, db = p - ca, q - cb
+        turn = float(np.arctan2(np.sum(da[:, 0] * db[:, 2] - da[:, 2] * db[:, 0]),
                                 np.sum(da[:, 0] * db[:, 0] + da[:, 2] * db[:, 2])))  # fmt: skip
-        turn, shift = turn + step, turn_matrix(step) @ (shift - ca) + cb
-        if abs(step) < 1e-5 and np.linalg.norm(cb - ca) < 1e-5:
-            break
+        return turn, ca, cb - ca
+
+    turn, shift = _iterate(source, source_normals, target, target_normals, tree, turn, shift, REACH, ITERATIONS,
+                           step, 1e-5)  # fmt: skip
     return _placement(source, source_normals, target_normals, tree, turn, shift)
+
+
+def _iterate(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
+             tree: cKDTree, turn: float, shift: np.ndarray, reach: float, iterations: int,
+             step: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[float, np.ndarray, np.ndarray]],
+             tolerance: float) -> tuple[float, np.ndarray]:  # fmt: skip
+    """The ICP loop of ``refine`` and ``onto_planes``: each of at most ``iterations`` steps pairs the moved source
+    points with target points within ``reach`` facing their way (``_pairs``), and ``step`` (paired source points,
+    their target points, those points' normals → (turn, centre (3,), move (3,))) says how far to turn them about
+    +Y round ``centre`` and move them; done when both are under ``tolerance``. (turn, shift (3,))."""
+    shift = np.array(shift, dtype=np.float64)
+    for _ in range(iterations):
+        rotation = turn_matrix(turn)
+        moved = source @ rotation.T + shift
+        ok, j = _pairs(moved, source_normals @ rotation.T, target_normals, tree, reach)
+        if ok.sum() < 10:
+            break
+        turned, centre, move = step(moved[ok], target[j[ok]], target_normals[j[ok]])
+        turn, shift = turn + turned, turn_matrix(turned) @ (shift - centre) + centre + move
+        if abs(turned) < tolerance and np.linalg.norm(move) < tolerance:
+            break
+    return turn, shift
 
 
 def _placement(source: np.ndarray, source_normals: np.ndarray, target_normals: np.ndarray, tree: cKDTree,
@@ -176,24 +194,19 @@ def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarr
     the surfaces meet (eight synth chairs behind tables 1.0-1.9 cm off their true place, 0.3-1.8 cm on the planes).
     Only the chosen placement is so refined: refining every candidate let a wrong one outscore the right (synth
     seed 37)."""
-    turn, shift = placed.turn, placed.shift.copy()
     generator = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])  # d turn_matrix / d turn at 0
     columns = [0, 1, 3] if level else [0, 1, 2, 3]
-    for _ in range(PLANE_ITERATIONS):
-        rotation = turn_matrix(turn)
-        moved = source @ rotation.T + shift
-        ok, j = _pairs(moved, source_normals @ rotation.T, target_normals, tree, PLANE_REACH)
-        if ok.sum() < 10:
-            break
-        p, q, n = moved[ok], target[j[ok]], target_normals[j[ok]]
+
+    def step(p: np.ndarray, q: np.ndarray, n: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         centre = p.mean(axis=0)
         a = np.column_stack([np.einsum("nc,nc->n", n, (p - centre) @ generator.T), n])[:, columns]
         x, *_ = np.linalg.lstsq(a, -np.einsum("nc,nc->n", n, p - q), rcond=None)
-        step, move = float(x[0]), np.zeros(3)
+        move = np.zeros(3)
         move[[0, 2] if level else [0, 1, 2]] = x[1:]
-        turn, shift = turn + step, turn_matrix(step) @ (shift - centre) + centre + move
-        if abs(step) < 1e-6 and np.linalg.norm(move) < 1e-6:
-            break
+        return float(x[0]), centre, move
+
+    turn, shift = _iterate(source, source_normals, target, target_normals, tree, placed.turn, placed.shift,
+                           PLANE_REACH, PLANE_ITERATIONS, step, 1e-6)  # fmt: skip
     return _placement(source, source_normals, target_normals, tree, turn, shift)
 
 
