@@ -884,7 +884,7 @@ def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
 
 def test_the_floor_reaches_the_wall_behind_what_stands_against_it():
     """A 4 x 4 m floor whose strip behind a sofa against the wall (0.8 x 1.5 m) no frame saw: a notch open to the wall,
-    not a hole, which the outline left out (synth rooms: 13-41 % of the floor). The wall's foot closes it; the
+    not a hole, which the outline left out (five synth rooms: 10-41 % of the floor). The wall's foot closes it; the
     outline stays on the room side of the wall's far face."""
     from usdanim.scene.room_proxies import outline
 

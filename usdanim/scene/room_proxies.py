@@ -28,8 +28,8 @@ def outline(points_xz: np.ndarray, bounds_xz: np.ndarray | None = None, cell: fl
             simplify: float = 0.03) -> m3.CrossSection:  # fmt: skip
     """The outline of points on a plane (n, 2: x, z) as a polygon: occupancy at ``cell``, holes (furniture
     standing on it) filled, the largest region kept, simplified by ``simplify`` metres. ``bounds_xz`` (m, 2): points
-    of what bounds it (the walls, seen from above), which close its holes where the points reach them; the outline
-    keeps to the points' own extent."""
+    of what bounds it (the walls, seen from above), which close the notches open towards them into holes, filled
+    in turn; the outline keeps to the points' own extent (and the ``cell``s round it)."""
     ij = np.floor(points_xz / cell).astype(np.int64)
     lo = ij.min(axis=0) - 3
     shape = tuple(ij.max(axis=0) - lo + 4)
@@ -86,20 +86,24 @@ def room_parts(
     """Floor, walls and ceiling proxies from the classified planes of the stage-frame mesh."""
     centroids = mesh.face_centroids()
     parts: list[RoomPart] = []
-    floor = np.isin(face_plane, [i for i, p in enumerate(planes) if p.label == "floor"])
+
+    def faces_of(label: str) -> np.ndarray:
+        """(m,) bool: the faces of the planes labelled ``label``."""
+        return np.isin(face_plane, [i for i, p in enumerate(planes) if p.label == label])
+
+    floor = faces_of("floor")
     if floor.any():
-        # the walls' feet close the floor's outline: floor no frame saw between a wall and what stands before it
-        # (behind a lamp in a corner) is a notch open to the wall, not a hole, and would be left out
-        walls = np.isin(face_plane, [i for i, p in enumerate(planes) if p.label == "wall"])
-        parts.append(RoomPart("Floor", slab(outline(centroids[floor][:, [0, 2]], centroids[walls][:, [0, 2]]), 0.0)))
+        # the walls' feet close the floor's outline: floor no frame saw between a wall and what stands against it
+        # (a sofa, a cabinet) is a notch open to the wall, not a hole, and would be left out
+        walls = centroids[faces_of("wall")][:, [0, 2]]
+        parts.append(RoomPart("Floor", slab(outline(centroids[floor][:, [0, 2]], walls), 0.0)))
     k = 0
     for i, p in enumerate(planes):
         if p.label == "wall" and p.area >= min_wall_area:
             parts.append(RoomPart(f"Wall_{k:02d}", wall_box(p, centroids[face_plane == i])))
             k += 1
-    ceiling = [i for i, p in enumerate(planes) if p.label == "ceiling"]
-    if ceiling:
-        faces = np.isin(face_plane, ceiling)
-        height = float(np.median(centroids[faces][:, 1]))
-        parts.append(RoomPart("Ceiling", slab(outline(centroids[faces][:, [0, 2]]), height + THICKNESS)))
+    ceiling = faces_of("ceiling")
+    if ceiling.any():
+        height = float(np.median(centroids[ceiling][:, 1]))
+        parts.append(RoomPart("Ceiling", slab(outline(centroids[ceiling][:, [0, 2]]), height + THICKNESS)))
     return parts
