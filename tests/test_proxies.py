@@ -420,6 +420,55 @@ def test_round_shade_on_a_pole_is_completed_all_round():
     assert round_sections(bp, bn) == []  # a chair's legs are no round section
 
 
+def test_a_wall_the_masks_took_in_is_no_part_of_a_round_shade():
+    """A lamp in front of a wall, whose masks took in the wall behind it (seed 3 at 150 frames: 13 % of its points,
+    60 cm behind): the wall is no part of the shade's solid of revolution, whose top band's median radius it made
+    0.97 m (that lamp's proxy 0.45; 0.64 with the wall left out)."""
+    shade = _frustum(1.25, 1.53, 0.22, 0.13)
+    lamp = [_frustum(0.0, 0.03, 0.14, 0.14), _frustum(0.03, 1.25, 0.015, 0.015), shade]
+    views = [depth_view(lamp, [0.4 + x, 1.5, -1.6], [0.4, 0.9, 0.3]) for x in (-0.4, 0.0, 0.4)]
+    parts = [sample_faces(np.asarray(m.vertices), np.asarray(m.faces), 0.01) for m in lamp]
+    pts, normals = np.vstack([p for p, _ in parts]), np.vstack([n for _, n in parts])
+    keep = visible(pts, views, tolerance=0.02)
+    pts, normals = pts[keep], normals[keep]
+    wall_z = 0.9  # 38 cm behind the shade's back
+    grid = np.stack(np.meshgrid(np.arange(0.1, 0.7, 0.01), np.arange(0.0, 1.55, 0.01)), -1).reshape(-1, 2)
+    wall = np.column_stack([grid[:, 0], grid[:, 1], np.full(len(grid), wall_z - 0.005)])
+    points = np.vstack([pts, wall])
+    all_normals = np.vstack([normals, np.tile([0.0, 0.0, -1.0], (len(wall), 1))])
+    assert len(wall) > 0.5 * len(pts)
+    blockers = [FLOOR, (np.array([0.0, 0.0, -1.0]), -wall_z)]
+    proxy = make_proxy(points, ProxyOptions(), blockers, free_space(views), all_normals)
+    alone = make_proxy(pts, ProxyOptions(), blockers, free_space(views), normals)
+    assert _is_closed(proxy.mesh) and proxy.mesh.vertices[:, 2].max() < 0.6
+    # measured 0.82 both (0.22 with the wall in the round completion: the shade's solid out to it)
+    assert _iou(proxy.mesh, shade) > 0.72 and _iou(proxy.mesh, shade) > _iou(alone.mesh, shade) - 0.02
+
+
+def test_a_round_things_axis_comes_from_where_its_side_is():
+    """A round shade's front half whose normals are turned 12° off the radial (the facets of a thin shell fused
+    from one side): their lines cross 2 cm or more off its axis, and the radii about that point come out short;
+    the circle through the points themselves finds the axis within 3 mm."""
+    from usdanim.scene.revolve import circle_centre, vertical_axis
+
+    rng = np.random.default_rng(4)
+    centre = np.array([0.4, 0.3])
+    y = rng.uniform(1.25, 1.53, 3000)
+    a = rng.uniform(-np.pi, 0.2, 3000)  # 206° of it, the front
+    r = 0.22 - (y - 1.25) / 0.28 * 0.09 + rng.normal(0, 0.003, 3000)
+    pts = np.column_stack([centre[0] + r * np.cos(a), y, centre[1] + r * np.sin(a)])
+    turn = a + np.radians(12)
+    normals = np.column_stack([np.cos(turn), np.full(3000, 0.3), np.sin(turn)])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    by_normals = vertical_axis(pts, normals)
+    assert by_normals is not None and np.linalg.norm(by_normals - centre) > 0.02
+    found = circle_centre(pts, normals, by_normals, 0.02)
+    assert np.linalg.norm(found - centre) < 0.003
+    line = np.column_stack([rng.uniform(0, 1, 300), rng.uniform(0, 1, 300), np.zeros(300)])  # a flat side
+    side = np.tile([0.0, 0.0, -1.0], (300, 1))
+    assert np.array_equal(circle_centre(line, side, centre, 0.02), centre)  # no circle: the given centre
+
+
 def test_stack_on_a_table_is_solid_down_to_the_table():
     """A stack of books seen from the front and above: its unseen inside is shut in by the table top it stands on
     (the table is no floor or wall, so the bottom 6 cm of a synth stack stayed empty: 0.65 -> 0.81 volume IoU)."""

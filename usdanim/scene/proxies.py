@@ -1,11 +1,11 @@
 """Collision proxies: every object's scan surface → voxels → one watertight manifold → a face budget.
 
-0. What the object stands on is dropped from its points (``resting_on``); a round thing seen from one side, or the
-   round section of a thing that is not round as a whole (a lamp's shade), gets its hidden side and its inside as
-   a solid of revolution (``revolve``). The voxel grid turns about the vertical to square
-   with the object's sides (``object_yaw``); what no depth frame saw mirrors what they did across the object's
-   vertical planes of symmetry in that frame (``symmetry``: a chair's hidden legs); and the grid shifts so that few
-   flat surfaces lie near a voxel boundary (``grid_offset``).
+0. What the object stands on is dropped from its points (``resting_on``), and so are the faces of a wall that its
+   masks took in (``_on_walls``); a round thing seen from one side, or the round section of a thing that is not
+   round as a whole (a lamp's shade), gets its hidden side and its inside as a solid of revolution (``revolve``).
+   The voxel grid turns about the vertical to square with the object's sides (``object_yaw``); what no depth frame
+   saw mirrors what they did across the object's vertical planes of symmetry in that frame (``symmetry``: a chair's
+   hidden legs); and the grid shifts so that few flat surfaces lie near a voxel boundary (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
    them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
    (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
@@ -42,7 +42,7 @@ from .boards import board_thickness, part_thickness
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
 from .mesh import TriMesh
 from .raycast import distances_to_mesh
-from .revolve import revolved_side, revolved_solid, round_sections, vertical_axis
+from .revolve import circle_centre, revolved_side, revolved_solid, round_sections, vertical_axis
 from .symmetry import mirrored_unseen
 from .voxel_fill import (
     STRUCTURE_MARGIN,
@@ -287,13 +287,21 @@ def make_proxy(
     support = resting_on(points, normals)  # the table top round a vase's foot: the proxy stands on it
     stands_on = float(np.median(points[support, 1])) if support.any() else None
     points, normals = points[~support], normals[~support]
+    # the wall behind a lamp that its masks took in is not its shade (the round completion, the grid's turn, the fit)
+    on_wall = _on_walls(points, blockers or [], options.voxel_size)
+    if not on_wall.all():
+        points, normals = points[~on_wall], normals[~on_wall]
     completed = [(points, normals, np.zeros((0, 3)))]
     solids = []  # the round sections as solids of revolution: (solid, bottom, top)
     if options.complete_round:  # a vase seen from the front, a lamp's shade: its back mirrors it all round
         centre = vertical_axis(points, normals)
         whole = [(np.ones(len(points), dtype=bool), centre)] if centre is not None else []
-        for at, c in whole or round_sections(points, normals):
-            spacing = 0.4 * options.voxel_size
+        spacing = 0.4 * options.voxel_size
+        # a round section's axis from where its points are: the fused thin shell of a lamp's shade has facets whose
+        # normals cross off its axis; a round thing as a whole (a vase, a bin) is solid and its normals hold
+        sections = whole or [(at, circle_centre(points[at], normals[at], c, spacing))
+                             for at, c in round_sections(points, normals)]  # fmt: skip
+        for at, c in sections:
             completed.append(revolved_side(points[at], normals[at], c, spacing, free_space))
             solids.append(revolved_solid(points[at], normals[at], c, spacing, free_space))
     points, normals, inside = (np.vstack(parts) for parts in zip(*completed, strict=True))
@@ -332,6 +340,29 @@ def make_proxy(
         proxy.mesh, proxy.genus = round_proxy
     proxy.seconds = time.perf_counter() - start  # the round completion and the grid's turn and shift included
     return proxy
+
+
+def _on_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], apart: float) -> np.ndarray:
+    """(n,) bool: the points (n, 3) within ``STRUCTURE_MARGIN`` of a wall among the ``blockers`` (unit normal into
+    the room, offset: n · p = d), or behind it, over ``apart`` (m) from the object's main part (the points off the
+    walls in clusters of ``apart`` cells that hold a tenth of them, ``main_cluster``): faces of the wall that its
+    masks took in away from it (seed 3 at 150 frames: the wall 63 cm behind a lamp, in a 2 cm band of its shade's
+    top, whose median radius it made 0.97 m), not the edges of a bookcase's back 1.6 cm off the wall.
+    ``solid_voxels`` leaves every point within the margin out of its voxels."""
+    on = np.zeros(len(points), dtype=bool)
+    for normal, offset in blockers:
+        if is_wall(normal):
+            on |= points @ normal - offset < STRUCTURE_MARGIN
+    if not on.any() or on.all():
+        return np.zeros(len(points), dtype=bool)
+    from scipy.spatial import cKDTree
+
+    off = points[~on]
+    body = off[main_cluster(np.floor(off / apart).astype(np.int64))]
+    near, _ = cKDTree(body).query(points[on], distance_upper_bound=apart)
+    out = np.zeros(len(points), dtype=bool)
+    out[np.nonzero(on)[0][~np.isfinite(near)]] = True
+    return out
 
 
 def _board_proxy(points: np.ndarray, normals: np.ndarray, r: np.ndarray, blockers: list[tuple[np.ndarray, float]],

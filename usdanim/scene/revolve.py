@@ -11,6 +11,7 @@ from .voxel_fill import FreeSpace
 SEGMENTS = 32  # around a solid of revolution
 SEEN_THROUGH = 0.2  # a section whose completed ring the frames saw through this much of is not round all round:
 THROUGH = 0.05  # m, the frames facing a point of the ring saw this far past it
+GEOMETRIC_STEPS = 5  # Gauss-Newton steps of ``circle_centre`` on the points' distances
 
 
 def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0.8,
@@ -52,6 +53,52 @@ def round_about(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, min
         return False
     angle = np.sort(np.arctan2(out[:, 1], out[:, 0]))
     return bool(2 * np.pi - np.max(np.diff(np.concatenate([angle, angle[:1] + 2 * np.pi]))) >= min_span)
+
+
+def circle_centre(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, spacing: float,
+                  reach: float = 0.05, inlier: float = 0.02) -> np.ndarray:  # fmt: skip
+    """(2,) x, z of the vertical axis of a round thing's side points (n, 3; normals (n, 3) within 60° of horizontal)
+    by their positions: one centre and a radius per ``spacing`` height band (at least 3 points), fitted in the
+    algebraic form |p|² = 2 c · p + k_b (Kasa), then without the points more than ``inlier`` (m) off their band's
+    circle, by ``GEOMETRIC_STEPS`` Gauss-Newton steps on their distances (the algebraic fit's radii come out short
+    on an arc). ``centre`` (x, z; from the side normals, ``vertical_axis``) is kept where the fit is underdetermined
+    or lands over ``reach`` (m) from it. The normals' lines of a fused thin shell seen from one side cross off its
+    axis (a lamp's shade at 150 frames: 3.4 cm off, its radii 3.5 cm short; by positions 0.5 cm); a solid round
+    thing's do not, and its fused surface, shifted towards the cameras, shifts the circle through it (synth vases:
+    1-3 mm), so ``make_proxy`` takes this for round sections only."""
+    side = np.abs(normals[:, 1]) < 0.5
+    p = points[side][:, [0, 2]]
+    band = np.floor(points[side, 1] / spacing).astype(np.int64)
+    keep = np.ones(len(p), dtype=bool)
+    fit = centre
+    for last in (False, True):
+        bands, counts = np.unique(band[keep], return_counts=True)
+        keep &= np.isin(band, bands[counts >= 3])
+        bands = bands[counts >= 3]
+        if keep.sum() < len(bands) + 10:
+            return centre
+        index = np.searchsorted(bands, band[keep])
+        q = p[keep]
+        a = np.zeros((len(q), 2 + len(bands)))
+        a[:, :2] = 2.0 * q
+        a[np.arange(len(q)), 2 + index] = 1.0
+        solution, _, rank, _ = np.linalg.lstsq(a, (q * q).sum(axis=1), rcond=None)
+        if rank < a.shape[1]:  # all on one line: no circle
+            return centre
+        fit = solution[:2]
+        radius = np.sqrt(np.maximum(solution[2:] + fit @ fit, 0.0))
+        for _ in range(GEOMETRIC_STEPS if last else 0):  # on the inliers: the algebraic fit's radii come out short
+            out = q - fit
+            dist = np.maximum(np.linalg.norm(out, axis=1), 1e-9)
+            a[:, :2] = -out / dist[:, None]
+            a[np.arange(len(q)), 2 + index] = -1.0
+            step = np.linalg.lstsq(a, -(dist - radius[index]), rcond=None)[0]
+            fit, radius = fit + step[:2], radius + step[2:]
+        if not last:
+            at = np.searchsorted(bands, band)
+            ring = np.where(np.isin(band, bands), radius[np.minimum(at, len(bands) - 1)], np.nan)
+            keep = np.abs(np.linalg.norm(p - fit, axis=1) - ring) <= inlier  # nan: False
+    return fit if np.linalg.norm(fit - centre) <= reach else centre
 
 
 def _band_profile(points: np.ndarray, normals: np.ndarray, centre: np.ndarray,
@@ -117,6 +164,9 @@ def round_sections(points: np.ndarray, normals: np.ndarray, height: float = 0.1,
             runs.append([b])
     out = []
     for run in runs:
+        run = [b for b in run if b in found]  # a run that the section below grew over is no section again
+        if not run:
+            continue
         centres = np.array([found[b] for b in run])
         centre = np.median(centres, axis=0)
         keep = [b for b, c in zip(run, centres, strict=True) if np.linalg.norm(c - centre) <= agree]
@@ -128,6 +178,8 @@ def round_sections(points: np.ndarray, normals: np.ndarray, height: float = 0.1,
             while b in found and b not in keep and round_about(points[band == b], normals[band == b], centre):
                 keep.append(b)
                 b += step
+        for b in keep:
+            del found[b]
         out.append((np.isin(band, keep), centre))
     return out
 
