@@ -26,6 +26,7 @@ from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
 from .scene.proxies import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
 from .scene.repeats import completed_by_twin, proxy_surface
 from .scene.room_proxies import RoomPart, room_parts
+from .scene.stacking import foot, standing_on_it
 
 
 @dataclass(frozen=True)
@@ -150,7 +151,8 @@ def proxy_options(options: BuildOptions, label: str) -> ProxyOptions:
 
 
 def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) -> dict[str, Proxy]:
-    """A proxy per object; objects too small or degenerate for one are logged and skipped."""
+    """A proxy per object, of its faces less those of another object standing on it; objects too small or
+    degenerate for one are logged and skipped."""
     if not model.objects:
         return {}
     blockers = proxy_blockers(model.segmentation.planes)
@@ -158,6 +160,7 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     skipped = []
     samples = [sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
                for obj in model.objects]  # fmt: skip
+    samples = _without_what_stands_on_them(samples)
     for obj, (points, normals) in track(list(zip(model.objects, samples, strict=True)), "build: collision proxies"):
         try:
             out[obj.name] = make_proxy(points, proxy_options(options, obj.label), blockers, free, normals)
@@ -166,6 +169,17 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     if skipped:
         info(f"build: no proxy for {len(skipped)} objects: {', '.join(skipped)}")
     return _with_twins(model, options, free, blockers, samples, out)
+
+
+def _without_what_stands_on_them(samples: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each object's surface samples (points (n, 3), normals (n, 3)) without those of another object standing on it
+    (``stacking.standing_on_it``: a table's faces round a vase's foot)."""
+    feet = [foot(points, normals) for points, normals in samples]
+    out = []
+    for k, (points, normals) in enumerate(samples):
+        drop = standing_on_it(points, [f for j, f in enumerate(feet) if j != k and f is not None])
+        out.append((points[~drop], normals[~drop]))
+    return out
 
 
 def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, blockers: list[tuple[np.ndarray, float]],
