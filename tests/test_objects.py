@@ -87,6 +87,42 @@ def test_a_fragment_seen_once_merges_with_what_it_is_not_with_what_bled_onto_it(
     assert next(i for i in kept if i.label == "monitor").detections == 21
 
 
+def test_a_chairs_seat_seen_apart_joins_the_chair_not_the_chair_beside_it():
+    """A chair's back and legs (one instance, 51 frames) and its seat (another, 7 frames), which share no voxel:
+    the seat lies within the chair's hull and joins it (seed 5 at 150 frames: the seat became a chair of its own,
+    0.17 volume IoU); a second chair 10 cm beside the first shares no hull with it and stays a chair of its own."""
+    from usdanim.scene.instances import Instance, InstanceMap, voxel_keys
+
+    def grid(lo, hi, step=0.02):
+        axes = [np.arange(a, b, step) + step / 2 for a, b in zip(lo, hi, strict=True)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+
+    def chair(x0):
+        back = grid([x0, 0.45, 0.40], [x0 + 0.44, 0.93, 0.44])
+        legs = np.vstack([grid([x0 + dx, 0.0, dz], [x0 + dx + 0.04, 0.41, dz + 0.04])
+                          for dx in (0.0, 0.40) for dz in (0.0, 0.40)])  # fmt: skip
+        seat = grid([x0, 0.41, 0.0], [x0 + 0.44, 0.45, 0.40])
+        return np.vstack([back, legs]), seat
+
+    def instance(i, points, frames, label="chair"):
+        keys = np.unique(voxel_keys(points, 0.02))
+        n = len(frames)
+        return Instance(i, keys, np.full(len(keys), n), {label: float(n)}, set(frames), n)
+
+    rest, seat = chair(0.0)
+    other_rest, other_seat = chair(0.54)
+    imap = InstanceMap(np.eye(3), (480, 640))
+    imap.frames = 150
+    imap.instances = [instance(0, rest, range(51)), instance(1, seat, range(60, 67)),
+                      instance(2, np.vstack([other_rest, other_seat]), range(70, 120))]  # fmt: skip
+    kept = imap.finish()
+    assert sorted(len(i.frames) for i in kept) == [50, 58]
+    whole = next(i for i in kept if len(i.frames) == 58)
+    assert np.array_equal(whole.voxels, np.unique(voxel_keys(np.vstack([rest, seat]), 0.02)))
+    imap.instances = [instance(0, rest, range(51)), instance(1, seat, range(60, 67), "table")]
+    assert len(imap.finish()) == 2  # a table's top under a chair's back is no part of it
+
+
 def test_objects_meet_the_goals_on_the_synthetic_scan(built_scene, synth_scan):
     metrics = evaluate(built_scene, synth_scan)["objects"]
     assert metrics["precision"] >= 0.9, metrics

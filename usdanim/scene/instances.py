@@ -4,7 +4,8 @@ Per frame: drop tiny masks and boxes over 90 % of the image; NMS with smaller ma
 instances into the frame, z-buffered against the depth image; associate detections to instances by mask IoU (one
 detection per instance, highest IoU wins); integrate each detection's depth points, voxelised, into its instance;
 fuse label scores into a probability vector over the normalised vocabulary. After the sequence: merge instances
-that overlap in 3D with compatible labels, drop instances seen in too few frames.
+that overlap in 3D with compatible labels, and those within the hull of a larger one of their label (a fragment of
+it), drop instances seen in too few frames.
 
 Frames: the scan's pose frame, metres; masks at colour resolution are sampled at the depth camera's pixels.
 """
@@ -33,6 +34,7 @@ class InstanceOptions:
     depth_gap: float = 0.15  # metres: a mask's depths split at gaps wider than this; the largest part is kept
     merge_overlap: float = 0.3  # shared voxels / the smaller instance's voxels, with compatible labels
     merge_any_label: float = 0.6  # ... with any labels
+    merge_inside: float = 0.5  # a smaller instance's voxels within a larger's hull, with compatible labels
     core_fraction: float = 0.05  # a voxel seen in fewer of an instance's detections is bleeding
     min_frames: int = 3
     min_frame_fraction: float = 0.015  # and at least this share of the frames
@@ -254,42 +256,46 @@ class InstanceMap:
                     inst.scores[label] = inst.scores.get(label, 0.0) + score
 
     # ---- after the sequence ----------------------------------------------------------------------------------
+    def _overlapping(self, a: Instance, b: Instance) -> bool:
+        """Whether two instances share over ``merge_overlap`` of the smaller's voxels with compatible labels, or
+        over ``merge_any_label`` whatever their labels: two things cannot fill the same space."""
+        o = self.options
+        # an instance seen once has no core yet: all its voxels, against the other's core (a fragment of the monitor
+        # on a table, against the table's bleeding, took the table's label over)
+        ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
+        ca, cb = ca if len(ca) else a.voxels, cb if len(cb) else b.voxels
+        overlap = np.intersect1d(ca, cb, assume_unique=True).size / min(len(ca), len(cb))
+        if overlap < o.merge_overlap:
+            return False
+        return overlap >= o.merge_any_label or _compatible(a.distribution(), b.distribution())
+
+    def _fragment_of(self, a: Instance, b: Instance) -> bool:
+        """Whether the smaller instance ``b`` is a part of ``a`` that other detections took for a thing of its own:
+        compatible labels, and over ``merge_inside`` of its core voxels within the convex hull of ``a``'s (seed 5 at
+        150 frames: a chair's seat and one leg, seen in 7 frames, beside the 51 frames' instance of its back and
+        other legs, which share no voxel with it; on 15 synth scans no two other objects of a label put over a
+        fifth of one within the other's hull)."""
+        if not _compatible(a.distribution(), b.distribution()):
+            return False
+        from scipy.spatial import ConvexHull, Delaunay, QhullError
+
+        o = self.options
+        ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
+        ca, cb = ca if len(ca) >= 4 else a.voxels, cb if len(cb) else b.voxels
+        centres = key_centres(ca, 1.0)
+        try:
+            hull = Delaunay(centres[ConvexHull(centres).vertices])
+        except QhullError:  # flat or too few: no hull to be inside
+            return False
+        return float(np.mean(hull.find_simplex(key_centres(cb, 1.0)) >= 0)) >= o.merge_inside
+
     def finish(self) -> list[Instance]:
-        """Merge overlapping compatible instances, drop rare or tiny ones; returns them in a stable order."""
+        """Merge overlapping compatible instances, and fragments of an instance into it, drop rare or tiny ones;
+        returns them in a stable order."""
         o = self.options
         items = [i for i in self.instances if i.scores and len(i.voxels)]
-        merged = True
-        while merged:
-            merged = False
-            items.sort(key=lambda i: -len(i.voxels))
-            for a_index in range(len(items)):
-                a = items[a_index]
-                for b_index in range(a_index + 1, len(items)):
-                    b = items[b_index]
-                    # an instance seen once has no core yet: all its voxels, against the other's core (a fragment of
-                    # the monitor on a table, against the table's bleeding, took the table's label over)
-                    ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
-                    ca, cb = ca if len(ca) else a.voxels, cb if len(cb) else b.voxels
-                    inter = np.intersect1d(ca, cb, assume_unique=True).size
-                    overlap = inter / min(len(ca), len(cb))
-                    if overlap < o.merge_overlap:
-                        continue
-                    # two things cannot fill the same space: mostly shared voxels merge whatever the labels say
-                    if overlap < o.merge_any_label and not _compatible(a.distribution(), b.distribution()):
-                        continue
-                    keys = np.concatenate([a.voxels, b.voxels])
-                    counts = np.concatenate([a.counts, b.counts])
-                    a.voxels, inverse = np.unique(keys, return_inverse=True)
-                    a.counts = np.bincount(inverse, weights=counts).astype(np.int64)
-                    for label, score in b.scores.items():
-                        a.scores[label] = a.scores.get(label, 0.0) + score
-                    a.frames |= b.frames
-                    a.detections += b.detections
-                    items.pop(b_index)
-                    merged = True
-                    break
-                if merged:
-                    break
+        _merge_while(items, self._overlapping)
+        _merge_while(items, self._fragment_of)
         min_frames = max(o.min_frames, int(np.ceil(o.min_frame_fraction * self.frames)))
         kept = []
         for inst in items:
@@ -303,6 +309,33 @@ class InstanceMap:
             kept.append(inst)
         kept.sort(key=lambda i: (i.label, tuple(key_centres(i.voxels[:1], 1.0)[0]), len(i.voxels)))
         return kept
+
+
+def _merge_while(items: list[Instance], joins) -> None:
+    """Merge, largest first, every pair of ``items`` (in place) that ``joins(larger, smaller)`` says are one, till
+    none is left."""
+    merged = True
+    while merged:
+        merged = False
+        items.sort(key=lambda i: -len(i.voxels))
+        for a_index, a in enumerate(items):
+            b_index = next((k for k in range(a_index + 1, len(items)) if joins(a, items[k])), None)
+            if b_index is not None:
+                _absorb(a, items.pop(b_index))
+                merged = True
+                break
+
+
+def _absorb(a: Instance, b: Instance) -> None:
+    """``b``'s voxels, label scores, frames and detections into ``a``."""
+    keys = np.concatenate([a.voxels, b.voxels])
+    counts = np.concatenate([a.counts, b.counts])
+    a.voxels, inverse = np.unique(keys, return_inverse=True)
+    a.counts = np.bincount(inverse, weights=counts).astype(np.int64)
+    for label, score in b.scores.items():
+        a.scores[label] = a.scores.get(label, 0.0) + score
+    a.frames |= b.frames
+    a.detections += b.detections
 
 
 def _compatible(a: dict[str, float], b: dict[str, float]) -> bool:
