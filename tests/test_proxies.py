@@ -949,3 +949,33 @@ def test_the_floor_reaches_the_wall_behind_what_stands_against_it():
     assert (closed ^ inside).area() > 0.99 * 0.04 and (open_ ^ inside).area() < 0.01 * 0.04
     beyond = m3.CrossSection.square((0.5, 4.0)).translate((2.1, -2.0))
     assert (closed ^ beyond).area() == 0.0
+
+
+def test_a_vase_is_completed_all_round_not_by_a_vase_of_another_size():
+    """Two vases on the floor, one seen from the front only, the other 1.2 cm wider and 5 cm taller seen all round
+    (seed 5 at 150 frames: the smaller one's proxy became the larger's, 0.81 -> 0.56, p95 2.1 voxels): a round
+    thing completed all round by turning is not completed by another of its label."""
+    from types import SimpleNamespace
+
+    from usdanim.build import BuildOptions, object_proxies
+    from usdanim.scene.mesh import TriMesh
+
+    small = _frustum(0.0, 0.25, 0.083, 0.05, centre=(0.0, 0.0))
+    large = _frustum(0.0, 0.30, 0.095, 0.057, centre=(1.0, 0.0))
+    views = [depth_view([small, large], [x, 1.2, -1.5], [0.5, 0.2, 0.0]) for x in (0.0, 0.5, 1.0)]
+    views += ring_of_views([small, large], [1.0, 0.2, 0.0], 0.7, 1.0, count=8)[::2]
+    free = free_space(views)
+    vertices, faces, objects = [], [], []
+    for k, (mesh, name) in enumerate(((small, "vase_00"), (large, "vase_01"))):
+        v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+        seen = f[visible(v[f].mean(axis=1), views[:3] if k == 0 else views, tolerance=0.02)]
+        first = sum(len(x) for x in faces)
+        objects.append(SimpleNamespace(name=name, label="vase", faces=np.arange(first, first + len(seen))))
+        faces.append(seen + sum(len(x) for x in vertices))
+        vertices.append(v)
+    model = SimpleNamespace(mesh=TriMesh(np.vstack(vertices), np.vstack(faces)), objects=objects,
+                            segmentation=SimpleNamespace(planes=[]))  # fmt: skip
+    proxies = object_proxies(model, BuildOptions(), free)
+    assert proxies["vase_00"].revolved and proxies["vase_01"].revolved
+    assert _iou(proxies["vase_00"].mesh, small) > 0.85  # measured 0.97; the larger vase brought there: 0.62
+    assert proxies["vase_00"].mesh.vertices[:, 1].max() < 0.26

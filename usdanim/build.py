@@ -187,8 +187,8 @@ def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, block
                 proxies: dict[str, Proxy]) -> dict[str, Proxy]:  # fmt: skip
     """The ``proxies``, each completed by the proxy of another object of its label where that one does (a chair
     behind the table, its seat and legs hidden by the table top, and a chair seen whole:
-    ``repeats.completed_by_twin``); the twins are the proxies as they were before any of this, so the order of the
-    objects does not matter."""
+    ``repeats.completed_by_twin``), but for round things completed all round (``Proxy.revolved``); the twins are the
+    proxies as they were before any of this, so the order of the objects does not matter."""
     labels = [normalize(obj.label) for obj in model.objects]
     repeated = {obj.name for k, obj in enumerate(model.objects) if obj.name in proxies and labels.count(labels[k]) > 1}
     # each sampled once, not once per object it is a twin of (at the build's voxel size, as before)
@@ -197,7 +197,7 @@ def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, block
     completed = []
     for k, obj in track(list(enumerate(model.objects)), "build: completing repeated objects"):
         twins = [o.name for j, o in enumerate(model.objects) if j != k and labels[j] == labels[k] and o.name in proxies]
-        if obj.name in proxies and twins:
+        if obj.name in proxies and twins and not proxies[obj.name].revolved:  # a vase: not by a vase of another size
             done = completed_by_twin(proxies[obj.name], *samples[k], [proxies[t] for t in twins], free, blockers,
                                      options.proxy_voxel_size, options.proxy_faces,
                                      [surfaces[t] for t in twins])  # fmt: skip

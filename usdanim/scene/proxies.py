@@ -107,6 +107,9 @@ class Proxy:
     seconds: float
     genus: int
     boards: int = 0  # boxes it is the union of, where it is a board assembly (``voxels`` is then 0)
+    # round as a whole (a vase, a bin) and completed all round as a solid of revolution: its hidden side is its
+    # seen side turned, and another of its label, as often of another size, completes nothing
+    revolved: bool = False
 
 
 class ProxyError(ValueError):
@@ -293,6 +296,7 @@ def make_proxy(
         points, normals = points[~on_wall], normals[~on_wall]
     completed = [(points, normals, np.zeros((0, 3)))]
     solids = []  # the round sections as solids of revolution: (solid, bottom, top)
+    whole: list[tuple[np.ndarray, np.ndarray]] = []  # the whole object as one round section, where it is round
     if options.complete_round:  # a vase seen from the front, a lamp's shade: its back mirrors it all round
         centre = vertical_axis(points, normals)
         whole = [(np.ones(len(points), dtype=bool), centre)] if centre is not None else []
@@ -338,6 +342,7 @@ def make_proxy(
     round_proxy = _with_round_sections(proxy.mesh, round_solids, (blockers or []) + below, options.face_budget)
     if round_proxy is not None:
         proxy.mesh, proxy.genus = round_proxy
+        proxy.revolved = bool(whole)
     proxy.seconds = time.perf_counter() - start  # the round completion and the grid's turn and shift included
     return proxy
 
