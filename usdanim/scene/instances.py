@@ -12,6 +12,7 @@ Frames: the scan's pose frame, metres; masks at colour resolution are sampled at
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,6 +20,7 @@ import numpy as np
 from ..scan.detections import FrameDetections
 from .association import assign, iou_matrix
 from .labels import is_structure, normalize
+from .voxel_fill import in_hull
 
 MAX_SPLAT = 3  # cells: a voxel's footprint is splatted at most this far from its centre's cell
 
@@ -63,6 +65,12 @@ class Instance:
     def core(self, fraction: float) -> np.ndarray:
         """Voxel keys seen in at least ``fraction`` of its detections (and twice): without mask bleeding."""
         return self.voxels[self.counts >= max(2.0, fraction * self.detections)]
+
+    def core_or_all(self, fraction: float, at_least: int = 1) -> np.ndarray:
+        """Its ``core``, or all its voxels where the core has fewer than ``at_least`` (an instance seen once has
+        none yet)."""
+        core = self.core(fraction)
+        return core if len(core) >= at_least else self.voxels
 
     def distribution(self) -> dict[str, float]:
         total = sum(self.scores.values())
@@ -262,8 +270,7 @@ class InstanceMap:
         o = self.options
         # an instance seen once has no core yet: all its voxels, against the other's core (a fragment of the monitor
         # on a table, against the table's bleeding, took the table's label over)
-        ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
-        ca, cb = ca if len(ca) else a.voxels, cb if len(cb) else b.voxels
+        ca, cb = a.core_or_all(o.core_fraction), b.core_or_all(o.core_fraction)
         overlap = np.intersect1d(ca, cb, assume_unique=True).size / min(len(ca), len(cb))
         if overlap < o.merge_overlap:
             return False
@@ -277,17 +284,10 @@ class InstanceMap:
         fifth of one within the other's hull)."""
         if not _compatible(a.distribution(), b.distribution()):
             return False
-        from scipy.spatial import ConvexHull, Delaunay, QhullError
-
         o = self.options
-        ca, cb = a.core(o.core_fraction), b.core(o.core_fraction)
-        ca, cb = ca if len(ca) >= 4 else a.voxels, cb if len(cb) else b.voxels
-        centres = key_centres(ca, 1.0)
-        try:
-            hull = Delaunay(centres[ConvexHull(centres).vertices])
-        except QhullError:  # flat or too few: no hull to be inside
-            return False
-        return float(np.mean(hull.find_simplex(key_centres(cb, 1.0)) >= 0)) >= o.merge_inside
+        hull = key_centres(a.core_or_all(o.core_fraction, 4), 1.0)  # a hull needs 4 points; flat: none inside
+        inside = in_hull(key_centres(b.core_or_all(o.core_fraction), 1.0), hull)
+        return float(np.mean(inside)) >= o.merge_inside
 
     def finish(self) -> list[Instance]:
         """Merge overlapping compatible instances, and fragments of an instance into it, drop rare or tiny ones;
@@ -311,7 +311,7 @@ class InstanceMap:
         return kept
 
 
-def _merge_while(items: list[Instance], joins) -> None:
+def _merge_while(items: list[Instance], joins: Callable[[Instance, Instance], bool]) -> None:
     """Merge, largest first, every pair of ``items`` (in place) that ``joins(larger, smaller)`` says are one, till
     none is left."""
     merged = True

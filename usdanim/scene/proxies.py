@@ -49,6 +49,7 @@ from .voxel_fill import (
     FreeSpace,
     is_wall,
     main_cluster,
+    on_planes,
     resting_on,
     solid_voxels,
     thin_index,
@@ -354,10 +355,7 @@ def _on_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], apar
     masks took in away from it (seed 3 at 150 frames: the wall 63 cm behind a lamp, in a 2 cm band of its shade's
     top, whose median radius it made 0.97 m), not the edges of a bookcase's back 1.6 cm off the wall.
     ``solid_voxels`` leaves every point within the margin out of its voxels."""
-    on = np.zeros(len(points), dtype=bool)
-    for normal, offset in blockers:
-        if is_wall(normal):
-            on |= points @ normal - offset < STRUCTURE_MARGIN
+    on = on_planes(points, [(normal, offset) for normal, offset in blockers if is_wall(normal)])
     if not on.any() or on.all():
         return np.zeros(len(points), dtype=bool)
     from scipy.spatial import cKDTree

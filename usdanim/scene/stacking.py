@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from .voxel_fill import resting_on
+from .voxel_fill import in_hull, resting_on
 
 FLOOR_LEVEL = 0.05  # m: what stands this low or lower stands on the floor, not on another object
 ABOVE = 0.01  # m: an object's points this far above another's foot, at least, may be that other's
@@ -48,7 +48,7 @@ def standing_on_it(points: np.ndarray, feet: list[Foot]) -> np.ndarray:
     table's faces round the feet of a vase and a monitor on it (synth: 0.2-2.4 % of a table's points, up to 25 cm
     above its top; seed 11's table 0.75 -> 0.82 without them); not the back of a chair that a backpack on its seat
     leans on, which reaches past the backpack's sides or above it."""
-    from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+    from scipy.spatial import cKDTree
 
     out = np.zeros(len(points), dtype=bool)
     for f in feet:
@@ -57,11 +57,7 @@ def standing_on_it(points: np.ndarray, feet: list[Foot]) -> np.ndarray:
             continue
         xz = points[above][:, [0, 2]]
         inside = np.isfinite(cKDTree(f.footprint).query(xz, distance_upper_bound=REACH)[0])
-        try:
-            hull = Delaunay(f.footprint[ConvexHull(f.footprint).vertices])
-            inside |= hull.find_simplex(xz) >= 0
-        except QhullError:  # a footprint on one line: its points alone
-            pass
+        inside |= in_hull(xz, f.footprint)  # a footprint on one line: its points alone
         inside &= points[above, 1] < f.top + OVER_TOP
         ijk = np.floor(points[above] / CELL).astype(np.int64)
         ijk -= ijk.min(axis=0)

@@ -156,6 +156,17 @@ def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel:
     return np.vstack([np.zeros((0, 3)), *first, *second])
 
 
+def on_planes(
+    points: np.ndarray, planes: list[tuple[np.ndarray, float]], margin: float = STRUCTURE_MARGIN
+) -> np.ndarray:
+    """(n,) bool: the points (n, 3) within ``margin`` (m) in front of any of the ``planes`` (unit normal into the
+    room, offset: n · p = d), or behind it."""
+    on = np.zeros(len(points), dtype=bool)
+    for normal, offset in planes:
+        on |= points @ normal - offset < margin
+    return on
+
+
 def is_wall(normal: np.ndarray) -> bool:
     """Whether a blocker plane's unit ``normal`` (3,) is a wall's (near horizontal), not the floor's."""
     return bool(abs(normal[1]) < 0.5)
@@ -226,9 +237,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     cavities that the occupied voxels, the floor and the walls close off are filled. Returns (solid (X, Y, Z) bool,
     origin (3,) of voxel (0, 0, 0)'s corner).
     """
-    on_structure = np.zeros(len(points), dtype=bool)  # faces of the floor or a wall that the object picked up
-    for normal, offset in blockers:
-        on_structure |= points @ normal - offset < STRUCTURE_MARGIN
+    on_structure = on_planes(points, blockers)  # faces of the floor or a wall that the object picked up
     if on_structure.all():
         on_structure[:] = False
     depth_behind = np.broadcast_to(np.asarray(depth_behind, dtype=np.float64), (len(points),))[~on_structure]
@@ -341,6 +350,17 @@ def thin_index(points: np.ndarray, spacing: float) -> np.ndarray:
     size = cells.max(axis=0) + 1
     key = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]  # ordered as the cells (x, then y, then z)
     return np.unique(key, return_index=True)[1]
+
+
+def in_hull(points: np.ndarray, of: np.ndarray) -> np.ndarray:
+    """(n,) bool: the points (n, d) inside the convex hull of the points ``of`` (m, d); all False where those span
+    no d-dimensional hull (too few, or flat)."""
+    from scipy.spatial import ConvexHull, Delaunay, QhullError
+
+    try:
+        return Delaunay(of[ConvexHull(of).vertices]).find_simplex(points) >= 0
+    except (QhullError, ValueError):
+        return np.zeros(len(points), dtype=bool)
 
 
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
