@@ -489,6 +489,30 @@ def test_stack_on_a_table_is_solid_down_to_the_table():
     assert _occupancy(proxy.mesh, np.array([[0.0, 0.77, 0.05], [0.1, 0.77, 0.0]])).all()
 
 
+def test_box_seen_on_two_sides_from_one_corner_gets_its_hidden_corner(monkeypatch):
+    """A box turned 30° on the floor, seen only from low down off one corner (a stack of books on a table by a wall
+    seen on two sides): the hull of what was seen is the triangle half of its footprint; the two seen sides say
+    where the hidden two are, and the unseen space up to them is filled (measured 0.92; 0.50 by the hull alone)."""
+    import usdanim.scene.voxel_fill as voxel_fill
+
+    box = _box([-0.3, 0.0, -0.2], [0.3, 0.35, 0.2])
+    box.apply_transform(trimesh.transformations.rotation_matrix(np.radians(30), [0, 1, 0]))
+    floor = _box([-3, -0.1, -3], [3, 0.0, 3])
+    views = [depth_view([box, floor], eye, [0.0, 0.17, 0.0]) for eye in
+             ([-1.6, 0.3, -1.2], [-1.2, 0.3, -1.6], [-1.45, 0.3, -1.45])]  # fmt: skip
+    pts, normals = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.01)
+    keep = visible(pts, views)
+    assert keep[normals[:, 1] > 0.9].mean() < 0.05  # the top hardly seen: nothing else tells the far sides
+    free = free_space(views)
+    proxy = make_proxy(pts[keep], ProxyOptions(solid_inside=True), [FLOOR], free, normals[keep])
+    far_corner = box.vertices[np.argmax(box.vertices[:, 0] + box.vertices[:, 2])] * [0.7, 0.0, 0.7] + [0, 0.17, 0]
+    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, box) > 0.88
+    assert _occupancy(proxy.mesh, far_corner[None]).all()
+    monkeypatch.setattr(voxel_fill, "CORNER_FILL", 0.0)  # the hull alone: the hidden half stays empty
+    hull_only = make_proxy(pts[keep], ProxyOptions(solid_inside=True), [FLOOR], free, normals[keep])
+    assert _iou(hull_only.mesh, box) < 0.6 and not _occupancy(hull_only.mesh, far_corner[None]).any()
+
+
 def test_only_round_things_get_an_axis():
     from usdanim.scene.revolve import vertical_axis
 

@@ -9,7 +9,8 @@
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
    them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
    (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
-   it stands against) that no depth frame saw through (space carving); nothing behind the floor or a wall.
+   it stands against), or of its box where two sides seen from one corner say where the hidden two are
+   (``hidden_corner_box``), that no depth frame saw through (space carving); nothing behind the floor or a wall.
 2. One box per run of voxels along x, exactly on the voxel grid (no half-voxel shift from the scan).
 3. Union of all boxes with manifold3d (boxes overlap by 10 µm so that no two only touch), vertices snapped back to
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
@@ -47,6 +48,7 @@ from .symmetry import mirrored_unseen
 from .voxel_fill import (
     STRUCTURE_MARGIN,
     FreeSpace,
+    hidden_corner_box,
     is_wall,
     main_cluster,
     on_planes,
@@ -466,9 +468,12 @@ def _make_proxy(
     if options.solid_inside:
         cast_on = floors + _backing_walls(points, blockers) if options.against_wall else floors
     on_floor = stands_on is None or any(abs(stands_on - d) <= STRUCTURE_MARGIN for _, d in floors)
+    box = None  # a box seen on two sides from one corner: its hidden corner (not a round thing's)
+    if options.solid_inside and options.fit_surface and (inside is None or len(inside) == 0):
+        box = hidden_corner_box(points, blockers, v, cast_on)
     solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
                                  options.solid_inside, behind, cast_on, inside,
-                                 None if on_floor else stands_on)  # fmt: skip
+                                 None if on_floor else stands_on, box)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
@@ -478,7 +483,7 @@ def _make_proxy(
         # thickness behind the seen one (a sofa's back against the wall)
         thickness = None if options.solid_inside or options.one_sided_thickness is None else behind
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space)
-        manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
+        manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v, box)
         manifold = onto_floor(manifold, floors, v)
         manifold = _cut_at_walls(manifold, blockers)
         if not on_floor:

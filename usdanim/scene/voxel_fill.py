@@ -22,6 +22,9 @@ SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette`
 EDGE_ON_SHARE = 0.7  # of a layer region's outline shut in by the object, at least
 EDGE_ON_COVER = 0.5  # of a layer region under or over the object's occupied voxels, less than this
 EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
+# share of its box that a boxy object's footprint fills, under which two of its sides seen from one corner say where
+# its hidden two are (``hidden_corner_box``): synth book stacks seen on two sides 0.64-0.65, everything else 0.81-1
+CORNER_FILL = 0.75
 HANGING_SHARE = 0.8  # of a small cluster's cells under the object's main part: it hangs from it (``main_cluster``)
 
 
@@ -220,7 +223,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
                  solid_inside: bool = False, depth_behind: float | np.ndarray = 0.0,
                  cast_on: list[tuple[np.ndarray, float]] | None = None,
-                 filled: np.ndarray | None = None, support: float | None = None) -> tuple:  # fmt: skip
+                 filled: np.ndarray | None = None, support: float | None = None,
+                 box: tuple[np.ndarray, np.ndarray] | None = None) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
     ``depth_behind`` (m; one for all or (n,) one each) behind them (every seen surface has material under it: a
     table top seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen
@@ -281,6 +285,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
         if solid_inside:  # the hull of the points and their shadows (on the floor; near walls it stands against)
             inside = unseen & within_hull(centres, np.vstack([points[keep], cast]), 0.5 * voxel)
+            if box is not None:  # a box seen on two sides: its hidden corner (``hidden_corner_box``)
+                inside |= unseen & np.all((centres >= box[0]) & (centres <= box[1]), axis=-1)
         else:
             inside = unseen & enclosed(unseen, occ | blocked)
             inside |= edge_on_boards(unseen, occ, blocked)
@@ -295,6 +301,30 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     edge = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
     cavity = (labels > 0) & ~np.isin(labels, np.unique(edge))
     return (occ | (cavity & inbox)) & ~blocked, origin
+
+
+def hidden_corner_box(
+    points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float, cast_on: list[tuple[np.ndarray, float]]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """((3,), (3,)): the low and high corners of the axis-aligned box round a boxy object's points (n, 3) in a grid
+    turned square with its sides: those of its main part (``main_cluster`` on ``voxel`` cells) off the floor and
+    walls (``blockers``) and their shadows on the planes ``cast_on``, where their footprint's convex hull fills under
+    ``CORNER_FILL`` of the box's: two sides seen from one corner (a stack of books on a table by a wall, seen on two
+    sides: its footprint's hull is the triangle half of the rectangle they span) say where the hidden two are. None
+    where the footprint fills the box: the hull round the points holds all that the box would add."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    off = ~on_planes(points, blockers)
+    points = points[off] if off.any() else points
+    keep = main_cluster(np.floor(points / voxel).astype(np.int64), hanging=True)
+    known = np.vstack([points[keep], shadows(points[keep], cast_on, voxel)])
+    lo, hi = known.min(axis=0), known.max(axis=0)
+    area = (hi[0] - lo[0]) * (hi[2] - lo[2])
+    try:
+        footprint = ConvexHull(thin_out(known, 0.01)[:, [0, 2]]).volume
+    except (QhullError, ValueError):
+        return None
+    return (lo, hi) if footprint < CORNER_FILL * area else None
 
 
 def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, top_points: np.ndarray | None = None,
