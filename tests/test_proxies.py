@@ -929,6 +929,30 @@ def test_a_placement_is_made_exact_on_the_twins_planes():
     assert placed.share > 0.95
 
 
+def test_a_placement_slid_along_a_chairs_back_is_slid_back():
+    """The seen side of a chair's back (its back face and top, 1 cm samples) placed 14 cm along the same chair's
+    surface: point to point it slides back only half way and stops, 0.82 of its points still on the chair (measured
+    7.5 cm off); tried again from either side, it comes back to its place (measured 5 mm off, 0.97 on it)."""
+    from scipy.spatial import cKDTree
+
+    import usdanim.scene.repeats as repeats
+    from usdanim.scene.voxel_fill import thin_index
+
+    chair = trimesh.util.concatenate(_chair())
+    target, target_normals = sample_faces(np.asarray(chair.vertices), np.asarray(chair.faces), 0.02)
+    thin = thin_index(target, repeats.CELL)
+    target, target_normals = target[thin], target_normals[thin]
+    back = _chair()[1]
+    source, source_normals = sample_faces(np.asarray(back.vertices), np.asarray(back.faces), 0.01)
+    seen = (source_normals[:, 2] < -0.9) | (source_normals[:, 1] > 0.9)
+    source, source_normals = source[seen], source_normals[seen]
+    tree = cKDTree(target)
+    stuck = repeats.refine(source, source_normals, target, target_normals, tree, 0.0, np.array([0.14, 0.0, 0.0]), True)
+    assert stuck.shift[0] > 0.05 and stuck.share < 0.9
+    placed = repeats.unstuck(source, source_normals, target, target_normals, tree, stuck, True)
+    assert np.linalg.norm(placed.shift) < 0.01 and placed.share > 0.95
+
+
 def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
     """Two chairs of one design at a table, the cameras on one side: the near chair is seen whole, the far one only
     by its back above the table top and its legs under it (its seat is behind the table in every frame).

@@ -26,6 +26,9 @@ DISTINCT = np.radians(20)  # coarse placements whose turns differ by this much a
 CANDIDATES = 4  # distinct coarse placements refined
 ITERATIONS = 20  # of the refinement (point-to-point ICP, a turn about +Y and a shift)
 REACH = 0.05  # m: pairs farther apart than this are left out of a refinement step
+JOG = 0.05  # m: how far ``unstuck`` moves a refined placement each way to try it again
+JOGS = [np.array(d) for d in ([JOG, 0.0, 0.0], [-JOG, 0.0, 0.0], [0.0, 0.0, JOG], [0.0, 0.0, -JOG])]
+JOG_ROUNDS = 3  # of ``unstuck``, at most
 PLANE_ITERATIONS = 30  # of its second stage, point-to-plane
 PLANE_REACH = 0.03  # m: the same for that stage
 NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
@@ -155,6 +158,22 @@ def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, t
     return _placement(source, source_normals, target_normals, tree, turn, shift)
 
 
+def unstuck(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
+            tree: cKDTree, placed: Placement, level: bool) -> Placement:  # fmt: skip
+    """A ``refine``d placement ``refine``d again from it moved ``JOG`` m each way along X and Z, while that lays
+    more of the source's points on the target (at most ``JOG_ROUNDS`` times): a chair's back, 44 cm wide, slid
+    10 cm along another's still lays 0.80 of its points on it, and point-to-point steps reaching ``REACH`` do not
+    slide it back (synth seed 19: 0.98 of them on it, slid back; the chair's completion 0.58 -> 0.86)."""
+    for _ in range(JOG_ROUNDS):
+        tries = [refine(source, source_normals, target, target_normals, tree, placed.turn, placed.shift + jog, level)
+                 for jog in JOGS]  # fmt: skip
+        best = max(tries, key=lambda p: p.share)
+        if best.share <= placed.share + 1e-9:
+            break
+        placed = best
+    return placed
+
+
 def _iterate(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
              tree: cKDTree, turn: float, shift: np.ndarray, reach: float, iterations: int,
              step: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[float, np.ndarray, np.ndarray]],
@@ -213,22 +232,35 @@ def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarr
 def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface], free_space: FreeSpace,
                    voxel: float) -> tuple[int, Placement] | None:  # fmt: skip
     """Which of the other instances of an object's label (``others``: each one's proxy's surface, ``proxy_surface``)
-    completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one.
-    On each, of the placements (``coarse_placements``, then ``refine``) that lay ``MIN_SHARE`` of them on it, the
-    one whose share less the share of the other's surface, brought back onto the object and more than a ``voxel``
-    from its points, that the object's frames (``free_space``) saw through, is highest, that last share at most
-    ``MAX_SEEN_THROUGH`` (a chair's back registers on another's facing either way; the normals tell which, and
-    where the frames saw into the space round it, what they saw). Of the twins with such a placement scoring within
-    ``SCORE_MARGIN`` of the best, the one with the most surface: two chairs behind the table register best on each
-    other, and complete each other least; but a twin whose only placement scores far below another's is placed
-    wrong (seed 19: a chair turned 180° on the larger twin, 0.57, against 0.87 on the other). None where no twin
-    has one."""
+    completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one. On each,
+    of the placements (``coarse_placements``, then ``refine``; the best then ``unstuck``) that lay ``MIN_SHARE`` of
+    them on it, the one whose share less the share of the other's surface, brought back onto the object and more
+    than a ``voxel`` from its points, that the object's frames (``free_space``) saw through, is highest, that last
+    share at most ``MAX_SEEN_THROUGH`` (a chair's back registers on another's facing either way; the normals tell
+    which, and where the frames saw into the space round it, what they saw). Of the twins with such a placement
+    scoring within ``SCORE_MARGIN`` of the best, the one with the most surface: two chairs behind the table register
+    best on each other, and complete each other least; but a twin whose only placement scores far below another's is
+    placed wrong (seed 19: a chair turned 180° on the larger twin, 0.57, against 0.87 on the other). None where no
+    twin has one."""
     if len(points) == 0:
         return None
     tree = cKDTree(points)
     thin = thin_index(points, CELL)
     source, source_normals = points[thin], normals[thin]
     found: list[tuple[float, int, int, Placement]] = []  # per twin with a placement: (score, size, which, where)
+
+    def score(placed: Placement, target: np.ndarray) -> float | None:
+        """Its share less what the frames saw through of the twin brought over; None where it is no placement."""
+        if placed.share < MIN_SHARE:
+            return None
+        images = (target - placed.shift) @ turn_matrix(placed.turn)  # the other's surface on the object
+        distance, _ = tree.query(images, distance_upper_bound=voxel)
+        new = distance >= voxel
+        if not new.any():
+            return None
+        seen_through = float(np.mean(free_space.seen_free(images[new], max(0.5 * voxel, 0.03))))
+        return placed.share - seen_through if seen_through <= MAX_SEEN_THROUGH else None
+
     for index, other in enumerate(others):
         if len(other.points) == 0:
             continue
@@ -237,18 +269,14 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
         chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
         for turn, shift in coarse_placements(source, target, level):
             placed = refine(source, source_normals, target, target_normals, target_tree, turn, shift, level)
-            if placed.share < MIN_SHARE:
-                continue
-            images = (target - placed.shift) @ turn_matrix(placed.turn)  # the other's surface on the object
-            distance, _ = tree.query(images, distance_upper_bound=voxel)
-            new = distance >= voxel
-            if not new.any():
-                continue
-            seen_through = float(np.mean(free_space.seen_free(images[new], max(0.5 * voxel, 0.03))))
-            score = placed.share - seen_through
-            if seen_through <= MAX_SEEN_THROUGH and (chosen is None or score > chosen[0] + 1e-9):
-                chosen = (score, placed)
-        if chosen is not None:
+            scored = score(placed, target)
+            if scored is not None and (chosen is None or scored > chosen[0] + 1e-9):
+                chosen = (scored, placed)
+        if chosen is not None:  # slid along a flat side and stuck there: tried again either way
+            moved = unstuck(source, source_normals, target, target_normals, target_tree, chosen[1], level)
+            scored = score(moved, target) if moved is not chosen[1] else None
+            if scored is not None and scored > chosen[0] + 1e-9:
+                chosen = (scored, moved)
             found.append((chosen[0], len(target), index, chosen[1]))  # its surface's area, in CELL squares
     if not found:
         return None
