@@ -842,6 +842,44 @@ def test_legs_no_frame_saw_mirror_the_seen_ones_and_the_back_stays_single(turn_d
     assert all(_volume_in(unmirrored.mesh, leg) < 0.1 for leg in parts[4:])
 
 
+def _room_walls() -> trimesh.Trimesh:
+    """A 6 x 6 m floor and the four walls round it: what rays that pass an object hit."""
+    walls = [_box([-3, -0.1, -3], [3, 0.0, 3]), _box([-3, 0, -3], [-2.9, 2.5, 3]), _box([2.9, 0, -3], [3, 2.5, 3])]
+    walls += [_box([-3, 0, -3], [3, 2.5, -2.9]), _box([-3, 0, 2.9], [3, 2.5, 3])]
+    return trimesh.util.concatenate(walls)
+
+
+def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypatch):
+    """A chair whose fused mesh has a sheet 3 cm under its seat, facing down (TSDF fusion leaves one where no frame
+    faced the seat's underside), seen from above and from cameras low down that see under the seat: the sheet's
+    points are left out of the voxels, and the layer under the seat stays empty (measured IoU 0.90, the space under
+    the seat 0.17 filled; 0.81 and 0.39 with the sheet's voxels)."""
+    import usdanim.scene.voxel_fill as voxel_fill
+
+    parts = _chair()
+    mesh = trimesh.util.concatenate(parts)
+    room = _room_walls()
+    views = ring_of_views([mesh, room], [0.0, 0.4, 0.0], 1.8, 1.5, 8)
+    views += ring_of_views([mesh, room], [0.0, 0.3, 0.0], 1.8, 0.25, 8)  # low down: under the seat
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    keep = visible(pts, views)
+    xs = np.arange(-0.2, 0.2001, 0.01)
+    sheet = np.stack(np.meshgrid(xs, [0.37], xs), -1).reshape(-1, 3)
+    sheet = sheet[np.min(np.abs(np.abs(sheet[:, [0, 2]]) - 0.19), axis=1) > 0.03]  # not in the legs
+    points = np.vstack([pts[keep], sheet])
+    normals = np.vstack([normals[keep], np.tile([0.0, -1.0, 0.0], (len(sheet), 1))])
+    fs = free_space(views)
+    assert voxel_fill.seen_through(points, fs)[-len(sheet) :].mean() > 0.7
+    assert voxel_fill.seen_through(points, fs)[: -len(sheet)].mean() < 0.1
+    truth = trimesh.boolean.union(parts, engine="manifold")
+    under = _box([-0.15, 0.33, -0.15], [0.15, 0.395, 0.15])
+    proxy = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
+    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, truth) > 0.87 and _volume_in(proxy.mesh, under) < 0.25
+    monkeypatch.setattr(voxel_fill, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
+    filled = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
+    assert _iou(filled.mesh, truth) < 0.84 and _volume_in(filled.mesh, under) > 0.3
+
+
 def test_legs_cut_off_from_their_seat_are_kept_and_a_stray_piece_beside_it_is_not(monkeypatch):
     """A chair whose back legs the fused mesh has only up to 28 cm, and the seat's underside only at its front (seed
     7: the back of the seat hidden by the chair's own back in every frame): the legs' voxels are cut off from the

@@ -72,6 +72,7 @@ def facet_offsets(
     thickness: float | np.ndarray | None = None,
     min_points: int = 5,
     free_space: FreeSpace | None = None,
+    ground: float | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """How far each flat facet of the voxel solid's surface moves inward to sit on the scanned surface.
 
@@ -129,11 +130,28 @@ def facet_offsets(
             for prior in medians[1:]:  # the thickness prior where it saw none
                 move = np.where(np.isnan(move), prior, move)
             move = np.nan_to_num(move, nan=0.0)
+            if axis == 1 and outward == -1 and ground is not None and n:
+                move = _not_off_the_ground(move, comp, origin[1], voxel, ground)
             offsets.append(-outward * move * voxel)
             labels[comp > 0] = comp[comp > 0] + count
             count += n
         out.append((labels, np.concatenate(offsets)))
     return out
+
+
+def _not_off_the_ground(move: np.ndarray, comp: np.ndarray, low: float, voxel: float, ground: float) -> np.ndarray:
+    """The upward moves (``move``: (n,) fractions of a voxel) of the downward facets (``comp``: labels 1..n of their
+    faces at positions along +Y, position p at height ``low`` + p · ``voxel``) that lie within half a voxel above
+    the ``ground`` (m: the floor or table top a boxy object, solid down to it, stands on) or below it, kept from
+    lifting them off it: no frame sees under it; the faces facing down that the fused mesh has there are the
+    undersides of a stack's overhanging books and the fusion's bias (a synth stack's bottom lifted 3-5 cm off its
+    table). Not for what is open underneath: a bookcase's lowest board 7.5 cm over the floor."""
+    at = np.nonzero(comp)
+    height = np.zeros(len(move) + 1)
+    height[comp[at]] = low + at[1] * voxel
+    plane = height[1:]
+    near = plane < ground + 0.5 * voxel
+    return np.where(near, np.minimum(move, np.maximum(0.0, (ground - plane) / voxel)), move)
 
 
 def _carve(move: np.ndarray, comp: np.ndarray, axis: int, outward: int, origin: np.ndarray, voxel: float,
@@ -219,11 +237,11 @@ def snap_to_facets(mesh: TriMesh, origin: np.ndarray, voxel: float,
 
 def fit_to_scan(manifold: m3.Manifold, solid: np.ndarray, origin: np.ndarray, voxel: float,
                 points: np.ndarray, normals: np.ndarray, thickness: float | np.ndarray | None,
-                free_space: FreeSpace | None = None) -> m3.Manifold:  # fmt: skip
+                free_space: FreeSpace | None = None, ground: float | None = None) -> m3.Manifold:  # fmt: skip
     """The voxel union with its facets moved onto the scan (``facet_offsets``); the union itself when the moved
     surface is not a valid manifold or lost most of the volume (never seen on our scans: a guard)."""
     mesh = manifold_to_mesh(manifold)
-    offsets = facet_offsets(solid, origin, voxel, points, normals, thickness, free_space=free_space)
+    offsets = facet_offsets(solid, origin, voxel, points, normals, thickness, free_space=free_space, ground=ground)
     fitted = snap_to_facets(mesh, origin, voxel, offsets)
     result = mesh_to_manifold(fitted.vertices, fitted.faces)
     if result is None or result.volume() < 0.1 * manifold.volume():

@@ -6,7 +6,8 @@
    The voxel grid turns about the vertical to square with the object's sides (``object_yaw``); what no depth frame
    saw mirrors what they did across the object's vertical planes of symmetry in that frame (``symmetry``: a chair's
    hidden legs); and the grid shifts so that few flat surfaces lie near a voxel boundary (``grid_offset``).
-1. Voxelize the object's surface points at ``voxel`` (default 5 cm), and the material a part's thickness behind
+1. Voxelize the object's surface points at ``voxel`` (default 5 cm), but those that most depth frames saw past
+   (``seen_through``: the sheet TSDF fusion leaves under a chair's seat), and the material a part's thickness behind
    them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
    (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
    it stands against), or of its box where two sides seen from one corner say where the hidden two are
@@ -17,7 +18,8 @@
 4. Fitted to the scan: each flat facet of that voxel surface moves inward onto the scanned surface facing its way
    (``facet_offsets``), so a 3 cm leg in 5 cm voxels is 3 cm thick again; an unseen underside sits a part's
    thickness below the seen top; where the depth frames saw the surface deeper than the fused mesh, or saw none
-   (the far side of a thin board that TSDF fusion thickens), the facet follows them. Then cut to the convex hull
+   (the far side of a thin board that TSDF fusion thickens), the facet follows them; no facet at the bottom of
+   boxy furniture is lifted off the floor or table top it stands on. Then cut to the convex hull
    of what is known to be the object (``trim_to_hull``), set down on the floor (``onto_floor``) and cut at the
    walls' planes (``_cut_at_walls``).
 5. Simplified: first losslessly (coplanar faces merge), then, over the face budget, by quadric edge collapse (the
@@ -53,6 +55,7 @@ from .voxel_fill import (
     main_cluster,
     on_planes,
     resting_on,
+    seen_through,
     solid_voxels,
     thin_index,
     thin_out,
@@ -471,9 +474,14 @@ def _make_proxy(
     box = None  # a box seen on two sides from one corner: its hidden corner (not a round thing's)
     if options.solid_inside and options.fit_surface and (inside is None or len(inside) == 0):
         box = hidden_corner_box(points, blockers, v, cast_on)
-    solid, origin = solid_voxels(points, v, blockers, free_space, normals if options.fit_surface else None,
-                                 options.solid_inside, behind, cast_on, inside,
-                                 None if on_floor else stands_on, box)  # fmt: skip
+    occupied = points, normals, behind  # the voxels' points: not those the frames saw through (the facets' all)
+    if free_space is not None and normals is not None:
+        through = seen_through(points, free_space)
+        if through.any() and not through.all():
+            occupied = points[~through], normals[~through], behind[~through] if np.ndim(behind) else behind
+    solid, origin = solid_voxels(occupied[0], v, blockers, free_space,
+                                 occupied[1] if options.fit_surface else None, options.solid_inside, occupied[2],
+                                 cast_on, inside, None if on_floor else stands_on, box)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
@@ -482,7 +490,10 @@ def _make_proxy(
         # boxy furniture is solid through to its hull and shadows: an unseen side is where they end, not a part's
         # thickness behind the seen one (a sofa's back against the wall)
         thickness = None if options.solid_inside or options.one_sided_thickness is None else behind
-        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space)
+        ground = None  # boxy furniture is solid down to what it stands on: its bottom stays there
+        if options.solid_inside:
+            ground = stands_on if not on_floor else (floors[0][1] if floors else None)
+        manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space, ground)
         manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v, box)
         manifold = onto_floor(manifold, floors, v)
         manifold = _cut_at_walls(manifold, blockers)

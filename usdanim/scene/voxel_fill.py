@@ -25,6 +25,10 @@ EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
 # share of its box that a boxy object's footprint fills, under which two of its sides seen from one corner say where
 # its hidden two are (``hidden_corner_box``): synth book stacks seen on two sides 0.64-0.65, everything else 0.81-1
 CORNER_FILL = 0.75
+# seen_through: no surface where most frames saw this far past it, voted per cell of this size
+THROUGH_MARGIN = 0.02  # m
+THROUGH_SHARE = 0.5
+THROUGH_CELL = 0.02  # m
 HANGING_SHARE = 0.8  # of a small cluster's cells under the object's main part: it hangs from it (``main_cluster``)
 
 
@@ -76,17 +80,31 @@ class FreeSpace:
             free |= ok & (z < d - margin)
         return free
 
-    def seen_past_share(self, points: np.ndarray, margin: float, occluded: float = 0.05) -> np.ndarray:
+    def seen_past_share(self, points: np.ndarray, margin: float, occluded: float = 0.05,
+                        at_silhouettes: bool = True) -> np.ndarray:  # fmt: skip
         """(n,) the share of the frames that have the point (n, 3) in view, not behind something more than
         ``occluded`` m in front of it, which saw more than ``margin`` past it (0 where none has it in view): a vote
-        that depth noise does not tip, where ``seen_free``'s any frame of hundreds does."""
+        that depth noise does not tip, where ``seen_free``'s any frame of hundreds does. Unless ``at_silhouettes``,
+        a frame has no vote where the point falls on one of its ``silhouettes``: past a 2.5 cm board's edge."""
         past = np.zeros(len(points))
         view = np.zeros(len(points))
-        for z, d, ok in self._depths_at(points):
+        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
+            _, z, u, v, ok = self._pixels(points, m)
+            d = np.zeros(len(points), dtype=np.float32)
+            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
+            ok &= d > 0
+            if not at_silhouettes:
+                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
             ok &= d > z - occluded
             view += ok
             past += ok & (z < d - margin)
         return np.where(view > 0, past / np.maximum(view, 1), 0.0)
+
+    def _off_silhouette(self, frame: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """(n,) bool: the pixels (columns ``u``, rows ``v``, (n,) each, in the image) not on the frame's silhouette
+        (bits packed along each row, the first pixel the highest bit)."""
+        assert self.silhouettes is not None
+        return (self.silhouettes[frame][v, u >> 3] >> (7 - (u & 7)).astype(np.uint8)) & 1 == 0
 
     def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05, min_cos: float = 0.3,
                         at_silhouettes: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -105,8 +123,8 @@ class FreeSpace:
             ok &= cos > min_cos
             if not ok.any():
                 continue
-            if not at_silhouettes:  # bits packed along each row, the first pixel the highest bit
-                ok[ok] = (self.silhouettes[k][v[ok], u[ok] >> 3] >> (7 - (u[ok] & 7)).astype(np.uint8)) & 1 == 0
+            if not at_silhouettes:
+                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
             d = np.zeros(len(points))
             d[ok] = depth[v[ok], u[ok]] / self.depth_scale
             along = (d - z) * dist / np.where(ok, z, 1) * cos  # the ray's excess, along the outward direction
@@ -117,6 +135,23 @@ class FreeSpace:
         if count.any():
             out[count > 0] = np.nanmedian(residual[:, count > 0], axis=0)
         return out, count
+
+
+def seen_through(points: np.ndarray, free_space: FreeSpace, cell: float = THROUGH_CELL) -> np.ndarray:
+    """(n,) bool: the surface points (n, 3) that over ``THROUGH_SHARE`` of the depth frames that have them in view
+    (not at one of their silhouettes) saw over ``THROUGH_MARGIN`` past: no surface is there. TSDF fusion leaves one
+    under a chair's seat that no frame faced, 2-4 cm under it (a seat's underside seen from none of them, its front
+    from frames low down that saw under it), which filled a layer of voxels beneath the seat. Voted per ``cell``
+    (its first point's vote): a bed's 160,000 points, every frame, were most of the time of its proxy."""
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    cells = np.floor(points / cell).astype(np.int64)
+    cells -= cells.min(axis=0)
+    size = cells.max(axis=0) + 1
+    key = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    share = free_space.seen_past_share(points[first], THROUGH_MARGIN, at_silhouettes=False)
+    return share[inverse.ravel()] > THROUGH_SHARE
 
 
 def _silhouette(depth: np.ndarray, scale: float) -> np.ndarray:
