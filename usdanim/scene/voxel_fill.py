@@ -64,14 +64,18 @@ class FreeSpace:
         ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
         return p, z, u, v, ok
 
-    def _depths_at(self, points: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def _depths_at(self, points: np.ndarray,
+                   at_silhouettes: bool = True) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:  # fmt: skip
         """Per frame, for the points (n, 3): ((n,) their depth z in it, (n,) float32 the frame's depth at their pixel,
-        (n,) bool: in view, with a depth there)."""
-        for depth, m in zip(self.depths, self.world_to_cam, strict=True):
+        (n,) bool: in view, with a depth there, and unless ``at_silhouettes`` not on one of its ``silhouettes``)."""
+        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
             _, z, u, v, ok = self._pixels(points, m)
             d = np.zeros(len(points), dtype=np.float32)
             d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            yield z, d, ok & (d > 0)
+            ok &= d > 0
+            if not at_silhouettes:
+                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
+            yield z, d, ok
 
     def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
         """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
@@ -88,13 +92,7 @@ class FreeSpace:
         a frame has no vote where the point falls on one of its ``silhouettes``: past a 2.5 cm board's edge."""
         past = np.zeros(len(points))
         view = np.zeros(len(points))
-        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
-            _, z, u, v, ok = self._pixels(points, m)
-            d = np.zeros(len(points), dtype=np.float32)
-            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            ok &= d > 0
-            if not at_silhouettes:
-                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
+        for z, d, ok in self._depths_at(points, at_silhouettes):
             ok &= d > z - occluded
             view += ok
             past += ok & (z < d - margin)
@@ -145,11 +143,7 @@ def seen_through(points: np.ndarray, free_space: FreeSpace, cell: float = THROUG
     (its first point's vote): a bed's 160,000 points, every frame, were most of the time of its proxy."""
     if len(points) == 0:
         return np.zeros(0, dtype=bool)
-    cells = np.floor(points / cell).astype(np.int64)
-    cells -= cells.min(axis=0)
-    size = cells.max(axis=0) + 1
-    key = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]
-    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(_cell_keys(np.floor(points / cell)), return_index=True, return_inverse=True)
     share = free_space.seen_past_share(points[first], THROUGH_MARGIN, at_silhouettes=False)
     return share[inverse.ravel()] > THROUGH_SHARE
 
@@ -408,13 +402,18 @@ def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
 
 def thin_index(points: np.ndarray, spacing: float) -> np.ndarray:
     """(k,) the indices of ``thin_out``'s points: the first in each cell, in the cells' (x, y, z) order."""
-    cells = np.round(points / spacing).astype(np.int64)
-    if len(cells) == 0:
+    if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
+    return np.unique(_cell_keys(np.round(points / spacing)), return_index=True)[1]
+
+
+def _cell_keys(cells: np.ndarray) -> np.ndarray:
+    """(n,) int64: one key per integer cell index (n, 3; of any numeric type), ordered as the cells (x, then y,
+    then z); equal cells, equal keys."""
+    cells = cells.astype(np.int64)
     cells -= cells.min(axis=0)
     size = cells.max(axis=0) + 1
-    key = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]  # ordered as the cells (x, then y, then z)
-    return np.unique(key, return_index=True)[1]
+    return (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]
 
 
 def in_hull(points: np.ndarray, of: np.ndarray) -> np.ndarray:
