@@ -101,6 +101,27 @@ def sketch_command(stage: Path, strokes: Path, name: str, recognizer: str) -> No
     info(f"sketch: {path} in {time.perf_counter() - start:.1f} s")
 
 
+@cli.command(name="draw")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.option(
+    "--shot",
+    default="shot",
+    show_default=True,
+    help="Shot name: saves OUT/shots/NAME.strokes.json and its layers; reopens it if saved before.",
+)
+@click.option("--port", type=click.IntRange(0, 65535), default=8780, show_default=True, help="0: any free port.")
+@click.option("--host", default="127.0.0.1", show_default=True, help="Address to listen on.")
+@click.option("--no-browser", is_flag=True, help="Print the URL only; do not open a browser.")
+@click.option("--scan", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="The scan folder whose photos to draw on (default: the one the build recorded).")  # fmt: skip
+def draw_command(stage: Path, shot: str, port: int, host: str, no_browser: bool, scan: Path | None) -> None:
+    """A local web page to draw strokes over STAGE (a build's scene.usda) on the scan's photos or a 3D view,
+    watch the avatar do them, and save the shot."""
+    from .draw.launch import serve
+
+    serve(stage, shot, host, port, not no_browser, scan)
+
+
 _template_dir_option = click.option(
     "--dir",
     "folder",
@@ -138,23 +159,15 @@ def templates_list(folder: Path | None) -> None:
 @_template_dir_option
 def templates_add(name: str, strokes: Path, folder: Path | None) -> None:
     """Add every stroke of the strokes file STROKES as a template of motion NAME."""
-    from .sketch.gesture_xml import write_gesture
     from .sketch.strokes import load_strokes
-    from .sketch.templates import user_dir
+    from .sketch.templates import add_template, user_dir
     from .types import RECOGNIZED_MOTIONS
 
     if name not in RECOGNIZED_MOTIONS:
         raise click.BadParameter(f"{name!r}: templates are for {', '.join(RECOGNIZED_MOTIONS)}", param_hint="NAME")
     folder = folder or user_dir()
-    existing = {p.stem for p in folder.glob(f"{name}-*.xml")} if folder.is_dir() else set()
-    k = 1
     for stroke in load_strokes(strokes).strokes:
-        while f"{name}-{k:02d}" in existing:
-            k += 1
-        stem = f"{name}-{k:02d}"
-        existing.add(stem)
-        write_gesture(folder / f"{stem}.xml", stem, stroke.points, stroke.times_ms, Subject="user")
-        click.echo(f"added {folder / (stem + '.xml')}")
+        click.echo(f"added {add_template(folder, name, stroke.points, stroke.times_ms)}")
 
 
 @templates.command(name="test")

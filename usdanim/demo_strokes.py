@@ -100,10 +100,13 @@ def _with_loop(uv: np.ndarray, kind: str) -> np.ndarray:
     return np.vstack([uv[: k + 1], ring[1:], uv[k + 1 :]])
 
 
-def demo_strokes(rays: SceneRays, floor_lo: np.ndarray, floor_hi: np.ndarray, seed: int = 0) -> StrokeSet:
-    """Six strokes (walk, run, jump, front flip, back flip, climb) that land on this stage."""
+def demo_strokes(rays: SceneRays, floor_lo: np.ndarray, floor_hi: np.ndarray, seed: int = 0,
+                 camera: Camera | None = None) -> StrokeSet:  # fmt: skip
+    """Six strokes (walk, run, jump, front flip, back flip, climb) that land on this stage, drawn from ``camera``
+    (default: ``corner_camera``). ``ValueError`` when that view shows too little free floor or no wall."""
     rng = np.random.default_rng(seed)
-    camera = corner_camera(floor_lo, floor_hi)
+    camera = camera or corner_camera(floor_lo, floor_hi)
+    WIDTH, HEIGHT = camera.image_size  # noqa: N806
     cast = _Caster(rays, camera)
     strokes: list[np.ndarray] = []
 

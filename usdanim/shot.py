@@ -8,13 +8,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .anim.compose import Segment, compose
+from .anim.compose import Animation, Segment, compose
 from .anim.skeleton import body, skeleton
 from .atomic import staged_directory
 from .errors import InputError
 from .progress import info
 from .sketch.recognize import MotionRecognizer
-from .sketch.strokes import load_strokes
+from .sketch.strokes import Stroke, load_strokes
 from .sketch.trajectory import SceneRays, Trajectory, ground_path, in_air_path
 from .types import IN_AIR_MOTIONS
 
@@ -24,6 +24,26 @@ def scene_meshes(stage) -> list:
     from .usd.read import collision_meshes, scan_mesh
 
     return [scan_mesh(stage)] + [mesh for _, mesh in collision_meshes(stage)]
+
+
+def stroke_motion(
+    recognizer: MotionRecognizer, rays: SceneRays, stroke: Stroke, label: str
+) -> tuple[Trajectory, float]:
+    """One stroke → its motion's 3D trajectory and the recognizer's score (1 for a forced motion).
+    Raises ``NoMatchError`` / ``MissError`` naming ``label`` when it matches no motion or misses the scene."""
+    if stroke.motion:
+        motion, score = stroke.motion, 1.0
+    else:
+        rec = recognizer.classify(stroke.points, label)
+        motion, score = rec.motion, rec.score
+    if motion in IN_AIR_MOTIONS:
+        return in_air_path(rays, stroke.camera, stroke.points, motion, label), score
+    return ground_path(rays, stroke.camera, stroke.points, motion, label), score
+
+
+def compose_shot(trajectories: list[Trajectory]) -> Animation:
+    """The avatar's animation along the strokes' trajectories, in order (30 fps)."""
+    return compose([Segment(tr.motion, tr.path, tr.ascent, tr.wall_normal) for tr in trajectories])
 
 
 def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot", method: str = "dollar",
@@ -47,22 +67,13 @@ def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot",
     trajectories: list[Trajectory] = []
     scores = []
     for stroke in strokes.strokes:
-        label = f"{Path(strokes_path).name}: stroke {stroke.index}"
-        if stroke.motion:
-            motion, score = stroke.motion, 1.0
-        else:
-            rec = recognizer.classify(stroke.points, label)
-            motion, score = rec.motion, rec.score
-        if motion in IN_AIR_MOTIONS:
-            traj = in_air_path(rays, stroke.camera, stroke.points, motion, label)
-        else:
-            traj = ground_path(rays, stroke.camera, stroke.points, motion, label)
+        traj, score = stroke_motion(recognizer, rays, stroke, f"{Path(strokes_path).name}: stroke {stroke.index}")
         trajectories.append(traj)
         scores.append(score)
     timings["recognise+trajectories"] = time.perf_counter() - t
     t = time.perf_counter()
     skel = skeleton()
-    anim = compose([Segment(tr.motion, tr.path, tr.ascent, tr.wall_normal) for tr in trajectories])
+    anim = compose_shot(trajectories)
     timings["compose"] = time.perf_counter() - t
     t = time.perf_counter()
     records = [StrokeRecord(tr.path, s.points, tr.motion, sc, anim.ranges[i])

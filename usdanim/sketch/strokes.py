@@ -65,7 +65,9 @@ def _json_path(error: jsonschema.ValidationError) -> str:
     return path
 
 
-def _camera(data: dict, image_size: tuple[int, int], where: str, path: Path) -> Camera:
+def camera_from_json(data: dict, image_size: tuple[int, int], where: str, path: str | Path | None) -> Camera:
+    """A schema-valid camera object → ``Camera``; ``InputError`` (naming ``path`` and ``where``) unless K is a
+    pinhole and camera_to_world rigid. The rotation is made exactly orthonormal."""
     K = np.array(data["intrinsics"], dtype=np.float64)
     C = np.array(data["camera_to_world"], dtype=np.float64)
     size = tuple(data.get("image_size", image_size))
@@ -90,12 +92,19 @@ def load_strokes(path: str | Path) -> StrokeSet:
         raise InputError(path, "strokes file does not exist") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(path, f"not JSON ({exc})") from None
+    return parse_strokes(data, path)
+
+
+def parse_strokes(data: object, path: str | Path) -> StrokeSet:
+    """Validate a strokes document (parsed JSON) and convert it; ``InputError`` names ``path`` and the JSON path
+    of the problem. ``load_strokes`` and ``usdanim draw`` both come through here."""
+    path = Path(path)
     validator = jsonschema.Draft202012Validator(schema())
     error = jsonschema.exceptions.best_match(validator.iter_errors(data))
     if error is not None:
         raise InputError(path, f"{_json_path(error)}: {error.message}")
     size = (int(data["image_size"][0]), int(data["image_size"][1]))
-    camera = _camera(data["camera"], size, "$.camera", path)
+    camera = camera_from_json(data["camera"], size, "$.camera", path)
     strokes = []
     for i, s in enumerate(data["strokes"]):
         pts = s["points"]
@@ -105,7 +114,7 @@ def load_strokes(path: str | Path) -> StrokeSet:
         if not np.all(np.isfinite(arr)):
             raise InputError(path, f"$.strokes[{i}].points: non-finite value")
         times = arr[:, 2] if arr.shape[1] == 3 else None
-        cam = _camera(s["camera"], size, f"$.strokes[{i}].camera", path) if "camera" in s else camera
+        cam = camera_from_json(s["camera"], size, f"$.strokes[{i}].camera", path) if "camera" in s else camera
         strokes.append(Stroke(i, arr[:, :2], times, cam, s.get("motion")))
     return StrokeSet(size, camera, tuple(strokes))
 

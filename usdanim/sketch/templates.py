@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..types import RECOGNIZED_MOTIONS
-from .gesture_xml import Gesture, read_folder
+from .gesture_xml import Gesture, read_folder, write_gesture
 
 
 def builtin_dir() -> Path:
@@ -41,3 +41,14 @@ def load_templates(folders: list[Path] | None = None, motions_only: bool = True)
 
 def as_pairs(gestures: list[Gesture]) -> list[tuple[str, np.ndarray]]:
     return [(g.label, g.points) for g in gestures]
+
+
+def add_template(folder: Path, motion: str, points: np.ndarray, times: np.ndarray | None = None) -> Path:
+    """Write one stroke (n, 2) pixels as the next free ``<motion>-NN.xml`` template in ``folder``; its path."""
+    existing = {p.stem for p in folder.glob(f"{motion}-*.xml")} if folder.is_dir() else set()
+    k = 1
+    while f"{motion}-{k:02d}" in existing:
+        k += 1
+    path = folder / f"{motion}-{k:02d}.xml"
+    write_gesture(path, path.stem, points, times, Subject="user")
+    return path

@@ -10,6 +10,7 @@ class SkinnedBody:
     """The first skinned mesh under a SkelRoot, ready to be posed at any time code."""
 
     def __init__(self, stage: Usd.Stage) -> None:
+        self.stage = stage  # the queries below are only valid while the stage lives
         self.cache = UsdSkel.Cache()
         root = next((UsdSkel.Root(p) for p in stage.Traverse() if p.IsA(UsdSkel.Root)), None)
         if root is None:
