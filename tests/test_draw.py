@@ -115,7 +115,8 @@ def test_a_stroke_that_misses_or_matches_nothing_is_marked(draw_server):
     server, client, _ = draw_server
     client.call("POST", "api/clear")
     camera = {k: server.state.opening[k] for k in ("intrinsics", "camera_to_world", "image_size")}
-    above = dict(camera, camera_to_world=[[1, 0, 0, 0], [0, 0, 1, 50], [0, -1, 0, 0], [0, 0, 0, 1]])  # 50 m up, looking up
+    up = [[1, 0, 0, 0], [0, 0, 1, 50], [0, -1, 0, 0], [0, 0, 0, 1]]  # 50 m above the room, looking up
+    above = dict(camera, camera_to_world=up)
     sky = client.call("POST", "api/strokes", {"points": [[600, 300, 0], [900, 300, 50]], "view": "3d",
                                                 "camera": above})[1]["stroke"]  # fmt: skip
     assert sky["motion"] is None and "misses the scene" in sky["error"]
@@ -195,8 +196,9 @@ def test_port_in_use_is_one_line_and_exit_1(built_scene, synth_scan):
         taken.bind(("127.0.0.1", 0))
         taken.listen(1)
         port = taken.getsockname()[1]
-        proc = subprocess.run([sys.executable, "-m", "usdanim", "draw", str(built_scene / "scene.usda"),
-                               "--port", str(port), "--no-browser"], capture_output=True, text=True, timeout=60)  # fmt: skip
+        command = [sys.executable, "-m", "usdanim", "draw", str(built_scene / "scene.usda"), "--port", str(port),
+                   "--no-browser"]  # fmt: skip
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and f"port {port}" in lines[0] and "in use" in lines[0]
