@@ -9,7 +9,7 @@ BLENDER_STAMP := $(BLENDER_VENV)/.installed
 # Seconds the slow-marked tests may take after the default suite (make test SLOW_BUDGET=0 skips them).
 SLOW_BUDGET ?= 3000
 
-.PHONY: install demo test test-fast test-slow check bench clean
+.PHONY: install browser demo test test-fast test-slow check bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,10 +23,19 @@ $(BLENDER_STAMP):
 	@($(PYTHON) -m venv $(BLENDER_VENV) && $(BLENDER_VENV)/bin/python -m pip install --quiet "bpy==5.0.1" "numpy<2" \
 		&& touch $(BLENDER_STAMP)) || echo "bpy==5.0.1 could not be installed here: the Blender check will be skipped"
 
+# The browser tests (usdanim draw) drive Debian's chromium + chromedriver; installed here where we are root.
+browser:
+	@if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing Debian's chromium and chromium-driver for the browser tests (about 2 minutes)"; \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver) >/dev/null \
+			|| echo "chromium could not be installed: the browser tests will skip (and fail under CI)"; \
+	else echo "chromium and chromedriver are absent and we are not root: the browser tests will skip"; fi
+
 demo: $(STAMP)
 	$(VENV)/bin/usdanim demo demo
 
-test: $(STAMP) $(BLENDER_STAMP)
+test: $(STAMP) $(BLENDER_STAMP) browser
 	$(PY) -m pytest -q -m "not slow"
 	@if [ "$(SLOW_BUDGET)" -gt 0 ]; then \
 		USDANIM_BLENDER_VENV=$(BLENDER_VENV) timeout $(SLOW_BUDGET) $(PY) -m pytest -q -m slow; rc=$$?; \

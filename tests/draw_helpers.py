@@ -4,6 +4,7 @@ client for its API, and a headless Chromium that draws strokes as real pointer d
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 import urllib.error
@@ -48,21 +49,34 @@ class Client:
             return status, {"raw": payload}
 
 
-def chrome():
-    """A headless Chromium (Debian's chromium + chromedriver) with software WebGL2, or skip with the reason."""
-    if not Path("/usr/bin/chromium").exists() or not Path("/usr/bin/chromedriver").exists():
-        pytest.skip("Debian's chromium and chromium-driver are not installed (make test installs them as root)")
-    webdriver = pytest.importorskip("selenium.webdriver")
+def chrome_driver(fast_input: bool = True):
+    """Headless Chromium (Debian's chromium + chromedriver) with software WebGL2. ``fast_input``: frames are not
+    held to the display's rate, so that a scripted drag of 100 pointer moves takes 2 s instead of 6 (tests); the
+    benchmark leaves it off to time the page as a browser shows it."""
+    from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
     options = webdriver.ChromeOptions()
     options.binary_location = "/usr/bin/chromium"
-    for arg in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--enable-unsafe-swiftshader",
-                "--use-angle=swiftshader", "--window-size=1600,1000", "--disable-background-networking",
-                "--disable-component-update", "--disable-sync", "--no-first-run"):  # fmt: skip
+    args = ["--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader", "--window-size=1600,1000", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+    if fast_input:
+        args += ["--disable-gpu-vsync", "--disable-frame-rate-limit"]
+    for arg in args:
         options.add_argument(arg)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
+
+
+def chrome():
+    """``chrome_driver()``, or skip with the reason where the browser is not installed."""
+    if not Path("/usr/bin/chromium").exists() or not Path("/usr/bin/chromedriver").exists():
+        if os.environ.get("CI"):
+            raise AssertionError("CI must run the browser tests: make test installs chromium and chromium-driver")
+        pytest.skip("Debian's chromium and chromium-driver are not installed (make test installs them as root)")
+    pytest.importorskip("selenium.webdriver")
+    return chrome_driver()
 
 
 def wait_for(driver, script: str, timeout: float = 30.0):
@@ -73,7 +87,8 @@ def wait_for(driver, script: str, timeout: float = 30.0):
         if value:
             return value
         time.sleep(0.05)
-    raise AssertionError(f"page never had {script!r}; console: {driver.get_log('browser')}")
+    shown = driver.execute_script("return document.getElementById('status').textContent")
+    raise AssertionError(f"page never had {script!r}; it says {shown!r}; console: {driver.get_log('browser')}")
 
 
 def drag(driver, canvas, points: np.ndarray) -> None:

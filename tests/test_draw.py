@@ -65,7 +65,7 @@ def test_strokes_recognised_on_release_and_saved_as_sketch_would(draw_server, tm
     status, saved = client.call("POST", "api/save", {"name": "drawn"})
     assert status == 200, saved
     strokes_file = stage.parent / "shots" / "drawn.strokes.json"
-    assert saved["strokes"] == str(strokes_file)
+    assert saved["strokes_file"] == str(strokes_file)
     load_strokes(strokes_file)  # valid against the schema
     layers = ["drawn.usda", "drawn/strokes.usda", "drawn/animation.usda"]
     drawn = {p: (stage.parent / "shots" / p).read_bytes() for p in layers}

@@ -17,7 +17,7 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
     from ..usd.read import collision_meshes, open_stage, proxy_mesh, scan_mesh, scan_to_stage
     from ..usd.read import objects as read_objects
     from .photos import ScanPhotos, find_scan
-    from .scene_view import display_proxies, display_scan, object_labels, opening_view
+    from .scene_view import MOVING_FACES, display_proxies, display_scan, object_labels, opening_view
     from .session import DrawSession, valid_shot_name
 
     stage_path = Path(stage_path)
@@ -39,6 +39,7 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
         recorded = dict(stage.GetRootLayer().customLayerData.get("usdanim:options", {}))
         to_stage = scan_to_stage(stage)
         display = display_scan(scan_m)
+        moving = display_scan(scan_m, MOVING_FACES)
     photos = None
     scan_dir = find_scan(stage_path.parent, recorded, scan)
     if scan_dir is None:
@@ -59,7 +60,7 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
         session.load(saved)
         info(f"draw: reopened {saved} ({len(session.strokes)} strokes)")
     opening = opening_json(opening_view(floor, scan_m))
-    return DrawApp(session, display, proxies_mesh, labels, opening, photos, new_token(), notes, template_dir)
+    return DrawApp(session, display, moving, proxies_mesh, labels, opening, photos, new_token(), notes, template_dir)
 
 
 def _camera(camera) -> dict:

@@ -17,7 +17,8 @@ from ..demo_strokes import corner_camera
 from ..scene.mesh import TriMesh
 from ..sketch.strokes import Camera
 
-DISPLAY_FACES = 150_000  # a browser draws this many faces fast, even in software WebGL
+DISPLAY_FACES = 150_000  # the still view: a GPU browser draws this many faces at once
+MOVING_FACES = 30_000  # while the view orbits: software WebGL (no GPU) draws this many within ~60 ms
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,7 @@ class DrawApp:
 
     session: DrawSession
     scan_mesh: DisplayMesh
+    scan_moving: DisplayMesh
     proxies: DisplayMesh
     labels: list[dict]
     opening: dict
@@ -104,7 +105,8 @@ def make_app(state: DrawApp) -> Starlette:
         })  # fmt: skip
 
     async def mesh(request: Request) -> Response:
-        which = {"scan": state.scan_mesh, "proxies": state.proxies}[request.path_params["which"]]
+        meshes = {"scan": state.scan_mesh, "scan_moving": state.scan_moving, "proxies": state.proxies}
+        which = meshes[request.path_params["which"]]
         return Response(which.to_bytes(), media_type="application/octet-stream")
 
     async def body(request: Request) -> Response:

@@ -307,7 +307,7 @@ class DrawSession:
             shot = sketch(self.stage_path, staged, name, self.method)
         strokes_file = write_text(self.stage_dir / "shots" / f"{name}.strokes.json", text)
         self.shot = name
-        return {"shot": str(shot), "strokes": str(strokes_file), "name": name}
+        return {"shot": str(shot), "strokes_file": str(strokes_file), "name": name}
 
     def record_template(self, motion: object, points: object, folder: Path | None = None) -> Path:
         """Save a drawn gesture as a recognizer template of ``motion`` (as ``usdanim templates add``) and use it

@@ -76,12 +76,18 @@ function render() {
   const photo = S.viewId !== "3d";
   if (photo) layers.push({ mesh: "scan", depthOnly: true, depthPush: 0.002 });  // the room hides the avatar
   else {
-    layers.push({ mesh: "scan", shade: 0 });
+    layers.push({ mesh: S.moving ? "scan_moving" : "scan", shade: 0 });
     if ($("show-proxies").checked) layers.push({ mesh: "proxies", shade: 1, blend: true });
   }
   if (S.anim) layers.push({ mesh: "body", shade: 2, tint: [0.93, 0.55, 0.2, 1] });
-  renderer.draw(S.cam, layers, photo ? [0, 0, 0, 0] : [0.96, 0.96, 0.95, 1]);
+  renderer.draw(S.moving ? halfSize(S.cam) : S.cam, layers, photo ? [0, 0, 0, 0] : [0.96, 0.96, 0.95, 1]);
   drawInk();
+}
+// the same view at half the pixels (drawn while it moves: software WebGL fills pixels slowly)
+function halfSize(cam) {
+  const K = cam.intrinsics.map((row) => row.slice());
+  for (const i of [0, 1]) { K[i][0] *= 0.5; K[i][1] *= 0.5; K[i][2] = (K[i][2] + 0.5) * 0.5 - 0.5; }
+  return { ...cam, intrinsics: K, image_size: [Math.round(cam.image_size[0] / 2), Math.round(cam.image_size[1] / 2)] };
 }
 function colour(s) { return s.error ? "#b00020" : S.state.colours[s.motion] || "#333"; }
 function sameCamera(a, b) { return JSON.stringify(a) === JSON.stringify(b); }
@@ -131,7 +137,7 @@ function shortReason(error) { return error.replace(/^stroke \d+: /, "").split(/[
 
 // ---- the strokes list ------------------------------------------------------------------------------------------
 const MOTIONS = ["auto", "walk", "run", "climb", "jump", "frontflip", "backflip"];
-function setStrokes(strokes) { S.strokes = strokes; listStrokes(); render(); }
+function setStrokes(strokes) { S.strokes = strokes; listStrokes(); drawInk(); }  // the 3D scene is unchanged
 function listStrokes() {
   const list = $("stroke-list");
   list.innerHTML = "";
@@ -183,7 +189,7 @@ ink.addEventListener("pointermove", (e) => {
   if (!S.drawing) return;
   const [u, v] = toImage(e);
   S.drawing.points.push([u, v, e.timeStamp - S.drawing.t0]);
-  drawInk();
+  if (!S.inkQueued) { S.inkQueued = true; requestAnimationFrame(() => { S.inkQueued = false; drawInk(); }); }
 });
 ink.addEventListener("pointerup", async (e) => {
   if (S.nav) { S.nav = null; return; }
@@ -204,7 +210,7 @@ ink.addEventListener("pointerup", async (e) => {
     return;
   }
   const body = { points, view: S.viewId };
-  if (S.viewId === "3d") body.camera = S.cam3d;
+  if (S.viewId === "3d") body.camera = { intrinsics: S.cam3d.intrinsics, camera_to_world: S.cam3d.camera_to_world, image_size: S.cam3d.image_size };
   const data = await run(() => api("POST", "api/strokes", body));
   if (data) {
     const ms = performance.now() - released;
@@ -225,7 +231,13 @@ function orbitState() {
   S.orbit = { target, dist, yaw: Math.atan2(d[0], d[2]), pitch: Math.asin(d[1] / dist) };
   return S.orbit;
 }
+function moving() {  // a coarser scan while the view moves; the full one once it rests
+  S.moving = true;
+  clearTimeout(S.restTimer);
+  S.restTimer = setTimeout(() => { S.moving = false; render(); }, 200);
+}
 function placeOrbit() {
+  moving();
   const o = S.orbit, cp = Math.cos(o.pitch);
   const eye = [o.target[0] + o.dist * cp * Math.sin(o.yaw), o.target[1] + o.dist * Math.sin(o.pitch), o.target[2] + o.dist * cp * Math.cos(o.yaw)];
   S.cam3d = { ...S.cam3d, camera_to_world: Cam.lookAt(eye, o.target) };
@@ -288,7 +300,7 @@ $("clear").onclick = () => run(() => api("POST", "api/clear"));
 $("animate").onclick = animate;
 $("save").onclick = async () => {
   const data = await run(() => api("POST", "api/save", { name: $("shot-name").value }));
-  if (data) say(`saved ${data.strokes}\nand the shot ${data.shot}`);
+  if (data) say(`saved ${data.strokes_file}\nand the shot ${data.shot}`);
   S.stats.saved = data;
 };
 $("play").onclick = () => play(!S.playing);
@@ -308,14 +320,15 @@ async function start() {
   try {
     S.state = await api("GET", "api/state");
     S.body = await api("GET", "api/body");
-    const [scan, proxies] = await Promise.all(["scan", "proxies"].map((m) => fetch(`api/${m}.bin`).then((r) => r.arrayBuffer())));
-    renderer.addBlob("scan", scan);
-    renderer.addBlob("proxies", proxies);
+    const names = ["scan", "scan_moving", "proxies"];
+    const blobs = await Promise.all(names.map((m) => fetch(`api/${m}.bin`).then((r) => r.arrayBuffer())));
+    names.forEach((m, i) => renderer.addBlob(m, blobs[i]));
     const nv = S.body.points.length / 3;
     renderer.addMesh("body", new Float32Array(S.body.points), new Uint8Array(nv * 4).fill(255), new Uint32Array(S.body.faces), true);
     $("shot-name").value = S.state.shot;
     $("notes").textContent = S.state.notes.join("\n");
-    S.cam3d = S.state.opening;
+    const o = S.state.opening;
+    S.cam3d = { intrinsics: o.intrinsics, camera_to_world: o.camera_to_world, image_size: o.image_size };
     buildFilmstrip();
     selectView(S.state.photos.length ? S.state.photos[0].id : "3d");
     setStrokes(S.state.strokes);
