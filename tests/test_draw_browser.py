@@ -154,6 +154,37 @@ def test_force_undo_and_delete_from_the_page(browser, built_scene, synth_scan, t
         server.stop()
 
 
+def _floor_walk_and_jump(rays, camera, rng) -> tuple[np.ndarray, np.ndarray] | None:
+    """A walk (a straight screen line whose every point lands on the floor) and a jump (a 0.5 m arc between the
+    same two floor points, projected) drawn across ``camera``'s image, or None when it shows too little floor."""
+    from usdanim.demo_strokes import project
+
+    w, h = camera.image_size
+    uu, vv = np.meshgrid(np.linspace(20, w - 20, 40), np.linspace(h * 0.3, h - 20, 30))
+    grid = np.stack([uu.ravel(), vv.ravel()], 1)
+    origin, dirs = camera.rays(grid)
+    hits, normals, ok = rays.cast(np.repeat(origin[None], len(dirs), 0), dirs)
+    floor = grid[ok & (np.abs(hits[:, 1]) < 0.05) & (normals[:, 1] > 0.9)]
+    for _ in range(2000):
+        if len(floor) < 2:
+            return None
+        a, b = floor[rng.integers(len(floor), size=2)]
+        if abs(b[0] - a[0]) < 150 or abs(b[0] - a[0]) < 1.5 * abs(b[1] - a[1]):
+            continue
+        line = a + (b - a) * np.linspace(0, 1, 40)[:, None]
+        o, d = camera.rays(line)
+        p, n, hit = rays.cast(np.repeat(o[None], len(d), 0), d)
+        if not (hit.all() and np.all(np.abs(p[:, 1]) < 0.05) and np.all(n[:, 1] > 0.9)):
+            continue
+        t = np.linspace(0, 1, 60)[:, None]
+        arc = p[0] + (p[-1] - p[0]) * t
+        arc[:, 1] += 0.5 * 4 * t[:, 0] * (1 - t[:, 0])
+        jump = project(camera, arc)
+        if np.all((jump >= 0) & (jump < [w, h])):
+            return line, jump
+    return None
+
+
 @pytest.mark.slow
 def test_walk_and_jump_on_a_real_scan_photo(browser, tmp_path):
     """The 7-Scenes scan in ../shared/data/rgbd: a walk and a jump drawn on one of its photos land on its floor."""
@@ -163,30 +194,27 @@ def test_walk_and_jump_on_a_real_scan_photo(browser, tmp_path):
     scene = build(scan, tmp_path / "out", BuildOptions(frame_step=2))
     server = _serve(scene, scan, "real")
     try:
-        session = server.state.session
-        assert open_stage(scene).GetPrimAtPath("/World/Room/Floor"), "the real scan's build has no floor"
-        lo, hi = _floor_box(scene)
+        rng = np.random.default_rng(0)
         chosen = None
         for k, photo in enumerate(server.state.photos.photos):
-            try:
-                chosen = (k, demo_strokes(session.rays, lo, hi, camera=photo.camera))
+            strokes = _floor_walk_and_jump(server.state.session.rays, photo.camera, rng)
+            if strokes is not None:
+                chosen = (k, strokes)
                 break
-            except ValueError:
-                continue
-        assert chosen is not None, "no photo of the real scan shows enough free floor"
+        assert chosen is not None, "no photo of the real scan shows enough floor"
         k, strokes = chosen
         browser.get(server.url)
         wait_for(browser, "window.usdanim && window.usdanim.stats.ready")
         _select(browser, f"photo:{k}")
         canvas = browser.find_element("id", "ink")
-        for n, s in enumerate([strokes.strokes[0], strokes.strokes[2]]):
-            drag(browser, canvas, s.points)
+        for n, points in enumerate(strokes):
+            drag(browser, canvas, points)
             wait_for(browser, f"window.usdanim.stats.labelMs.length === {n + 1}")
         assert _labels(browser) == ["walk", "jump"]
         paths = browser.execute_script("return window.usdanim.strokes.map(s => s.path)")
         walk, jump = np.array(paths[0]), np.array(paths[1])
-        assert np.all(np.abs(walk[:, 1]) < 0.08)  # the walk is on the floor (y = 0)
-        assert abs(jump[0, 1]) < 0.08 and abs(jump[-1, 1]) < 0.08 and jump[:, 1].max() > 0.2
+        assert np.all(np.abs(walk[:, 1]) < 0.06)  # the walk is on the floor (y = 0)
+        assert abs(jump[0, 1]) < 0.06 and abs(jump[-1, 1]) < 0.06 and jump[:, 1].max() > 0.25
         browser.save_screenshot(str(ARTIFACTS / "draw_real_scan.png"))
     finally:
         server.stop()

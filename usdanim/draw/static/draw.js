@@ -107,6 +107,11 @@ function polyline(points, style, width, dash) {
 }
 function text(str, p, style) {
   const px = Math.max(14, S.cam.image_size[0] / 70);
+  let y = p[1];
+  // labels of strokes that end at the same place are stacked, not drawn over each other
+  while (S.placed.some((q) => Math.abs(q[0] - p[0]) < px * 6 && Math.abs(q[1] - y) < px * 1.1)) y += px * 1.2;
+  S.placed.push([p[0], y]);
+  p = [p[0], y];
   ctx.save();
   ctx.font = `600 ${px}px system-ui, sans-serif`;
   ctx.lineWidth = px / 4; ctx.strokeStyle = "rgba(255,255,255,0.9)"; ctx.fillStyle = style;
@@ -115,6 +120,7 @@ function text(str, p, style) {
 }
 function drawInk() {
   ctx.clearRect(0, 0, ink.width, ink.height);
+  S.placed = [];
   const lw = Math.max(3, S.cam.image_size[0] / 300);
   if ($("show-labels").checked && S.viewId === "3d") {
     for (const o of S.state.labels) { const p = Cam.project(S.cam, o.anchor); if (p) text(o.name, p, "#333"); }
