@@ -5,7 +5,6 @@ Each step is a plain-data function; this module only chains them and writes the 
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -210,10 +209,8 @@ def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, block
     return out
 
 
-def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str,
-                scan_dir: str | None = None) -> Path:  # fmt: skip
-    """Write ``scene.usda`` and its layers into ``out`` atomically (a failure leaves ``out`` untouched).
-    ``scan_dir``: the scan folder relative to ``out``, recorded so that ``usdanim draw`` finds its photos."""
+def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str) -> Path:
+    """Write ``scene.usda`` and its layers into ``out`` atomically (a failure leaves ``out`` untouched)."""
     from .usd.layout import OBJECTS_LAYER, PLANES_LAYER, PROXIES_LAYER, SCAN_LAYER, SCENE
     from .usd.objects_layer import write_objects_layer
     from .usd.proxies_layer import write_proxies_layer
@@ -231,8 +228,6 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
         present.append(PROXIES_LAYER)
         recorded = {k: v for k, v in asdict(options).items()}
         recorded["scan"] = scan_name
-        if scan_dir is not None:
-            recorded["scan_dir"] = scan_dir
         write_root(stage_dir / SCENE, model.alignment.scan_to_stage, present, recorded)
     return out / SCENE
 
@@ -240,8 +235,7 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
 def build(scan_dir: str | Path, out: str | Path, options: BuildOptions = BuildOptions()) -> Path:
     """The whole ``usdanim build``; returns the path of ``scene.usda``."""
     model = reconstruct(scan_dir, options)
-    relative = os.path.relpath(Path(scan_dir).resolve(), Path(out).resolve())
-    path = write_scene(out, model, options, Path(scan_dir).resolve().name, Path(relative).as_posix())
+    path = write_scene(out, model, options, Path(scan_dir).resolve().name)
     counts: dict[str, int] = {}
     for p in model.segmentation.planes:
         counts[p.label] = counts.get(p.label, 0) + 1

@@ -272,6 +272,8 @@ Open it:
   Blender:  File > Import > Universal Scene Description, pick {shot.name}, tick "Guide" to see the
             collision proxies; set the scene to 30 fps (Blender does not take it from the stage). Or:
             blender --python-expr "import bpy; bpy.ops.wm.usd_import(filepath='{shot}', import_guide=True)"
+  draw:     usdanim draw {paths["scene"].resolve()} --shot demo
+            (a web page: edit the demo's strokes or draw your own on the scan's photos, animate, save)
   check:    usdanim check {shot}
 """)
 

@@ -38,7 +38,7 @@ def run_demo(out: str | Path = "demo", seed: int = 3, frames: int = 150) -> dict
     floor = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Room/Floor"))
     pts = np.asarray(floor.GetPointsAttr().Get())
     strokes = demo_strokes(SceneRays(scene_meshes(stage)), pts[:, [0, 2]].min(0), pts[:, [0, 2]].max(0))
-    strokes_file = out / "strokes.json"
+    strokes_file = scene.parent / "shots" / "demo.strokes.json"  # where usdanim draw --shot demo reopens it
     write_text(strokes_file, json.dumps(stroke_set_to_json(strokes), indent=1) + "\n")
     shot = sketch(scene, strokes_file, "demo")
     info("demo: 4/5 check")

@@ -89,13 +89,12 @@ class ScanPhotos:
 
 
 def find_scan(stage_dir: Path, recorded: dict, given: Path | None) -> Path | None:
-    """The scan folder a build came from: ``given`` (``--scan``), else the recorded relative path, else a folder
-    of the recorded scan name beside OUT or inside it; None when none is found."""
+    """The scan folder a build came from: ``given`` (``--scan``), else a folder of the scan name the build recorded
+    beside OUT or inside it (the scan's path itself is not recorded: a rebuild into another folder must give
+    the same bytes); None when none is found."""
     if given is not None:
         return given
     candidates = []
-    if recorded.get("scan_dir"):
-        candidates.append(stage_dir / str(recorded["scan_dir"]))
     if recorded.get("scan"):
         candidates += [stage_dir.parent / str(recorded["scan"]), stage_dir / str(recorded["scan"])]
     for c in candidates:
