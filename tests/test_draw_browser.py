@@ -76,12 +76,8 @@ def test_draw_demo_strokes_on_a_photo_and_the_3d_view(browser, built_scene, synt
         wait_for(browser, "window.usdanim && window.usdanim.stats.ready")
         canvas = browser.find_element("id", "ink")
         _select(browser, photo_id)
-        import time
-
-        t0 = time.perf_counter()
         for s in photo_strokes.strokes:
             drag(browser, canvas, s.points)
-            print("drag", s.index, len(s.points), time.perf_counter() - t0)
             wait_for(browser, f"window.usdanim.stats.labelMs.length === {s.index + 1}")
         assert _labels(browser) == MOTIONS
         browser.save_screenshot(str(ARTIFACTS / "draw_photo.png"))
@@ -92,19 +88,19 @@ def test_draw_demo_strokes_on_a_photo_and_the_3d_view(browser, built_scene, synt
         assert _labels(browser) == MOTIONS + MOTIONS
         errors = browser.execute_script("return window.usdanim.stats.errors")
         assert errors == []
-        print("3d done", time.perf_counter() - t0)
         browser.find_element("id", "animate").click()
         wait_for(browser, "window.usdanim.stats.animateMs !== null", 60)
         first = browser.execute_script("return window.usdanim.frame")
         wait_for(browser, f"window.usdanim.frame > {first} + 15", 30)  # playing
         frames = browser.execute_script("return window.usdanim.anim.frames")
         assert "30 fps" in browser.find_element("id", "frame").text
+        browser.find_element("id", "play").click()  # pause: software WebGL rendering flat out starves the screenshot
+        wait_for(browser, "!window.usdanim.playing")
         browser.save_screenshot(str(ARTIFACTS / "draw_3d_playing.png"))
         _select(browser, photo_id)
         browser.execute_script("window.usdanim.playing = false; document.getElementById('scrub').value = 60;"
                                "document.getElementById('scrub').dispatchEvent(new Event('input'));")  # fmt: skip
         browser.save_screenshot(str(ARTIFACTS / "draw_photo_avatar.png"))
-        print("before save", time.perf_counter() - t0)
         browser.find_element("id", "save").click()
         saved = wait_for(browser, "window.usdanim.stats.saved", 60)
         strokes_file = stage.parent / "shots" / "browser.strokes.json"

@@ -71,6 +71,36 @@ def test_diff_is_empty_for_identical_builds_and_summarises_changes(built_scene, 
     assert len(capsys.readouterr().out) > 5000
 
 
+def test_diff_of_two_root_layers_compares_their_whole_layer_stacks(built_scene, demo_shot, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(built_scene, copy)
+    assert main(["diff", str(built_scene / "scene.usda"), str(copy / "scene.usda")]) == 0
+    assert capsys.readouterr().out == ""
+    layer = Sdf.Layer.FindOrOpen(str(copy / "layers" / "planes.usda"))
+    layer.pseudoRoot.SetInfo("upAxis", "Z")  # only a sublayer differs, not the roots
+    layer.Save()
+    del layer
+    assert (copy / "scene.usda").read_bytes() == (built_scene / "scene.usda").read_bytes()
+    assert main(["diff", str(built_scene / "scene.usda"), str(copy / "scene.usda")]) == 1
+    out = capsys.readouterr().out
+    assert "--- a/layers/planes.usda" in out and '+    upAxis = "Z"' in out and "scene.usda" not in out
+    # a sublayer missing on one side is a difference too
+    (copy / "layers" / "objects.usda").unlink()
+    assert main(["diff", str(built_scene / "scene.usda"), str(copy / "scene.usda")]) == 1
+    assert "+++ /dev/null" in capsys.readouterr().out
+    # two shots' roots: their strokes, animation and the scene beneath them (../scene.usda)
+    shot, _ = demo_shot
+    other = tmp_path / "other"
+    shutil.copytree(shot.parent.parent, other)
+    strokes = Sdf.Layer.FindOrOpen(str(other / "shots" / "demo" / "strokes.usda"))
+    strokes.GetPrimAtPath("/World/Sketch/Stroke_00").attributes["usdanim:score"].default = 0.5
+    strokes.Save()
+    del strokes
+    assert main(["diff", str(shot), str(other / "shots" / "demo.usda")]) == 1
+    out = capsys.readouterr().out
+    assert "--- a/demo/strokes.usda" in out and "custom float usdanim:score = 0.5" in out and "scene.usda" not in out
+
+
 def test_preview_renders_the_shot(demo_shot, tmp_path):
     from usdanim.preview import preview
 

@@ -228,7 +228,8 @@ def cat_command(layer: Path) -> None:
 @click.argument("b", type=click.Path(path_type=Path))
 @click.option("--full", is_flag=True, help="Show long arrays and time samples in full.")
 def diff_command(a: Path, b: Path, full: bool) -> None:
-    """Layer-by-layer unified diff of two stages (folders) or two layers; exit 1 when they differ."""
+    """Layer-by-layer unified diff of two stages: two folders, or two root layers (each with every layer it
+    composes, paired by relative path: two scene.usda, two shots' NAME.usda); exit 1 when they differ."""
     from .usd.text import diff
 
     text = diff(a, b, full)

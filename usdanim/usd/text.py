@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import os
 import re
 from pathlib import Path
 
@@ -46,11 +47,40 @@ def stage_layers(root: Path) -> dict[str, Path]:
     return {str(p.relative_to(root)): p for p in sorted(files)}
 
 
+def layer_stack(root: Path) -> dict[str, Path | None]:
+    """Path relative to ``root``'s folder → file, for ``root`` and every layer it composes (sublayers, references,
+    payloads), recursively; None for one that is named but does not exist."""
+    base = root.resolve().parent
+    out: dict[str, Path | None] = {}
+    todo = [root.resolve()]
+    while todo:
+        path = todo.pop(0)
+        key = Path(os.path.relpath(path, base)).as_posix()
+        if key in out:
+            continue
+        if not path.is_file():
+            out[key] = None
+            continue
+        out[key] = path
+        layer = open_usd(path, Sdf.Layer.FindOrOpen, "layer does not exist", "not a USD layer")
+        for asset in layer.GetCompositionAssetDependencies():
+            if asset and "://" not in asset and not asset.startswith("anon:"):
+                todo.append(Path(os.path.normpath(path.parent / asset)))
+    return out
+
+
 def diff(a: str | Path, b: str | Path, full: bool = False) -> str:
-    """Unified diff of two stages (folders, layers paired by relative path) or two layers; '' if the same."""
+    """Unified diff of two stages: two folders (layers paired by relative path), or two root layers (each with
+    every layer it composes, paired by path relative to the root: two ``scene.usda`` or two shots' roots);
+    '' if the same."""
     a, b = Path(a), Path(b)
     if a.is_file() and b.is_file():
-        pairs = {a.name if a.name == b.name else f"{a.name} | {b.name}": (a, b)}
+        la, lb = layer_stack(a), layer_stack(b)
+        ra, rb = next(iter(la)), next(iter(lb))
+        if ra != rb:  # the roots pair with each other whatever their names
+            la = {(f"{ra} | {rb}" if k == ra else k): v for k, v in la.items()}
+            lb = {(f"{ra} | {rb}" if k == rb else k): v for k, v in lb.items()}
+        pairs = {k: (la.get(k), lb.get(k)) for k in [*la, *sorted(set(lb) - set(la))]}
     else:
         la, lb = stage_layers(a.parent if a.is_file() else a), stage_layers(b.parent if b.is_file() else b)
         pairs = {k: (la.get(k), lb.get(k)) for k in sorted(set(la) | set(lb))}
