@@ -1,1 +1,0 @@
-"""Scene understanding: fusion, gravity alignment, planes, object instances and collision proxies."""
