@@ -28,17 +28,17 @@ def main() -> None:
     from draw_helpers import chrome_driver, drag, wait_for
     from pxr import UsdGeom
 
-    from usdanim.demo_strokes import demo_strokes
+    from usdanim.commands.demo_strokes import demo_strokes
+    from usdanim.commands.shot import compose_shot, stroke_motion
     from usdanim.draw.launch import prepare
     from usdanim.draw.server import DrawServer, bind
-    from usdanim.shot import compose_shot, stroke_motion
     from usdanim.usd.read import open_stage
 
     with tempfile.TemporaryDirectory() as tmp:
         if len(sys.argv) > 2:
             stage_dir, scan = Path(sys.argv[1]), Path(sys.argv[2])
         else:
-            from usdanim.build import build
+            from usdanim.commands.build import build
             from usdanim.synth.generate import SynthOptions, synthesize
 
             print("making a 40-frame synth room and building it ...", flush=True)

@@ -22,9 +22,9 @@ import numpy as np
 from _machine import describe, rss_mib
 
 from usdanim.open3d_lib import open3d
+from usdanim.reconstruction.fusion import FusionOptions, TsdfFusion
 from usdanim.scan.images import read_image
 from usdanim.scan.reader import ReadOptions, ScanFolder, decode_frame
-from usdanim.scene.fusion import FusionOptions, TsdfFusion
 
 
 class PeakRss:

@@ -14,7 +14,7 @@ import time
 import numpy as np
 from _machine import describe
 
-from usdanim.scene.association import assign, iou_matrix, iou_matrix_per_pair
+from usdanim.objects.association import assign, iou_matrix, iou_matrix_per_pair
 
 
 def frame(rng: np.random.Generator, n_det: int = 20, n_inst: int = 100, h: int = 120, w: int = 160):

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 from _machine import describe
 
-import usdanim.build as build_module
+import usdanim.commands.build as build_module
 from usdanim import evaluation
-from usdanim.scene.mesh import TriMesh
-from usdanim.scene.proxies import make_proxy, sample_faces
+from usdanim.geometry import TriMesh
+from usdanim.proxies.object_proxy import make_proxy, sample_faces
 
 
 def _reconstruct(scan: Path):

@@ -24,7 +24,7 @@ def main() -> None:
         if len(sys.argv) > 1:
             stage_dir = Path(sys.argv[1])
         else:
-            from usdanim.build import build
+            from usdanim.commands.build import build
             from usdanim.synth.generate import SynthOptions, synthesize
 
             print("making the demo scene (synth 150 frames, build) ...", flush=True)
@@ -32,8 +32,8 @@ def main() -> None:
             stage_dir = build(Path(tmp) / "scan", Path(tmp) / "stage").parent
         from pxr import UsdGeom
 
-        from usdanim.demo_strokes import demo_strokes
-        from usdanim.shot import scene_meshes, sketch
+        from usdanim.commands.demo_strokes import demo_strokes
+        from usdanim.commands.shot import scene_meshes, sketch
         from usdanim.sketch.strokes import stroke_set_to_json
         from usdanim.sketch.trajectory import SceneRays
         from usdanim.usd.read import open_stage

@@ -31,7 +31,7 @@ def synth_scan(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def built_scene(synth_scan, tmp_path_factory) -> Path:
     """``usdanim build`` of the 40-frame synthetic scan; returns the output folder."""
-    from usdanim.build import build
+    from usdanim.commands.build import build
 
     out = tmp_path_factory.mktemp("built_seed3")
     build(synth_scan, out)
@@ -67,8 +67,8 @@ def demo_shot(built_scene, tmp_path_factory):
     import numpy as np
     from pxr import UsdGeom
 
-    from usdanim.demo_strokes import demo_strokes
-    from usdanim.shot import scene_meshes, sketch
+    from usdanim.commands.demo_strokes import demo_strokes
+    from usdanim.commands.shot import scene_meshes, sketch
     from usdanim.sketch.strokes import stroke_set_to_json
     from usdanim.sketch.trajectory import SceneRays
     from usdanim.usd.read import open_stage

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from usdanim.open3d_lib import open3d
-from usdanim.scene.raycast import raycasting_scene
+from usdanim.reconstruction.raycast import raycasting_scene
 from usdanim.synth.camera_path import look_at
 
 W, H = 160, 120
@@ -44,7 +44,7 @@ def ring_of_views(meshes, target, radius: float, height: float, count: int = 12)
 
 def free_space(views, k: np.ndarray = K):
     """A ``FreeSpace`` of the views (depth, pose) from ``depth_view`` with intrinsics ``k``."""
-    from usdanim.scene.voxel_fill import FreeSpace
+    from usdanim.proxies.free_space import FreeSpace
 
     depths = np.stack([d for d, _ in views])
     world_to_cam = np.stack([np.linalg.inv(pose) for _, pose in views])

@@ -1,4 +1,4 @@
-"""Board assemblies: a bookcase's proxy as one box per board (``usdanim.scene.assembly``)."""
+"""Board assemblies: a bookcase's proxy as one box per board (``usdanim.proxies.assembly``)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import trimesh
 from depth_views import depth_view, free_space, visible
 from test_proxies import FLOOR, _box, _iou, _is_closed, _shelf, _volume_in
 
-from usdanim.build import BuildOptions, proxy_options
-from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
+from usdanim.commands.build import BuildOptions, proxy_options
+from usdanim.proxies.object_proxy import ProxyOptions, make_proxy, sample_faces
 
 TOPS = (0.075, 0.5, 0.95, 1.4, 1.8)  # board tops (m): the last above the cameras
 
@@ -114,7 +114,7 @@ def test_boards_go_where_the_depth_frames_saw_them_not_where_the_fusion_put_them
     """TSDF fusion puts a thin board's top 2-4 mm under where the frames saw it (synth bookcases; the frames within
     1 mm of the true tops), and below the fused tops the edges read that much thin: here every fused top is 4 mm
     low. The boards' thickness is read from where the frames saw the tops, and the boards are put there."""
-    from usdanim.scene.boards import board_thickness, measured_boards
+    from usdanim.proxies.boards import board_thickness, measured_boards
 
     parts, wall_z, blockers = _bookcase()
     pts, normals, frames = _scan(parts, wall_z)
@@ -151,7 +151,8 @@ def test_a_side_panel_keeps_the_face_the_frames_saw_not_a_mirror_image_off_its_o
     off into the compartments, which no frame saw. They are one board's two sides (they overlap along one side,
     over 90 % of the strip's width), and the board goes behind the face the frames saw, over both their extents;
     before, two boards, the larger behind the mirror image (bookcase 0.79 -> 0.81, seed 29's 0.80 -> 0.91)."""
-    from usdanim.scene.assembly import Face, boards
+    from usdanim.proxies.assembly import boards
+    from usdanim.proxies.board_faces import Face
 
     t = 0.025
     inner = Face(0, -1, 0.359, np.array([0.0, 0.6, -0.14]), np.array([0.0, 1.2, 0.165]), 1000)

@@ -8,9 +8,9 @@ import trimesh
 from depth_views import SCANNET_K, depth_view, free_space
 
 from usdanim.open3d_lib import open3d
-from usdanim.scene.boards import board_tops, edge_thickness, part_thickness
-from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
-from usdanim.scene.raycast import raycasting_scene
+from usdanim.proxies.boards import board_tops, edge_thickness, part_thickness
+from usdanim.proxies.object_proxy import ProxyOptions, make_proxy, sample_faces
+from usdanim.reconstruction.raycast import raycasting_scene
 
 FLOOR = [(np.array([0.0, 1.0, 0.0]), 0.0)]
 
@@ -122,7 +122,7 @@ def test_material_behind_a_thin_part_stops_at_its_far_side():
     """A 2.5 cm lamp pole seen all round takes the 4 cm of a one-sided part behind each of its sides (on synth
     scans 3 cm poles came out 7-10 cm thick): behind each side the material stops at the pole's other side. A board
     seen from above only keeps the prior, and a 4 cm leg, no thinner than it, too."""
-    from usdanim.scene.boards import to_far_side
+    from usdanim.proxies.boards import to_far_side
 
     pole = trimesh.creation.box(extents=(0.025, 1.0, 0.025))
     leg = trimesh.creation.box(extents=(0.04, 1.0, 0.04))
@@ -144,8 +144,8 @@ def test_material_behind_a_thin_part_stops_at_its_far_side():
 def test_a_lamps_pole_is_as_thin_as_scanned(monkeypatch):
     """The proxy of a 3 cm pole on a base, seen all round: its cross-section is the pole's (9 cm², measured 9),
     where with 4 cm of material behind each side it was 25 cm²."""
-    import usdanim.scene.boards as boards
-    from usdanim.evaluation import _occupancy
+    import usdanim.proxies.boards as boards
+    from usdanim.commands.evaluation import _occupancy
 
     pole = trimesh.creation.box(extents=(0.03, 1.0, 0.03))
     pole.apply_translation([0.012, 0.53, -0.007])

@@ -8,14 +8,14 @@ import trimesh
 from conftest import shared_data
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom
 
-import usdanim.build as build_module
-from usdanim.build import BuildOptions, build
-from usdanim.evaluation import evaluate
-from usdanim.scene.fusion import face_components
-from usdanim.scene.mesh import TriMesh
-from usdanim.scene.plane_classes import classify_planes
-from usdanim.scene.planes import Plane, segment_planes
-from usdanim.scene.proxies import ProxyOptions, make_proxy, sample_faces
+import usdanim.commands.build as build_module
+from usdanim.commands.build import BuildOptions, build
+from usdanim.commands.evaluation import evaluate
+from usdanim.geometry import TriMesh
+from usdanim.proxies.object_proxy import ProxyOptions, make_proxy, sample_faces
+from usdanim.reconstruction.fusion import face_components
+from usdanim.reconstruction.plane_classes import classify_planes
+from usdanim.reconstruction.planes import Plane, segment_planes
 from usdanim.usd.read import open_stage, scan_to_stage, subsets
 
 
@@ -106,7 +106,7 @@ def test_octree_segmentation_finds_floor_walls_ceiling_and_platform():
     assert len(big) == 6 + 5  # 4 walls, floor, ceiling; the platform's top and 4 sides
     assert np.mean(seg.face_plane >= 0) > 0.95
     # back to the room frame: classes from normals and heights
-    from usdanim.scene.plane_classes import transform_plane
+    from usdanim.reconstruction.plane_classes import transform_plane
 
     inv = np.linalg.inv(tilt)
     planes = [transform_plane(p, inv) for p in seg.planes]
@@ -188,8 +188,8 @@ def test_real_scan_up_axis_matches_gravity_and_its_parts_get_proxies(tmp_path, m
 def test_up_axis_when_walls_outweigh_the_floor():
     """Walls scanned up high outweigh a floor half hidden by furniture, so a wall's axis scores best by plane
     area alone (41 against 34 here); the cameras, held upright and pitched down, tell the vertical apart."""
-    from usdanim.scene.gravity import estimate_up
-    from usdanim.scene.planes import Plane
+    from usdanim.reconstruction.gravity import estimate_up
+    from usdanim.reconstruction.planes import Plane
     from usdanim.synth.camera_path import look_at
 
     turn = trimesh.transformations.random_rotation_matrix(np.random.default_rng(4).random(3))[:3, :3]  # scan frame

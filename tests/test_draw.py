@@ -14,7 +14,7 @@ from draw_helpers import Client, copy_stage
 from pxr import UsdGeom
 
 from usdanim.cli import main
-from usdanim.demo_strokes import demo_strokes
+from usdanim.commands.demo_strokes import demo_strokes
 from usdanim.draw.launch import prepare
 from usdanim.draw.server import MAX_BODY, DrawServer, bind
 from usdanim.sketch.strokes import load_strokes

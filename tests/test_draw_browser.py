@@ -14,7 +14,7 @@ from draw_helpers import ARTIFACTS, chrome, copy_stage, drag, wait_for
 from pxr import UsdGeom
 
 from usdanim.cli import main
-from usdanim.demo_strokes import demo_strokes
+from usdanim.commands.demo_strokes import demo_strokes
 from usdanim.draw.launch import prepare
 from usdanim.draw.server import DrawServer, bind
 from usdanim.sketch.strokes import load_strokes
@@ -153,7 +153,7 @@ def test_force_undo_and_delete_from_the_page(browser, built_scene, synth_scan, t
 def _floor_walk_and_jump(rays, camera, rng) -> tuple[np.ndarray, np.ndarray] | None:
     """A walk (a straight screen line whose every point lands on the floor) and a jump (a 0.5 m arc between the
     same two floor points, projected) drawn across ``camera``'s image, or None when it shows too little floor."""
-    from usdanim.demo_strokes import project
+    from usdanim.commands.demo_strokes import project
 
     w, h = camera.image_size
     uu, vv = np.meshgrid(np.linspace(20, w - 20, 40), np.linspace(h * 0.3, h - 20, 30))
@@ -184,7 +184,7 @@ def _floor_walk_and_jump(rays, camera, rng) -> tuple[np.ndarray, np.ndarray] | N
 @pytest.mark.slow
 def test_walk_and_jump_on_a_real_scan_photo(browser, tmp_path):
     """The 7-Scenes scan in ../shared/data/rgbd: a walk and a jump drawn on one of its photos land on its floor."""
-    from usdanim.build import BuildOptions, build
+    from usdanim.commands.build import BuildOptions, build
 
     scan = shared_data("rgbd/7scenes_redkitchen_0-299")
     scene = build(scan, tmp_path / "out", BuildOptions(frame_step=2))

@@ -8,9 +8,9 @@ import numpy as np
 import trimesh
 from depth_views import K, ring_of_views
 
+from usdanim.reconstruction.fusion import FusionOptions, TsdfFusion
+from usdanim.reconstruction.raycast import distances_to_mesh
 from usdanim.scan.reader import Frame
-from usdanim.scene.fusion import FusionOptions, TsdfFusion
-from usdanim.scene.raycast import distances_to_mesh
 
 
 def _fused_offset(options: FusionOptions) -> float:

@@ -10,10 +10,10 @@ import pytest
 from conftest import copy_frames
 from pxr import Kind, Usd, UsdGeom, UsdSemantics
 
-from usdanim.build import build
-from usdanim.evaluation import evaluate
-from usdanim.scene.association import assign, iou_matrix, iou_matrix_per_pair
-from usdanim.scene.labels import is_structure, normalize, prim_name
+from usdanim.commands.build import build
+from usdanim.commands.evaluation import evaluate
+from usdanim.objects.association import assign, iou_matrix, iou_matrix_per_pair
+from usdanim.objects.labels import is_structure, normalize, prim_name
 from usdanim.usd.read import open_stage, subsets
 
 
@@ -50,7 +50,7 @@ def test_a_near_instance_projects_over_its_whole_footprint(distance):
     0.8 m a voxel is 14 pixels wide, and its centre's cell alone covered a ninth of a table beside the camera walk,
     so the table's every detection started a new instance (seed 29: 1-frame tables merged at the end with the
     monitor on them, labelled monitor)."""
-    from usdanim.scene.instances import Instance, InstanceMap, voxel_keys
+    from usdanim.objects.instances import Instance, InstanceMap, voxel_keys
 
     K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
     imap = InstanceMap(K, (480, 640))
@@ -71,7 +71,7 @@ def test_a_fragment_seen_once_merges_with_what_it_is_not_with_what_bled_onto_it(
     """A monitor fragment seen in one frame overlaps the table's bleeding (voxels seen in few of its detections) and
     the monitor's core: it joins the monitor, and the table stays a table (seed 23: such fragments merged into
     the table and outvoted its label)."""
-    from usdanim.scene.instances import Instance, InstanceMap
+    from usdanim.objects.instances import Instance, InstanceMap
 
     monitor_vox = np.arange(1000, 1400, dtype=np.int64)
     table_vox = np.arange(0, 1000, dtype=np.int64)
@@ -91,7 +91,7 @@ def test_a_chairs_seat_seen_apart_joins_the_chair_not_the_chair_beside_it():
     """A chair's back and legs (one instance, 51 frames) and its seat (another, 7 frames), which share no voxel:
     the seat lies within the chair's hull and joins it (seed 5 at 150 frames: the seat became a chair of its own,
     0.17 volume IoU); a second chair 10 cm beside the first shares no hull with it and stays a chair of its own."""
-    from usdanim.scene.instances import Instance, InstanceMap, voxel_keys
+    from usdanim.objects.instances import Instance, InstanceMap, voxel_keys
 
     def grid(lo, hi, step=0.02):
         axes = [np.arange(a, b, step) + step / 2 for a, b in zip(lo, hi, strict=True)]

@@ -9,9 +9,10 @@ import trimesh
 from depth_views import depth_view, free_space, ring_of_views, visible
 from pxr import UsdGeom, UsdPhysics
 
-from usdanim.evaluation import _occupancy, evaluate
-from usdanim.scene.facet_fit import manifold_to_mesh
-from usdanim.scene.proxies import ProxyError, ProxyOptions, _decimate, make_proxy, sample_faces
+from usdanim.commands.evaluation import _occupancy, evaluate
+from usdanim.proxies.facet_fit import manifold_to_mesh
+from usdanim.proxies.object_proxy import ProxyError, ProxyOptions, make_proxy, sample_faces
+from usdanim.proxies.solid import _decimate
 from usdanim.usd.read import open_stage
 
 
@@ -127,8 +128,8 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
 def test_volume_iou_is_exact_for_thin_parts_wherever_they_lie():
     """A 4 cm leg against the same leg shifted 1 cm: IoU 3/5 exactly, wherever the pair stands; the true object may
     be overlapping parts of either winding. (The 1 cm sampling grid gave one chair proxy 0.64 to 0.69.)"""
-    from usdanim.evaluation import volume_iou
-    from usdanim.scene.mesh import TriMesh
+    from usdanim.commands.evaluation import volume_iou
+    from usdanim.geometry import TriMesh
 
     def mesh(t):
         return TriMesh(np.asarray(t.vertices), np.asarray(t.faces))
@@ -159,7 +160,7 @@ def test_grid_turns_with_the_sides_not_with_stray_normals():
     """The grid's turn follows the headings most side normals share: a chair's sides at 10°, with a third as many
     normals of fused fragments at 35° and tilted rim normals, turns the grid 10° (the 4-fold mean said 14°, and
     with the chairs' 2-4° errors on synth scans their mean volume IoU was 0.03 lower); round things stay at 0."""
-    from usdanim.scene.proxies import object_yaw
+    from usdanim.proxies.grid import object_yaw
 
     rng = np.random.default_rng(0)
 
@@ -189,7 +190,7 @@ def test_grid_squares_with_where_the_sides_lie_where_their_normals_lean():
     """A bookcase turned 25° whose fused facets' normals all lean 1.5° off its sides (synth chairs, monitors and
     bookcases: 0.9-2.6° off): the normals say 26.5°; the turn that lays its sides' points flattest says 25°. With
     true normals, or for a round thing, the turn stays where the normals put it."""
-    from usdanim.scene.proxies import flattest_yaw, object_yaw
+    from usdanim.proxies.grid import flattest_yaw, object_yaw
 
     turn = trimesh.transformations.rotation_matrix(np.radians(25.0), [0, 1, 0])
     parts = [p.copy() for p in _shelf()]
@@ -217,7 +218,7 @@ def test_grid_squares_with_a_tables_outline_where_its_side_normals_say_nothing(s
     spread over every heading: under a quarter share any 5° window, as a round thing's do. Its top's outline is a
     rectangle, turned 7° here, and the grid turns with it (synth tables were voxelized 5-8° off); a round top
     fills 79 % of its smallest rectangle and stays on the room's axes."""
-    from usdanim.scene.proxies import object_yaw
+    from usdanim.proxies.grid import object_yaw
 
     rng = np.random.default_rng(1)
     if shape == "table":
@@ -380,7 +381,7 @@ def test_round_shade_on_a_pole_is_completed_all_round():
     """A floor lamp seen from the front: as a whole it is no round thing (its 1.5 cm pole's noise, its base), but
     its shade is, and is completed all round as a solid of revolution (synth lamps 0.26-0.36 -> 0.71 as voxels
     of the completed surface -> 0.74-0.76 as the solid itself)."""
-    from usdanim.scene.revolve import round_sections
+    from usdanim.proxies.revolve import round_sections
 
     base, pole, shade = (
         _frustum(0.0, 0.03, 0.14, 0.14),
@@ -403,7 +404,7 @@ def test_round_shade_on_a_pole_is_completed_all_round():
     # pole's points find a far side behind them at random and its proxy comes out fatter (shade IoU 0.61)
     normals[thin] += rng.normal(0, 0.5, (thin.sum(), 3))
     normals[thin] /= np.linalg.norm(normals[thin], axis=1, keepdims=True)
-    from usdanim.scene.revolve import vertical_axis
+    from usdanim.proxies.revolve import vertical_axis
 
     assert vertical_axis(pts, normals) is None
     sections = round_sections(pts, normals)
@@ -449,7 +450,7 @@ def test_a_round_things_axis_comes_from_where_its_side_is():
     """A round shade's front half whose normals are turned 12° off the radial (the facets of a thin shell fused
     from one side): their lines cross 2 cm or more off its axis, and the radii about that point come out short;
     the circle through the points themselves finds the axis within 3 mm."""
-    from usdanim.scene.revolve import circle_centre, vertical_axis
+    from usdanim.proxies.revolve import circle_centre, vertical_axis
 
     rng = np.random.default_rng(4)
     centre = np.array([0.4, 0.3])
@@ -493,7 +494,7 @@ def test_box_seen_on_two_sides_from_one_corner_gets_its_hidden_corner(monkeypatc
     """A box turned 30° on the floor, seen only from low down off one corner (a stack of books on a table by a wall
     seen on two sides): the hull of what was seen is the triangle half of its footprint; the two seen sides say
     where the hidden two are, and the unseen space up to them is filled (measured 0.92; 0.50 by the hull alone)."""
-    import usdanim.scene.voxel_fill as voxel_fill
+    import usdanim.proxies.voxel_fill as voxel_fill
 
     box = _box([-0.3, 0.0, -0.2], [0.3, 0.35, 0.2])
     box.apply_transform(trimesh.transformations.rotation_matrix(np.radians(30), [0, 1, 0]))
@@ -514,7 +515,7 @@ def test_box_seen_on_two_sides_from_one_corner_gets_its_hidden_corner(monkeypatc
 
 
 def test_only_round_things_get_an_axis():
-    from usdanim.scene.revolve import vertical_axis
+    from usdanim.proxies.revolve import vertical_axis
 
     vase = _vase()
     pts, normals = sample_faces(np.asarray(vase.vertices), np.asarray(vase.faces), 0.01)
@@ -530,7 +531,7 @@ def test_only_boards_are_completed_as_slabs():
     of points) is no board; a seat (6 × 6 voxels) is, down as deep as its seen part and at most two layers more (a
     chair back's full height under its top edge was filled as a slab: 14 cm thick on synth seed 3; the rounded
     edge gave the back of another chair 5 cm too much behind its top 15 cm)."""
-    from usdanim.scene.voxel_fill import slab_rectangles
+    from usdanim.proxies.voxel_fill import slab_rectangles
 
     tops = np.zeros((12, 20, 12), dtype=bool)
     occupied = np.zeros_like(tops)
@@ -558,7 +559,7 @@ def test_furniture_stands_against_its_nearest_wall_not_every_wall_in_reach():
     """A sofa 3 cm from its back wall and 40 cm from a side wall, a few points of which its mask took in: only the
     back wall takes its shadows (seed 29's sofa was filled 9 cm out towards the side wall: p95 4.3 voxels); a
     cabinet in a corner stands against both walls."""
-    from usdanim.scene.proxies import _backing_walls
+    from usdanim.proxies.solid import _backing_walls
 
     rng = np.random.default_rng(0)
     back = (np.array([0.0, 0.0, -1.0]), -1.0)  # z = 1, facing -z
@@ -575,7 +576,7 @@ def test_furniture_stands_against_its_nearest_wall_not_every_wall_in_reach():
 def test_shadows_reach_the_corner_of_the_wall_and_the_floor():
     """A point seen on a sofa's back, 10 cm from the wall and 50 cm up: its shadows lie on the wall, on the floor,
     and in the corner between them, so that the hull of what is known fills the sofa's back down to the floor."""
-    from usdanim.scene.voxel_fill import shadows
+    from usdanim.proxies.voxel_fill import shadows
 
     wall = (np.array([0.0, 0.0, -1.0]), -1.0)  # z = 1
     cast = shadows(np.array([[0.5, 0.5, 0.9]]), [FLOOR, wall], 0.05)
@@ -640,7 +641,7 @@ def test_surface_offsets_see_through_depth_noise_and_only_from_the_front():
     frame saw past a point calls even points behind the surface free; frames behind the surface have no say."""
     from depth_views import K
 
-    from usdanim.scene.voxel_fill import FreeSpace
+    from usdanim.proxies.free_space import FreeSpace
 
     rng = np.random.default_rng(1)
     wall_z = 4.0  # a wall 4 m in front of cameras at the origin looking down +z (OpenCV axes)
@@ -661,7 +662,7 @@ def test_surface_offsets_see_through_depth_noise_and_only_from_the_front():
 def test_round_section_takes_in_a_band_round_about_its_axis_though_its_own_fit_is_off():
     """A lamp shade's top band whose own axis a stray flat patch (another object's points in its mask) pulls 3.7 cm
     off still turns about the axis of the bands below it, and belongs to the shade (synth lamps 0.69 -> 0.74)."""
-    from usdanim.scene.revolve import round_sections, vertical_axis
+    from usdanim.proxies.revolve import round_sections, vertical_axis
 
     shade = _frustum(1.25, 1.53, 0.22, 0.13)
     pts, normals = sample_faces(np.asarray(shade.vertices), np.asarray(shade.faces), 0.01)
@@ -854,7 +855,7 @@ def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypat
     faced the seat's underside), seen from above and from cameras low down that see under the seat: the sheet's
     points are left out of the voxels, and the layer under the seat stays empty (measured IoU 0.90, the space under
     the seat 0.17 filled; 0.81 and 0.39 with the sheet's voxels)."""
-    import usdanim.scene.voxel_fill as voxel_fill
+    import usdanim.proxies.free_space as free_space_module
 
     parts = _chair()
     mesh = trimesh.util.concatenate(parts)
@@ -869,13 +870,13 @@ def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypat
     points = np.vstack([pts[keep], sheet])
     normals = np.vstack([normals[keep], np.tile([0.0, -1.0, 0.0], (len(sheet), 1))])
     fs = free_space(views)
-    assert voxel_fill.seen_through(points, fs)[-len(sheet) :].mean() > 0.7
-    assert voxel_fill.seen_through(points, fs)[: -len(sheet)].mean() < 0.1
+    assert free_space_module.seen_through(points, fs)[-len(sheet) :].mean() > 0.7
+    assert free_space_module.seen_through(points, fs)[: -len(sheet)].mean() < 0.1
     truth = trimesh.boolean.union(parts, engine="manifold")
     under = _box([-0.15, 0.33, -0.15], [0.15, 0.395, 0.15])
     proxy = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
     assert _is_closed(proxy.mesh) and _iou(proxy.mesh, truth) > 0.87 and _volume_in(proxy.mesh, under) < 0.25
-    monkeypatch.setattr(voxel_fill, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
+    monkeypatch.setattr(free_space_module, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
     filled = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
     assert _iou(filled.mesh, truth) < 0.84 and _volume_in(filled.mesh, under) > 0.3
 
@@ -885,7 +886,7 @@ def test_legs_cut_off_from_their_seat_are_kept_and_a_stray_piece_beside_it_is_no
     7: the back of the seat hidden by the chair's own back in every frame): the legs' voxels are cut off from the
     rest by two empty layers, and each has 4 % of the points, under the 10 % a stray cluster is dropped at; they
     hang under the seat and are kept. A stray piece of something beside the chair (a table's corner) is not."""
-    import usdanim.scene.voxel_fill as voxel_fill
+    import usdanim.proxies.voxel_fill as voxel_fill
 
     parts = _chair()
     stray = _box([0.33, 0.50, -0.05], [0.43, 0.60, 0.05])
@@ -948,8 +949,8 @@ def test_a_placement_is_made_exact_on_the_twins_planes():
     (measured 2.1 mm, 0.12 degrees), on the planes it is exact."""
     from scipy.spatial import cKDTree
 
-    import usdanim.scene.repeats as repeats
-    from usdanim.scene.voxel_fill import thin_index
+    import usdanim.proxies.repeats as repeats
+    from usdanim.proxies.voxel_fill import thin_index
 
     chair = trimesh.util.concatenate([_box([-0.22, 0.40, -0.22], [0.22, 0.45, 0.22]),
                                       _box([-0.22, 0.45, -0.22], [0.22, 0.92, -0.18])])  # fmt: skip
@@ -973,8 +974,8 @@ def test_a_placement_slid_along_a_chairs_back_is_slid_back():
     7.5 cm off); tried again from either side, it comes back to its place (measured 5 mm off, 0.97 on it)."""
     from scipy.spatial import cKDTree
 
-    import usdanim.scene.repeats as repeats
-    from usdanim.scene.voxel_fill import thin_index
+    import usdanim.proxies.repeats as repeats
+    from usdanim.proxies.voxel_fill import thin_index
 
     chair = trimesh.util.concatenate(_chair())
     target, target_normals = sample_faces(np.asarray(chair.vertices), np.asarray(chair.faces), 0.02)
@@ -997,7 +998,7 @@ def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
     Registered onto the near chair's proxy, the far chair takes the near one's seat and legs, facing the table (its
     back's seen face says which way); the near chair, seen whole, is left as it was, and the table is no twin of a
     chair."""
-    from usdanim.scene.repeats import completed_by_twin
+    from usdanim.proxies.repeats import completed_by_twin
 
     made, fs, near, far = _chairs_at_a_table()
     truth = {k: trimesh.boolean.union(v, engine="manifold") for k, v in (("near", near), ("far", far))}
@@ -1021,7 +1022,7 @@ def test_the_floor_reaches_the_wall_behind_what_stands_against_it():
     """A 4 x 4 m floor whose strip behind a sofa against the wall (0.8 x 1.5 m) no frame saw: a notch open to the wall,
     not a hole, which the outline left out (five synth rooms: 10-41 % of the floor). The wall's foot closes it; the
     outline stays on the room side of the wall's far face."""
-    from usdanim.scene.room_proxies import outline
+    from usdanim.proxies.room_proxies import outline
 
     g = np.arange(-2.0, 2.0, 0.02) + 0.01
     x, z = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
@@ -1043,8 +1044,8 @@ def test_a_vase_is_completed_all_round_not_by_a_vase_of_another_size():
     thing completed all round by turning is not completed by another of its label."""
     from types import SimpleNamespace
 
-    from usdanim.build import BuildOptions, object_proxies
-    from usdanim.scene.mesh import TriMesh
+    from usdanim.commands.build import BuildOptions, object_proxies
+    from usdanim.geometry import TriMesh
 
     small = _frustum(0.0, 0.25, 0.083, 0.05, centre=(0.0, 0.0))
     large = _frustum(0.0, 0.30, 0.095, 0.057, centre=(1.0, 0.0))

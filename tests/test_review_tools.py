@@ -102,7 +102,7 @@ def test_diff_of_two_root_layers_compares_their_whole_layer_stacks(built_scene, 
 
 
 def test_preview_renders_the_shot(demo_shot, tmp_path):
-    from usdanim.preview import preview
+    from usdanim.commands.preview import preview
 
     png = preview(demo_shot[0], tmp_path / "p.png", size=(320, 180), max_faces=20000)
     img = read_image(png)

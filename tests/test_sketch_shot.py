@@ -11,7 +11,7 @@ from pxr import Sdf, Usd, UsdGeom
 
 from usdanim.anim.skeleton import ANKLE_HEIGHT, HIP_HEIGHT
 from usdanim.cli import main
-from usdanim.shot import scene_meshes, sketch
+from usdanim.commands.shot import scene_meshes, sketch
 from usdanim.sketch.trajectory import SceneRays
 from usdanim.usd.check import check
 from usdanim.usd.read import open_stage
@@ -150,7 +150,7 @@ def test_sketch_over_a_real_scan_from_one_of_its_own_views(tmp_path):
     """7-Scenes redkitchen: build, then a stroke drawn on frame 150's view (its pose in the stage frame)."""
     from conftest import shared_data
 
-    from usdanim.build import build
+    from usdanim.commands.build import build
     from usdanim.usd.read import scan_to_stage
 
     scan = shared_data("rgbd/7scenes_redkitchen_0-299")

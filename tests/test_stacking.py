@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from usdanim.scene.proxies import sample_faces
-from usdanim.scene.stacking import foot, standing_on_it
+from usdanim.proxies.object_proxy import sample_faces
+from usdanim.proxies.stacking import foot, standing_on_it
 
 
 def _box(lo, hi) -> trimesh.Trimesh:

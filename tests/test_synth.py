@@ -260,9 +260,9 @@ def test_every_true_part_is_a_closed_solid_facing_outwards(synth_scan):
     """Each part of the true mesh (a box, a cylinder) is closed with its faces wound outwards, so that a viewer
     culling back faces shows it and a mesh boolean measures its volume (the boxes were wound inwards: -9.7 L for
     a chair seat of 9.7 L)."""
-    from usdanim.evaluation import _parts
-    from usdanim.scene.facet_fit import mesh_to_manifold
-    from usdanim.scene.mesh import TriMesh
+    from usdanim.commands.evaluation import _parts
+    from usdanim.geometry import TriMesh
+    from usdanim.proxies.facet_fit import mesh_to_manifold
 
     mesh = read_ply(synth_scan / "ground_truth" / "mesh.ply")
     parts = _parts(TriMesh(mesh["vertices"], mesh["faces"]))

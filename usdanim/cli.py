@@ -65,8 +65,8 @@ def build(
     proxy_faces: int,
 ) -> None:
     """Fuse the scan folder SCAN into OUT/scene.usda: mesh, gravity, floor, planes, objects and proxies."""
-    from .build import BuildOptions
-    from .build import build as run_build
+    from .commands.build import BuildOptions
+    from .commands.build import build as run_build
 
     options = BuildOptions(voxel_size, frame_step, depth_scale, depth_max, device, skip_corrupt, proxy_voxel_size,
                            proxy_faces)  # fmt: skip
@@ -82,7 +82,7 @@ def eval_command(out: Path, scan: Path) -> None:
     """Metrics of the stage in OUT against SCAN/ground_truth (scans made by synth), as JSON on stdout."""
     import json
 
-    from .evaluation import evaluate
+    from .commands.evaluation import evaluate
 
     click.echo(json.dumps(evaluate(out, scan), indent=2, sort_keys=True))
 
@@ -94,7 +94,7 @@ def eval_command(out: Path, scan: Path) -> None:
 @click.option("--recognizer", type=click.Choice(["dollar", "protractor"]), default="dollar", show_default=True)
 def sketch_command(stage: Path, strokes: Path, name: str, recognizer: str) -> None:
     """Turn the strokes in STROKES into an avatar animation over STAGE (a build's scene.usda)."""
-    from .shot import sketch
+    from .commands.shot import sketch
 
     start = time.perf_counter()
     path = sketch(stage, strokes, name, recognizer)
@@ -246,7 +246,7 @@ def diff_command(a: Path, b: Path, full: bool) -> None:
 @click.option("--every", type=click.IntRange(min=1), default=2, show_default=True, help="Render every N-th frame.")
 def preview_command(stage: Path, out: Path, proxies: bool, every: int) -> None:
     """Render STAGE offscreen: scan (or proxies), stroke paths and the skinned avatar."""
-    from .preview import preview
+    from .commands.preview import preview
 
     info(f"preview: {preview(stage, out, proxies, every=every)}")
 
@@ -257,7 +257,7 @@ def preview_command(stage: Path, out: Path, proxies: bool, every: int) -> None:
 @click.option("--frames", type=click.IntRange(min=20), default=150, show_default=True)
 def demo_command(out: Path, seed: int, frames: int) -> None:
     """The whole pipeline on built-in data: synth → build → sketch (all six motions) → check → preview."""
-    from .demo import run_demo
+    from .commands.demo import run_demo
 
     paths = run_demo(out, seed, frames)
     shot = paths["shot"].resolve()

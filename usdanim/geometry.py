@@ -1,4 +1,4 @@
-"""The plain-data triangle mesh every scene step passes around."""
+"""Geometry every step shares: the plain-data triangle mesh, and points inside a convex hull."""
 
 from __future__ import annotations
 
@@ -80,3 +80,14 @@ def smoothed_face_normals(mesh: TriMesh, iterations: int = 2) -> np.ndarray:
         normals = vertex[mesh.faces].sum(axis=1)
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-20)[:, None]
     return normals
+
+
+def in_hull(points: np.ndarray, of: np.ndarray) -> np.ndarray:
+    """(n,) bool: the points (n, d) inside the convex hull of the points ``of`` (m, d); all False where those span
+    no d-dimensional hull (too few, or flat)."""
+    from scipy.spatial import ConvexHull, Delaunay, QhullError
+
+    try:
+        return Delaunay(of[ConvexHull(of).vertices]).find_simplex(points) >= 0
+    except (QhullError, ValueError):
+        return np.zeros(len(points), dtype=bool)

@@ -11,22 +11,22 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import staged_directory
-from .errors import InputError
-from .progress import info, status, track
-from .scan.reader import ReadOptions, ScanFolder
-from .scene.fusion import FusionOptions, TsdfFusion
-from .scene.gravity import Alignment, align
-from .scene.instances import InstanceMap, InstanceOptions
-from .scene.labels import AGAINST_WALL, BOARDS, SOLID, normalize
-from .scene.mesh import TriMesh
-from .scene.objects import SceneObject, assign_faces, make_objects
-from .scene.plane_classes import classify_planes, transform_plane
-from .scene.planes import PlaneOptions, PlaneSegmentation, segment_planes
-from .scene.proxies import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
-from .scene.repeats import completed_by_twin, proxy_surface
-from .scene.room_proxies import RoomPart, room_parts
-from .scene.stacking import foot, standing_on_it
+from ..atomic import staged_directory
+from ..errors import InputError
+from ..geometry import TriMesh
+from ..objects.instances import InstanceMap, InstanceOptions
+from ..objects.labels import AGAINST_WALL, BOARDS, SOLID, normalize
+from ..objects.scene_objects import SceneObject, assign_faces, make_objects
+from ..progress import info, status, track
+from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
+from ..proxies.repeats import completed_by_twin, proxy_surface
+from ..proxies.room_proxies import RoomPart, room_parts
+from ..proxies.stacking import foot, standing_on_it
+from ..reconstruction.fusion import FusionOptions, TsdfFusion
+from ..reconstruction.gravity import Alignment, align
+from ..reconstruction.plane_classes import classify_planes, transform_plane
+from ..reconstruction.planes import PlaneOptions, PlaneSegmentation, segment_planes
+from ..scan.reader import ReadOptions, ScanFolder
 
 
 @dataclass(frozen=True)
@@ -211,10 +211,10 @@ def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, block
 
 def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str) -> Path:
     """Write ``scene.usda`` and its layers into ``out`` atomically (a failure leaves ``out`` untouched)."""
-    from .usd.layout import OBJECTS_LAYER, PLANES_LAYER, PROXIES_LAYER, SCAN_LAYER, SCENE
-    from .usd.objects_layer import write_objects_layer
-    from .usd.proxies_layer import write_proxies_layer
-    from .usd.scene_layers import write_planes_layer, write_root, write_scan_layer
+    from ..usd.layout import OBJECTS_LAYER, PLANES_LAYER, PROXIES_LAYER, SCAN_LAYER, SCENE
+    from ..usd.objects_layer import write_objects_layer
+    from ..usd.proxies_layer import write_proxies_layer
+    from ..usd.scene_layers import write_planes_layer, write_root, write_scan_layer
 
     out = Path(out)
     with staged_directory(out) as stage_dir, status("build: writing the stage"):

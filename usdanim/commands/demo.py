@@ -8,23 +8,23 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_text
-from .errors import UsdanimError
-from .progress import info
+from ..atomic import write_text
+from ..errors import UsdanimError
+from ..progress import info
 
 
 def run_demo(out: str | Path = "demo", seed: int = 3, frames: int = 150) -> dict[str, Path]:
     from pxr import UsdGeom
 
+    from ..sketch.strokes import stroke_set_to_json
+    from ..sketch.trajectory import SceneRays
+    from ..synth.generate import SynthOptions, synthesize
+    from ..usd.check import check
+    from ..usd.read import open_stage
     from .build import BuildOptions, build
     from .demo_strokes import demo_strokes
     from .preview import preview
     from .shot import scene_meshes, sketch
-    from .sketch.strokes import stroke_set_to_json
-    from .sketch.trajectory import SceneRays
-    from .synth.generate import SynthOptions, synthesize
-    from .usd.check import check
-    from .usd.read import open_stage
 
     out = Path(out)
     start = time.perf_counter()

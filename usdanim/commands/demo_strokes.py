@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .sketch.strokes import Camera, Stroke, StrokeSet
-from .sketch.trajectory import SceneRays
+from ..sketch.strokes import Camera, Stroke, StrokeSet
+from ..sketch.trajectory import SceneRays
 
 WIDTH, HEIGHT = 1280, 720
 

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .open3d_lib import open3d
-from .scene.mesh import TriMesh
-from .scene.raycast import distances_to_mesh, raycasting_scene
-from .synth.ply import read_ply
+from ..errors import InputError
+from ..geometry import TriMesh
+from ..open3d_lib import open3d
+from ..reconstruction.raycast import distances_to_mesh, raycasting_scene
+from ..synth.ply import read_ply
 
 
 def load_ground_truth(scan: str | Path) -> tuple[dict, TriMesh, np.ndarray, np.ndarray]:
@@ -79,7 +79,7 @@ def object_metrics(predicted: dict[str, tuple[str, np.ndarray]], truth_faces: np
     """Precision, recall, label accuracy and mean IoU of predicted objects (name → (label, faces)) against the
     true objects transferred onto the same mesh; a prediction matches a true object at face-set IoU ≥ 0.5
     (greedy, best IoU first). True objects with fewer than ``min_true_faces`` reconstructed faces are unseen."""
-    from .scene.labels import normalize
+    from ..objects.labels import normalize
 
     true_sets = {o["id"]: np.nonzero(truth_faces == o["id"])[0] for o in summary["objects"]}
     true_labels = {o["id"]: normalize(o["label"]) for o in summary["objects"]}
@@ -122,7 +122,7 @@ def _occupancy(mesh: TriMesh, points: np.ndarray) -> np.ndarray:
 
 def _parts(mesh: TriMesh) -> list[TriMesh]:
     """Vertex-connected components (the synthetic objects are unions of closed parts)."""
-    from .scene.fusion import face_components
+    from ..reconstruction.fusion import face_components
 
     comp = face_components(mesh.faces, len(mesh.vertices))
     return [TriMesh(mesh.vertices, mesh.faces[comp == c]) for c in np.unique(comp)]
@@ -130,7 +130,7 @@ def _parts(mesh: TriMesh) -> list[TriMesh]:
 
 def _solid(mesh: TriMesh):
     """A closed mesh as a manifold3d solid of positive volume (either winding), None if it is not closed."""
-    from .scene.facet_fit import mesh_to_manifold
+    from ..proxies.facet_fit import mesh_to_manifold
 
     solid = mesh_to_manifold(mesh.vertices, mesh.faces)
     if solid is not None and solid.volume() < 0:
@@ -176,14 +176,14 @@ def proxy_metrics(proxy: TriMesh, truth: TriMesh, voxel: float) -> dict[str, flo
 
 def evaluate(out: str | Path, scan: str | Path) -> dict:
     """All metrics of the stage in ``out`` against ``scan``'s ground truth."""
-    from .progress import status
+    from ..progress import status
 
     with status("eval: measuring against the ground truth"):
         return _evaluate(out, scan)
 
 
 def _evaluate(out: str | Path, scan: str | Path) -> dict:
-    from .usd.read import open_stage, scan_mesh, scan_to_stage
+    from ..usd.read import open_stage, scan_mesh, scan_to_stage
 
     stage_path = Path(out) / "scene.usda" if Path(out).is_dir() else Path(out)
     stage = open_stage(stage_path)
@@ -191,7 +191,7 @@ def _evaluate(out: str | Path, scan: str | Path) -> dict:
     summary, truth, observed, truth_instance = load_ground_truth(scan)
     recon_scan = scan_mesh(stage).transformed(np.linalg.inv(m))
     result = {"mesh": mesh_metrics(recon_scan, truth, observed), "floor": floor_metrics(m, summary)}
-    from .usd.read import objects as read_objects
+    from ..usd.read import objects as read_objects
 
     predicted = read_objects(stage)
     if predicted is not None:
@@ -223,7 +223,7 @@ def _all_proxy_metrics(stage, predicted, truth_faces, summary, m, truth_mesh: Tr
     """Per matched object: watertight, faces, volume IoU, p95 distance (its true object is the best-IoU one)."""
     import trimesh
 
-    from .usd.read import proxy_mesh
+    from ..usd.read import proxy_mesh
 
     voxel = float(stage.GetRootLayer().customLayerData["usdanim:options"].get("proxy_voxel_size", 0.05))
     out = {}

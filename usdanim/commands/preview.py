@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import temporary_path
-from .errors import InputError
-from .progress import track
+from ..atomic import temporary_path
+from ..errors import InputError
+from ..progress import track
 
 
 def _faces_pv(faces: np.ndarray) -> np.ndarray:
@@ -24,9 +24,9 @@ def preview(stage_path: str | Path, out: str | Path, proxies: bool = False, size
     import pyvista as pv
     from pxr import UsdGeom
 
-    from .usd.layout import ROOM, SKETCH
-    from .usd.read import collision_meshes, open_stage, scan_mesh
-    from .usd.skinning import SkinnedBody
+    from ..usd.layout import ROOM, SKETCH
+    from ..usd.read import collision_meshes, open_stage, scan_mesh
+    from ..usd.skinning import SkinnedBody
 
     out = Path(out)
     kind = out.suffix.lower()

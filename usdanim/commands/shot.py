@@ -8,20 +8,20 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .anim.compose import Animation, Segment, compose
-from .anim.skeleton import body, skeleton
-from .atomic import staged_directory
-from .errors import InputError
-from .progress import info
-from .sketch.recognize import MotionRecognizer
-from .sketch.strokes import Stroke, load_strokes
-from .sketch.trajectory import SceneRays, Trajectory, ground_path, in_air_path
-from .types import IN_AIR_MOTIONS
+from ..anim.compose import Animation, Segment, compose
+from ..anim.skeleton import body, skeleton
+from ..atomic import staged_directory
+from ..errors import InputError
+from ..progress import info
+from ..sketch.recognize import MotionRecognizer
+from ..sketch.strokes import Stroke, load_strokes
+from ..sketch.trajectory import SceneRays, Trajectory, ground_path, in_air_path
+from ..types import IN_AIR_MOTIONS
 
 
 def scene_meshes(stage) -> list:
     """The scan mesh and every collision proxy of the stage, stage frame: what strokes land on."""
-    from .usd.read import collision_meshes, scan_mesh
+    from ..usd.read import collision_meshes, scan_mesh
 
     return [scan_mesh(stage)] + [mesh for _, mesh in collision_meshes(stage)]
 
@@ -50,8 +50,8 @@ def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot",
            timings: dict[str, float] | None = None) -> Path:  # fmt: skip
     """Make the shot ``name`` from a strokes file over the stage at ``stage_path`` (a build's scene.usda).
     ``timings``, when given, receives the seconds of each step."""
-    from .usd.read import open_stage
-    from .usd.shot_layers import StrokeRecord, write_animation_layer, write_shot_root, write_strokes_layer
+    from ..usd.read import open_stage
+    from ..usd.shot_layers import StrokeRecord, write_animation_layer, write_shot_root, write_strokes_layer
 
     timings = {} if timings is None else timings
     t = time.perf_counter()

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import fast_simplification
 import numpy as np
 
-from ..demo_strokes import corner_camera
-from ..scene.mesh import TriMesh
+from ..commands.demo_strokes import corner_camera
+from ..geometry import TriMesh
 from ..sketch.strokes import Camera
 
 DISPLAY_FACES = 150_000  # the still view: a GPU browser draws this many faces at once

@@ -19,8 +19,8 @@ import numpy as np
 
 from ..anim.skeleton import body, skeleton
 from ..atomic import write_text
+from ..commands.shot import compose_shot, scene_meshes, sketch, stroke_motion
 from ..errors import InputError, UsdanimError
-from ..shot import compose_shot, scene_meshes, sketch, stroke_motion
 from ..sketch.recognize import MotionRecognizer
 from ..sketch.strokes import camera_from_json, load_strokes, parse_strokes
 from ..sketch.templates import add_template, user_dir

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry import in_hull
 from ..scan.detections import FrameDetections
 from .association import assign, iou_matrix
 from .labels import is_structure, normalize
-from .voxel_fill import in_hull
 
 MAX_SPLAT = 3  # cells: a voxel's footprint is splatted at most this far from its centre's cell
 

@@ -8,7 +8,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .voxel_fill import FreeSpace, thin_index
+from .free_space import FreeSpace
+from .voxel_fill import thin_index
 
 MIN_POINTS = 40  # upward points of a board top, at least
 MIN_SIDE = 0.10  # m: a board is at least this wide both ways

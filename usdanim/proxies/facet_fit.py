@@ -7,8 +7,9 @@ import manifold3d as m3
 import numpy as np
 from scipy import ndimage
 
-from .mesh import TriMesh
-from .voxel_fill import FreeSpace, shadows, thin_out
+from ..geometry import TriMesh
+from .free_space import FreeSpace
+from .voxel_fill import shadows, thin_out
 
 # A facet moves when this share of it saw the surface. At 1/3, half-seen facets (a chair's back, a bin's side) stayed
 # on the voxel face: mean volume IoU over 33 synth objects 0.663 at 1/3, 0.669 at 1/5, 0.665 at 1/8.

@@ -26,7 +26,8 @@
    closed result of three implementations that keeps most of the solid: ``_decimate``), and only if none stays
    closed, with growing tolerance.
 
-Step 1 lives in ``voxel_fill``, step 4 in ``facet_fit``. An object built of boards (``ProxyOptions.boards``: a
+Step 0's grid lives in ``grid``, step 1 in ``voxel_fill`` (what the frames saw through: ``free_space``), steps 2, 3
+and 5 and the cuts in ``solid``, step 4 in ``facet_fit``. An object built of boards (``ProxyOptions.boards``: a
 bookcase) is one box per board instead (``assembly``), where its boards account for its scan.
 """
 
@@ -39,43 +40,36 @@ from dataclasses import dataclass
 import manifold3d as m3
 import numpy as np
 
-from ..open3d_lib import open3d
+from ..geometry import TriMesh
 from .assembly import board_assembly
 from .boards import board_thickness, part_thickness
 from .facet_fit import fit_to_scan, manifold_to_mesh, mesh_to_manifold, trim_to_hull
-from .mesh import TriMesh
-from .raycast import distances_to_mesh
-from .revolve import circle_centre, revolved_side, revolved_solid, round_sections, vertical_axis
-from .symmetry import mirrored_unseen
-from .voxel_fill import (
-    STRUCTURE_MARGIN,
-    FreeSpace,
-    hidden_corner_box,
-    is_wall,
-    main_cluster,
-    on_planes,
-    resting_on,
-    seen_through,
-    solid_voxels,
-    thin_index,
-    thin_out,
+from .free_space import FreeSpace, seen_through
+from .grid import (
+    _yaw_matrix,
+    flattest_yaw,
+    grid_offset,
+    object_yaw,
 )
+from .revolve import circle_centre, revolved_side, revolved_solid, round_sections, vertical_axis
+from .solid import (
+    _backing_walls,
+    _boxes,
+    _closed_within,
+    _cut_at,
+    _cut_at_walls,
+    _decimate,
+    _room_side,
+    closed_surface,
+    onto_floor,
+    union_of_boxes,
+)
+from .symmetry import mirrored_unseen
+from .voxel_fill import STRUCTURE_MARGIN, hidden_corner_box, is_wall, main_cluster, on_planes, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
-EPS = 1e-5
-# object_yaw: synth headings 0.69° off on average refined within 5°, 0.56° within 15°; recentring the window on its
-# mean till it stayed (a mean shift) drifted a 40-frame monitor from 0.45° to 2.7° off
-REFINE = np.radians(15)
-RECTANGULAR = 0.9  # share of its smallest bounding rectangle an object's footprint fills, at least, to square with it
 BOARD_PRIOR = 0.025  # m: a board assembly's board thickness where its edges give none (``boards.board_thickness``)
-# flattest_yaw
-FLAT_REACH = np.radians(2.0)
-FLAT_GAIN = 1.2  # times as flat, at least
-FLAT_STEP = np.radians(0.1)
-FLAT_SPACING = 0.005  # m
-FLAT_BIN = 0.002  # m
-FACING_AXIS = 0.9  # |normal · axis| over this: a point on a side across that axis
 TWIN_GAIN = 0.25  # share of a twin's proxy outside an object's own, at least, for it to complete it (``with_twin``)
 
 
@@ -137,142 +131,6 @@ def sample_faces(vertices: np.ndarray, faces: np.ndarray, spacing: float) -> tup
     points = np.vstack([tri.reshape(-1, 3), samples])
     normals = np.vstack([np.repeat(normal, 3, axis=0), normal[reps]])
     return points, normals
-
-
-def _boxes(solid: np.ndarray, origin: np.ndarray, voxel: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(lo, hi) corners of the solid voxels merged into runs along x. Voxel (i, j, k) spans exactly
-    [origin + (i, j, k) · voxel, origin + (i + 1, j + 1, k + 1) · voxel]: the cubes sit on the voxels that hold the
-    scan points, with no half-voxel shift."""
-    boxes = []
-    edges = np.diff(np.pad(solid.astype(np.int8), ((1, 1), (0, 0), (0, 0))), axis=0)
-    for j, k in zip(*np.nonzero(solid.any(axis=0)), strict=True):
-        starts = np.nonzero(edges[:, j, k] == 1)[0]
-        stops = np.nonzero(edges[:, j, k] == -1)[0]
-        for start, stop in zip(starts, stops, strict=True):
-            lo = origin + np.array([start, j, k]) * voxel
-            hi = origin + np.array([stop, j + 1, k + 1]) * voxel
-            boxes.append((lo, hi))
-    return boxes
-
-
-def union_of_boxes(boxes: list[tuple[np.ndarray, np.ndarray]], quantum: float) -> m3.Manifold:
-    """One manifold from the boxes (each grown by 10 µm), snapped back to the ``quantum`` grid and rebuilt.
-    Box corners must lie on that grid."""
-    cubes = [m3.Manifold.cube((hi - lo + 2 * EPS).tolist()).translate((lo - EPS).tolist()) for lo, hi in boxes]
-    union = m3.Manifold.batch_boolean(cubes, m3.OpType.Add)
-    mesh = manifold_to_mesh(union)
-    rebuilt = mesh_to_manifold(np.round(mesh.vertices / quantum) * quantum, mesh.faces)  # snapped vertices merge
-    return union if rebuilt is None else rebuilt  # snapping made it non-manifold (rare): keep the exact union
-
-
-def object_yaw(normals: np.ndarray, points: np.ndarray | None = None, window: float = np.radians(5),
-               min_share: float = 0.25) -> float:  # fmt: skip
-    """The turn about the vertical (stage +Y, radians in (-π/4, π/4]) that squares an object's sides with the grid:
-    the 4-fold heading that most of its horizontal surface normals (n, 3) lie within ``window`` of (a histogram
-    of 0.5° bins), then the mean of those within ``REFINE`` of it: the fused mesh of a flat side oblique to the
-    TSDF's grid is faceted, its facets' normals in two clusters either side of the side's (a monitor at 54.6°:
-    48° and 62°; the window's peak alone said 50.6°, and a 4 cm screen 4° off fills 0.62 of its proxy, 0.85
-    squared). Where under ``min_share`` of them do (round things: a vase, a
-    lamp; evenly spread headings put 11 % in any window; a table, whose few side faces are its top's 4 cm edges and
-    its legs), the heading of the rectangle round the footprint of its ``points`` (n, 3) if that is a rectangle
-    (``footprint_yaw``), else 0: round things stay on the room's axes. (The 4-fold circular mean of all of them
-    was pulled 2-4° off a chair's sides by its rounded, fused edges.)"""
-    horizontal = np.abs(normals[:, 1]) < 0.3
-    if horizontal.sum() < 20:
-        return 0.0 if points is None else footprint_yaw(points)
-    heading = np.arctan2(normals[horizontal, 2], normals[horizontal, 0])
-    step = np.radians(0.5)
-    bins = int(round(np.pi / 2 / step))
-    counts = np.bincount(np.floor(np.mod(heading, np.pi / 2) / step).astype(np.int64) % bins, minlength=bins)
-    half = int(round(window / step))
-    near = sum(np.roll(counts, k) for k in range(-half, half + 1))  # per 0.5° bin: normals within the window
-    if near.max() < min_share * len(heading):
-        return 0.0 if points is None else footprint_yaw(points)
-    top = near == near.max()  # one bin, or on a clean mesh a plateau of equal windows round one bin: its middle
-    peak = int(np.argmax(top))
-    left = next(k for k in range(bins) if not top[(peak - k - 1) % bins])
-    right = next(k for k in range(bins) if not top[(peak + k + 1) % bins])
-    best = (peak + (right - left) / 2 + 0.5) * step
-    offset = np.angle(np.exp(4j * (heading - best))) / 4  # (-π/4, π/4] from the nearest of the 4 axes at best
-    near_best = np.abs(offset) < REFINE  # the fused surface's facets straddle a side's heading: take them all in
-    return float(np.angle(np.exp(4j * (best + offset[near_best].mean()))) / 4)
-
-
-def footprint_yaw(points: np.ndarray, min_fill: float = RECTANGULAR) -> float:
-    """The heading (radians in (-π/4, π/4]) of the smallest rectangle round the footprint (X-Z) of an object's
-    points (n, 3; its main part, ``voxel_fill.main_cluster`` on 5 cm cells), if the footprint's convex hull fills
-    ``min_fill`` of that rectangle (a table's top: 0.97-1; a disc: 0.79); else 0."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    main = main_cluster(np.floor(points / 0.05).astype(np.int64))
-    flat = thin_out(points[main], 0.01)[:, [0, 2]]
-    try:
-        hull = ConvexHull(flat)
-    except (QhullError, ValueError):
-        return 0.0
-    corners = flat[hull.vertices]
-    best, best_area = 0.0, np.inf
-    for edge in np.roll(corners, -1, axis=0) - corners:  # the smallest rectangle has a side along a hull edge
-        t = np.arctan2(edge[1], edge[0])
-        u, v = corners @ np.array([np.cos(t), np.sin(t)]), corners @ np.array([-np.sin(t), np.cos(t)])
-        area = float(np.ptp(u) * np.ptp(v))
-        if area < best_area - 1e-12:
-            best, best_area = float(np.angle(np.exp(4j * t)) / 4), area
-    return best if hull.volume >= min_fill * best_area else 0.0
-
-
-def flattest_yaw(points: np.ndarray, normals: np.ndarray, around: float) -> float:
-    """The turn about the vertical (radians) within ``FLAT_REACH`` of ``around`` (``object_yaw``'s), in
-    ``FLAT_STEP`` steps, that lays the object's sides flattest, where it lays them ``FLAT_GAIN`` times as flat
-    as ``around`` does (else ``around``): of the points (n, 3; thinned to ``FLAT_SPACING``) whose normals (n, 3)
-    face along x or z in the turned frame, the counts per ``FLAT_BIN`` of position along that axis, squared,
-    summed, over the points. Where a side's facets lean off its plane the normals mislead: ``object_yaw`` was 0.9-2.6°
-    off seven synth chairs, monitors and bookcases, this within 0.6° (a 1 m bookcase back 1° off spreads over
-    1.7 cm, more than half its boards' thickness); a monitor and a table whose sides it laid only 1.1 times as flat
-    it would have put 0.4-0.8° farther off."""
-    keep = thin_index(points, FLAT_SPACING)
-    points, normals = points[keep], normals[keep]
-    steps = np.arange(-FLAT_REACH, FLAT_REACH + 1e-9, FLAT_STEP)
-    scores = np.zeros(len(steps))
-    for k, step in enumerate(steps):
-        r = _yaw_matrix(around + step)
-        turned, facing = points @ r.T, normals @ r.T
-        for axis in (0, 2):
-            along = turned[np.abs(facing[:, axis]) > FACING_AXIS, axis]
-            if len(along):
-                counts = np.bincount(np.floor((along - along.min()) / FLAT_BIN).astype(np.int64))
-                scores[k] += float(np.sum(counts.astype(np.float64) ** 2)) / len(along)
-    best = int(np.argmax(scores))
-    at = int(np.argmin(np.abs(steps)))  # around itself
-    if scores[at] > 0 and scores[best] >= FLAT_GAIN * scores[at]:
-        return float(around + steps[best])
-    return around  # as flat, or no sides to go by
-
-
-def _yaw_matrix(theta: float) -> np.ndarray:
-    """(3, 3) rotation about +Y by ``theta`` that takes a heading theta (in the X-Z plane, atan2(z, x)) to 0."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def grid_offset(points: np.ndarray, normals: np.ndarray, voxel: float, steps: int = 10,
-                margin: float = 0.2) -> np.ndarray:  # fmt: skip
-    """(3,) where to start the voxel grid (a shift in [0, voxel) per axis) so that few flat surfaces lie near a
-    voxel boundary: a seat top at 0.45 m on a 5 cm grid spills its noise into a layer of voxels above it that the
-    facet fit can pull back by at most 0.9 voxel. For each axis, the shift (in ``steps``) that puts fewest surface
-    points (n, 3) facing along that axis (normals (n, 3)) within ``margin`` (of a voxel) of a boundary."""
-    shift = np.zeros(3)
-    candidates = np.arange(steps) * voxel / steps
-    for axis in range(3):
-        facing = points[np.abs(normals[:, axis]) > 0.8, axis]
-        if len(facing) == 0:
-            continue
-        bad = []
-        for c in candidates:
-            frac = np.mod((facing - c) / voxel, 1.0)
-            bad.append(np.count_nonzero(np.minimum(frac, 1.0 - frac) < margin))
-        shift[axis] = candidates[int(np.argmin(bad))]
-    return shift
 
 
 def make_proxy(
@@ -414,20 +272,6 @@ def _with_round_sections(
     return _closed_within(result, budget)
 
 
-def _closed_within(result: m3.Manifold, budget: int) -> tuple[TriMesh, int] | None:
-    """A boolean's ``result`` simplified losslessly, and decimated where that is over the face ``budget``: (its mesh,
-    its genus), or None where it is not a closed manifold within budget."""
-    if result.status() != m3.Error.NoError or result.is_empty():
-        return None
-    simple = result.simplify(1e-6)
-    if simple.num_tri() > budget:
-        simple, _ = _decimate(simple, budget)
-        if simple is None:
-            return None
-    out = manifold_to_mesh(simple)
-    return (out, simple.genus()) if closed_surface(out) else None
-
-
 def with_twin(mesh: TriMesh, twin: TriMesh, blockers: list[tuple[np.ndarray, float]], budget: int,
               min_gain: float = TWIN_GAIN) -> tuple[TriMesh, int] | None:  # fmt: skip
     """The proxy of another instance of an object's label brought onto it (``twin``, stage frame:
@@ -525,129 +369,3 @@ def _make_proxy(
     if chosen is None:  # last resort: the convex hull (always closed, within budget for any voxel object)
         chosen, tolerance = m3.Manifold.batch_hull([manifold]), float("inf")
     return Proxy(manifold_to_mesh(chosen), int(solid.sum()), tolerance, time.perf_counter() - start, chosen.genus())
-
-
-def _cut_at_walls(manifold: m3.Manifold, blockers: list[tuple[np.ndarray, float]]) -> m3.Manifold:
-    """The proxy cut at the planes of the walls among the ``blockers`` (normal, offset; grid frame): its voxels
-    reach into the wall by up to 60 % of one (``voxel_fill.WALL_CLEARANCE``) so that what stands against it keeps
-    its back."""
-    return _cut_at(manifold, [(normal, offset) for normal, offset in blockers if is_wall(normal)])
-
-
-def _cut_at(manifold: m3.Manifold, blockers: list[tuple[np.ndarray, float]]) -> m3.Manifold:
-    """The proxy cut to the room side of each of the ``blockers`` (normal, offset) in turn, but for a cut that would
-    leave nothing."""
-    for normal, offset in blockers:
-        cut = _room_side(manifold, normal, offset)
-        if not cut.is_empty():
-            manifold = cut
-    return manifold
-
-
-def _room_side(manifold: m3.Manifold, normal: np.ndarray, offset: float) -> m3.Manifold:
-    """What of the manifold lies on the room side of a blocker plane (unit ``normal`` (3,) into the room; normal ·
-    p >= ``offset``)."""
-    return manifold.trim_by_plane(np.asarray(normal, dtype=np.float64).tolist(), float(offset))
-
-
-def _backing_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], reach: float = 0.6,
-                   corner: float = 0.1) -> list[tuple[np.ndarray, float]]:  # fmt: skip
-    """The walls (blockers with a horizontal normal) an object stands against: the nearest one by the 5th
-    percentile of its points' distances (n, 3; a few points of a wall its mask took in do not count), if within
-    ``reach``, and any other as near within ``corner`` m (a corner unit). A sofa 40 cm from a side wall is not
-    filled out to it (seed 29: 9 cm past its arm where the depth frames saw nothing, p95 4.3 voxels)."""
-    walls = [(n, d) for n, d in blockers if is_wall(n)]
-    if not walls or len(points) == 0:
-        return []
-    near = np.array([np.percentile(points @ n - d, 5) for n, d in walls])
-    return [w for w, q in zip(walls, near, strict=True) if q < reach and q <= near.min() + corner]
-
-
-def onto_floor(manifold: m3.Manifold, floors: list[tuple[np.ndarray, float]], voxel: float) -> m3.Manifold:
-    """The proxy's lowest vertices moved onto the floor when they lie within (-0.5, 0.8) voxel of it: a grid that
-    does not start at the floor (``grid_offset``) leaves what stands on the floor up to 4 cm short of it, or 1 cm
-    into it. Floors: (normal (3,) ≈ +Y, offset). The proxy itself when the moved surface is not a manifold."""
-    if not floors:
-        return manifold
-    normal, offset = floors[0]
-    mesh = manifold_to_mesh(manifold)
-    height = mesh.vertices @ normal - offset
-    low = height.min()
-    if not -0.5 * voxel < low < 0.8 * voxel:
-        return manifold
-    lowest = height < low + 1e-4
-    vertices = mesh.vertices.copy()
-    vertices[lowest] -= height[lowest, None] * normal
-    moved = mesh_to_manifold(vertices, mesh.faces)
-    return manifold if moved is None else moved
-
-
-def _decimate(manifold: m3.Manifold, budget: int) -> tuple[m3.Manifold | None, float]:
-    """Quadric edge collapse to just under ``budget`` triangles, rebuilt as a manifold: of the results of three
-    implementations that are closed manifolds within budget (Open3D's, VTK's with its volume-preserving constraint,
-    fast-simplification's), the one that keeps most of the solid (volume IoU with it); (None, 0) when none is.
-    Error-ordered collapse keeps thin parts (a table top, a chair leg) that a uniform tolerance large enough for the
-    budget would flatten, and the implementations differ most on them (a bookcase's 2.5 cm boards from 1404
-    triangles: IoU 0.96, -, 0.74). The tolerance returned is the largest distance of the result's vertices from the
-    surface before decimation (m)."""
-    mesh = manifold_to_mesh(manifold)
-    target = int(0.95 * budget)
-    best, best_mesh, best_iou = None, None, -1.0
-    for simplify in (_open3d_quadric, _vtk_quadric, _fast_quadric):
-        vertices, faces = simplify(mesh, target)
-        result = mesh_to_manifold(vertices, faces) if len(faces) else None
-        if result is None or result.num_tri() > budget:
-            continue
-        out = manifold_to_mesh(result)
-        if not closed_surface(out):
-            continue
-        common = (result ^ manifold).volume()  # ^: intersection
-        iou = common / max(result.volume() + manifold.volume() - common, 1e-12)
-        if iou > best_iou:
-            best, best_mesh, best_iou = result, out, iou
-    if best is None:
-        return None, 0.0
-    return best, float(distances_to_mesh(best_mesh.vertices, mesh).max())
-
-
-def _open3d_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
-    """Open3D's quadric decimation of ``mesh`` to ``target`` triangles: (vertices (n, 3), triangles (m, 3))."""
-    o3d = open3d()
-    legacy = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
-                                       o3d.utility.Vector3iVector(mesh.faces.astype(np.int32)))  # fmt: skip
-    out = legacy.simplify_quadric_decimation(target)
-    return np.asarray(out.vertices), np.asarray(out.triangles)
-
-
-def _vtk_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
-    """VTK's quadric decimation with its volume-preserving constraint (``vtkQuadricDecimation``) to ``target``
-    triangles."""
-    import pyvista as pv
-
-    poly = pv.PolyData(mesh.vertices, np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel())
-    out = poly.decimate(1.0 - target / len(mesh.faces), volume_preservation=True)
-    return np.asarray(out.points, dtype=np.float64), out.faces.reshape(-1, 4)[:, 1:]
-
-
-def _fast_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
-    """fast-simplification's quadric decimation (aggressiveness 7) to ``target`` triangles."""
-    import fast_simplification
-
-    return fast_simplification.simplify(mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32),
-                                        target_reduction=1.0 - target / len(mesh.faces), agg=7)  # fmt: skip
-
-
-def closed_surface(mesh: TriMesh) -> bool:
-    """Every edge has exactly two faces, used once in each direction: a closed, consistently oriented surface.
-    (Parts that touch at a vertex or an edge keep their own vertices, as manifold3d writes them.)"""
-    if len(mesh.faces) == 0:
-        return False
-    f = mesh.faces
-    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    if np.any(directed[:, 0] == directed[:, 1]):
-        return False
-    uniq, counts = np.unique(directed, axis=0, return_counts=True)
-    if np.any(counts != 1):
-        return False  # an edge used twice in one direction: non-manifold or inconsistent
-    reverse = {tuple(e) for e in uniq[:, ::-1].tolist()}
-    return all(tuple(e) in reverse for e in uniq.tolist())

@@ -16,9 +16,11 @@ from scipy import ndimage
 from scipy.signal import fftconvolve
 from scipy.spatial import cKDTree
 
-from .mesh import TriMesh
-from .proxies import Proxy, _yaw_matrix, sample_faces, with_twin
-from .voxel_fill import FreeSpace, main_cluster, resting_on, thin_index
+from ..geometry import TriMesh
+from .free_space import FreeSpace
+from .grid import _yaw_matrix
+from .object_proxy import Proxy, sample_faces, with_twin
+from .voxel_fill import main_cluster, resting_on, thin_index
 
 CELL = 0.02  # m: the registration's grid, and the spacing the points are thinned to
 TURNS = np.radians(np.arange(0.0, 360.0, 5.0))  # coarse turns tried; the fine turn is the refinement's
@@ -77,7 +79,7 @@ def main_part(points: np.ndarray, normals: np.ndarray, voxel: float) -> tuple[np
 
 
 def turn_matrix(turn: float) -> np.ndarray:
-    """(3, 3): the turn about +Y by ``turn`` radians, from +X towards +Z (``proxies._yaw_matrix`` turns the other
+    """(3, 3): the turn about +Y by ``turn`` radians, from +X towards +Z (``grid._yaw_matrix`` turns the other
     way, heading ``theta`` to 0)."""
     return _yaw_matrix(-turn)
 
@@ -300,8 +302,9 @@ def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twi
                       budget: int, surfaces: list[Surface] | None = None) -> Proxy | None:  # fmt: skip
     """An object's ``proxy`` replaced by the proxy of the one of its ``twins`` (the proxies of the other instances of
     its label) that completes it, brought onto it (``twin_placement`` of its surface ``points`` (n, 3; ``normals``
-    (n, 3)) onto each twin's ``proxy_surface``, given in ``surfaces`` where the caller has them; ``proxies.with_twin``:
-    cut to the room side of the ``blockers``, within the face ``budget``; its voxel count and tolerance the twin's);
+    (n, 3)) onto each twin's ``proxy_surface``, given in ``surfaces`` where the caller has them;
+    ``object_proxy.with_twin``: cut to the room side of the ``blockers``, within the face ``budget``; its voxel
+    count and tolerance the twin's);
     None where no twin does. Its time: the object's own proxy's and the registration's."""
     start = time.perf_counter()
     part = main_part(points, normals, voxel)

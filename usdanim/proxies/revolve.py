@@ -6,7 +6,7 @@ from __future__ import annotations
 import manifold3d as m3
 import numpy as np
 
-from .voxel_fill import FreeSpace
+from .free_space import FreeSpace
 
 SEGMENTS = 32  # around a solid of revolution
 SEEN_THROUGH = 0.2  # a section whose completed ring the frames saw through this much of is not round all round:

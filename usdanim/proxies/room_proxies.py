@@ -9,9 +9,9 @@ import manifold3d as m3
 import numpy as np
 from scipy import ndimage
 
+from ..geometry import TriMesh
+from ..reconstruction.planes import Plane
 from .facet_fit import manifold_to_mesh
-from .mesh import TriMesh
-from .planes import Plane
 
 THICKNESS = 0.05
 

@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from .voxel_fill import in_hull, resting_on
+from ..geometry import in_hull
+from .voxel_fill import resting_on
 
 FLOOR_LEVEL = 0.05  # m: what stands this low or lower stands on the floor, not on another object
 ABOVE = 0.01  # m: an object's points this far above another's foot, at least, may be that other's

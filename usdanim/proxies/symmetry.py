@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .voxel_fill import FreeSpace, main_cluster, thin_out
+from .free_space import FreeSpace
+from .voxel_fill import main_cluster, thin_out
 
 NEAR = 0.02  # m: a mirrored point this close to a scanned one agrees with it
 # Share of the mirrored points that agree, at least, for a plane of symmetry. Synth chairs agree 0.73-0.95 across,

@@ -4,20 +4,20 @@ wall. Stage frame, metres."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import ndimage
+
+from .free_space import (
+    FreeSpace,
+    _cell_keys,
+)
 
 STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
 FLOOR_CLEARANCE = 0.25  # voxel: voxels whose centre lies under this above the floor are not the object's
 # voxel: nor those whose centre lies more than this behind a wall; the proxy is cut at the wall's plane instead
-# (``proxies._cut_at_walls``): a bookcase's back 1.6 cm off the wall lies in the voxel the wall runs through
+# (``solid._cut_at_walls``): a bookcase's back 1.6 cm off the wall lies in the voxel the wall runs through
 WALL_CLEARANCE = -0.1
 SUPPORT_MARGIN = 0.01  # m: upward faces this close to an object's bottom are what it stands on (``resting_on``)
-SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
-SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette``)
 # boards seen edge-on (``edge_on_boards``)
 EDGE_ON_SHARE = 0.7  # of a layer region's outline shut in by the object, at least
 EDGE_ON_COVER = 0.5  # of a layer region under or over the object's occupied voxels, less than this
@@ -25,146 +25,7 @@ EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
 # share of its box that a boxy object's footprint fills, under which two of its sides seen from one corner say where
 # its hidden two are (``hidden_corner_box``): synth book stacks seen on two sides 0.64-0.65, everything else 0.81-1
 CORNER_FILL = 0.75
-# seen_through: no surface where most frames saw this far past it, voted per cell of this size
-THROUGH_MARGIN = 0.02  # m
-THROUGH_SHARE = 0.5
-THROUGH_CELL = 0.02  # m
 HANGING_SHARE = 0.8  # of a small cluster's cells under the object's main part: it hangs from it (``main_cluster``)
-
-
-@dataclass
-class FreeSpace:
-    """What the depth camera saw through: a subset of the scan's frames, to tell empty space from unseen space.
-
-    depths: (n, h, w) uint16 in 1/depth_scale metres (0 none). world_to_cam: (n, 4, 4) from the stage frame.
-    K: (3, 3) of the depth camera. silhouettes: (n, h, ceil(w / 8)) uint8, bits packed along each row
-    (``np.packbits``): the pixels next to a jump in depth or to a pixel without depth (``_silhouette``; found when
-    not given).
-    """
-
-    depths: np.ndarray
-    world_to_cam: np.ndarray
-    K: np.ndarray
-    depth_scale: float = 1000.0
-    silhouettes: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        if self.silhouettes is None:
-            self.silhouettes = np.stack([np.packbits(_silhouette(d, self.depth_scale), axis=1) for d in self.depths])
-
-    def _pixels(self, points: np.ndarray, world_to_cam: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The points (n, 3) in one frame's camera: ((n, 3) camera coordinates, (n,) depth z, (n,) pixel column u,
-        (n,) row v, (n,) bool: in front of the camera (z > 0.1 m) and inside the image)."""
-        h, w = self.depths.shape[1:]
-        p = points @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
-        z = p[:, 2]
-        ok = z > 0.1
-        u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
-        v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
-        ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        return p, z, u, v, ok
-
-    def _depths_at(self, points: np.ndarray,
-                   at_silhouettes: bool = True) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:  # fmt: skip
-        """Per frame, for the points (n, 3): ((n,) their depth z in it, (n,) float32 the frame's depth at their pixel,
-        (n,) bool: in view, with a depth there, and unless ``at_silhouettes`` not on one of its ``silhouettes``)."""
-        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
-            _, z, u, v, ok = self._pixels(points, m)
-            d = np.zeros(len(points), dtype=np.float32)
-            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            ok &= d > 0
-            if not at_silhouettes:
-                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
-            yield z, d, ok
-
-    def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
-        """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
-        free = np.zeros(len(points), dtype=bool)
-        for z, d, ok in self._depths_at(points):
-            free |= ok & (z < d - margin)
-        return free
-
-    def seen_past_share(self, points: np.ndarray, margin: float, occluded: float = 0.05,
-                        at_silhouettes: bool = True) -> np.ndarray:  # fmt: skip
-        """(n,) the share of the frames that have the point (n, 3) in view, not behind something more than
-        ``occluded`` m in front of it, which saw more than ``margin`` past it (0 where none has it in view): a vote
-        that depth noise does not tip, where ``seen_free``'s any frame of hundreds does. Unless ``at_silhouettes``,
-        a frame has no vote where the point falls on one of its ``silhouettes``: past a 2.5 cm board's edge."""
-        past = np.zeros(len(points))
-        view = np.zeros(len(points))
-        for z, d, ok in self._depths_at(points, at_silhouettes):
-            ok &= d > z - occluded
-            view += ok
-            past += ok & (z < d - margin)
-        return np.where(view > 0, past / np.maximum(view, 1), 0.0)
-
-    def _off_silhouette(self, frame: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """(n,) bool: the pixels (columns ``u``, rows ``v``, (n,) each, in the image) not on the frame's silhouette
-        (bits packed along each row, the first pixel the highest bit)."""
-        assert self.silhouettes is not None
-        return (self.silhouettes[frame][v, u >> 3] >> (7 - (u & 7)).astype(np.uint8)) & 1 == 0
-
-    def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05, min_cos: float = 0.3,
-                        at_silhouettes: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """((n,) m, (n,) int): per point (n, 3) with an outward direction (n, 3), how far in front of the surface
-        the depth frames saw along that direction (negative: behind it), the median over the frames that face
-        it (within acos ``min_cos``) and see it (not behind something else, more than ``occluded`` m in front of
-        it); NaN where none do; and how many did. A median, so depth noise (1-2 cm at 3-4 m) cancels, where a vote
-        of 'saw past it' or not counts every frame whose noise fell on the far side. A frame has no say where the
-        point falls on one of its ``silhouettes`` (unless ``at_silhouettes``): a pixel at the edge of a 4 cm chair
-        leg holds its depth or the floor's, and the leg came out thinner by the pixel's width."""
-        residual = np.full((len(self.depths), len(points)), np.nan, dtype=np.float32)
-        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
-            p, z, u, v, ok = self._pixels(points, m)
-            dist = np.linalg.norm(p, axis=1)
-            cos = -np.einsum("ij,ij->i", p, normals @ m[:3, :3].T) / np.maximum(dist, 1e-9)
-            ok &= cos > min_cos
-            if not ok.any():
-                continue
-            if not at_silhouettes:
-                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
-            d = np.zeros(len(points))
-            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            along = (d - z) * dist / np.where(ok, z, 1) * cos  # the ray's excess, along the outward direction
-            ok &= (d > 0) & (along > -occluded)
-            residual[k, ok] = along[ok]
-        count = np.count_nonzero(np.isfinite(residual), axis=0)
-        out = np.full(len(points), np.nan)
-        if count.any():
-            out[count > 0] = np.nanmedian(residual[:, count > 0], axis=0)
-        return out, count
-
-
-def seen_through(points: np.ndarray, free_space: FreeSpace, cell: float = THROUGH_CELL) -> np.ndarray:
-    """(n,) bool: the surface points (n, 3) that over ``THROUGH_SHARE`` of the depth frames that have them in view
-    (not at one of their silhouettes) saw over ``THROUGH_MARGIN`` past: no surface is there. TSDF fusion leaves one
-    under a chair's seat that no frame faced, 2-4 cm under it (a seat's underside seen from none of them, its front
-    from frames low down that saw under it), which filled a layer of voxels beneath the seat. Voted per ``cell``
-    (its first point's vote): a bed's 160,000 points, every frame, were most of the time of its proxy."""
-    if len(points) == 0:
-        return np.zeros(0, dtype=bool)
-    _, first, inverse = np.unique(_cell_keys(np.floor(points / cell)), return_index=True, return_inverse=True)
-    share = free_space.seen_past_share(points[first], THROUGH_MARGIN, at_silhouettes=False)
-    return share[inverse.ravel()] > THROUGH_SHARE
-
-
-def _silhouette(depth: np.ndarray, scale: float) -> np.ndarray:
-    """(h, w) bool: the pixels of a depth image (h, w; ``scale`` units per metre) next to a neighbour (4-connected)
-    nearer or farther by more than ``SILHOUETTE_JUMP`` + ``SILHOUETTE_GROWTH`` · z² (5 cm at 1 m, 35 cm at 4 m,
-    over the depth noise's growth), or next to one without depth (0)."""
-    d = depth.astype(np.float32) / scale
-    out = np.zeros(d.shape, dtype=bool)
-    for axis in (0, 1):
-        a = np.take(d, np.arange(d.shape[axis] - 1), axis=axis)
-        b = np.take(d, np.arange(1, d.shape[axis]), axis=axis)
-        far = np.maximum(a, b)
-        edge = (np.abs(a - b) > SILHOUETTE_JUMP + SILHOUETTE_GROWTH * far * far) | (a == 0) | (b == 0)
-        lo = [slice(None)] * 2
-        hi = [slice(None)] * 2
-        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
-        out[tuple(lo)] |= edge
-        out[tuple(hi)] |= edge
-    return out
 
 
 def shadows(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float,
@@ -405,26 +266,6 @@ def thin_index(points: np.ndarray, spacing: float) -> np.ndarray:
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
     return np.unique(_cell_keys(np.round(points / spacing)), return_index=True)[1]
-
-
-def _cell_keys(cells: np.ndarray) -> np.ndarray:
-    """(n,) int64: one key per integer cell index (n, 3; of any numeric type), ordered as the cells (x, then y,
-    then z); equal cells, equal keys."""
-    cells = cells.astype(np.int64)
-    cells -= cells.min(axis=0)
-    size = cells.max(axis=0) + 1
-    return (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]
-
-
-def in_hull(points: np.ndarray, of: np.ndarray) -> np.ndarray:
-    """(n,) bool: the points (n, d) inside the convex hull of the points ``of`` (m, d); all False where those span
-    no d-dimensional hull (too few, or flat)."""
-    from scipy.spatial import ConvexHull, Delaunay, QhullError
-
-    try:
-        return Delaunay(of[ConvexHull(of).vertices]).find_simplex(points) >= 0
-    except (QhullError, ValueError):
-        return np.zeros(len(points), dtype=bool)
 
 
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import TriMesh, canonical_order
 from ..open3d_lib import open3d
 from ..scan.reader import Frame
-from .mesh import TriMesh, canonical_order
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UsdanimError
-from .mesh import TriMesh
+from ..geometry import TriMesh
 from .planes import Plane, PlaneSegmentation
 
 HORIZONTAL_DEG = 10.0

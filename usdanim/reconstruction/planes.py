@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry import TriMesh, smoothed_face_normals
 from .adjacency import face_adjacency
-from .mesh import TriMesh, smoothed_face_normals
 
 
 @dataclass(frozen=True)

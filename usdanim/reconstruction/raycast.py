@@ -6,8 +6,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from ..geometry import TriMesh
 from ..open3d_lib import open3d
-from .mesh import TriMesh
 
 
 def raycasting_scene(meshes: Iterable[TriMesh]):

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UsdanimError
+from ..geometry import TriMesh
 from ..open3d_lib import open3d
-from ..scene.mesh import TriMesh
-from ..scene.raycast import raycasting_scene
+from ..reconstruction.raycast import raycasting_scene
 from .dollar import resample
 from .strokes import Camera
 

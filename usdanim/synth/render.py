@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..open3d_lib import open3d
-from ..scene.raycast import raycasting_scene
+from ..reconstruction.raycast import raycasting_scene
 from .layout import FABRIC, PAINT, PLANKS, WOOD, Material
 from .mesh import RoomMesh
 

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSemantics, Vt
 
-from ..scene.objects import SceneObject
 from .layers import create_layer, stage_for, typeless_to_over
 from .layout import OBJECT_FAMILY, OBJECTS, SCAN_MESH
+
+if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
+    from ..objects.scene_objects import SceneObject
 
 
 def write_objects_layer(path: str | Path, objects: list[SceneObject]) -> None:

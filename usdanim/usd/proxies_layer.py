@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pxr import UsdGeom, UsdPhysics
 
-from ..scene.mesh import TriMesh
-from ..scene.proxies import Proxy
-from ..scene.room_proxies import RoomPart
+from ..geometry import TriMesh
 from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
 from .layout import OBJECTS, ROOM
+
+if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
+    from ..proxies.object_proxy import Proxy
+    from ..proxies.room_proxies import RoomPart
 
 
 def _define_proxy_mesh(stage, path: str, mesh: TriMesh, approximation: str) -> UsdGeom.Mesh:

@@ -10,7 +10,7 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 from ..errors import InputError
-from ..scene.mesh import TriMesh
+from ..geometry import TriMesh
 from .layout import OBJECT_FAMILY, OBJECTS, ROOM, SCAN_MESH, SCAN_TO_STAGE_KEY
 
 T = TypeVar("T")

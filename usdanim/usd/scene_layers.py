@@ -7,14 +7,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, Vt
 
-from ..scene.mesh import TriMesh
-from ..scene.planes import Plane
+from ..geometry import TriMesh
 from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
 from .layout import PLANE_FAMILY, SCAN_MESH, SCAN_TO_STAGE_KEY, SCAN_XFORM, SCENE_LAYERS_STRONGEST_FIRST, WORLD
+
+if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
+    from ..reconstruction.planes import Plane
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:

@@ -5,14 +5,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from ..anim.compose import Animation
-from ..anim.skeleton import Body, Skeleton
 from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
 from .layout import AVATAR, SKETCH, TIME_CODES_PER_SECOND
+
+if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
+    from ..anim.compose import Animation
+    from ..anim.skeleton import Body, Skeleton
 
 
 @dataclass
