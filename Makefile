@@ -9,7 +9,7 @@ BLENDER_STAMP := $(BLENDER_VENV)/.installed
 # Seconds the slow-marked tests may take after the default suite (make test SLOW_BUDGET=0 skips them).
 SLOW_BUDGET ?= 3000
 
-.PHONY: install browser demo test test-fast test-slow check bench clean
+.PHONY: install browser demo test test-fast test-slow check bench golden clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,11 @@ test-fast: $(STAMP)
 check: $(STAMP)
 	$(VENV)/bin/ruff check usdanim tests bench
 	$(VENV)/bin/ruff format --check usdanim tests bench
+
+# The golden reference stages in stages/ (tests/test_golden.py diffs a rebuild against them): regenerate when a
+# change of output is meant, and commit them with it.
+golden: $(STAMP)
+	$(PY) tests/golden_stages.py stages
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
