@@ -278,10 +278,9 @@ class InstanceMap:
 
     def _fragment_of(self, a: Instance, b: Instance) -> bool:
         """Whether the smaller instance ``b`` is a part of ``a`` that other detections took for a thing of its own:
-        compatible labels, and over ``merge_inside`` of its core voxels within the convex hull of ``a``'s (seed 5 at
-        150 frames: a chair's seat and one leg, seen in 7 frames, beside the 51 frames' instance of its back and
-        other legs, which share no voxel with it; on 15 synth scans no two other objects of a label put over a
-        fifth of one within the other's hull)."""
+        compatible labels, and over ``merge_inside`` of its core voxels within the convex hull of ``a``'s (a chair's
+        seat and one leg seen in a few frames, beside the instance of its back and other legs, sharing no voxel
+        with it; two distinct objects of one label rarely put a fifth of one within the other's hull)."""
         if not _compatible(a.distribution(), b.distribution()):
             return False
         o = self.options

@@ -1,9 +1,9 @@
 """Board assemblies: an object built of flat boards (a bookcase: two sides, a back, its shelves) as the union of one
 box per board, each as thick as the boards are, where its surface was scanned and on through the unseen space to
-the board it meets. Voxels of 5 cm cannot hold 2.5 cm boards: the voxel proxies of four synth bookcases reach
-volume IoU 0.60-0.63 with the true ones (0.67 for a clean one), their board assemblies 0.61-0.83.
+the board it meets. Voxels of 5 cm cannot hold 2.5 cm boards: a bookcase's voxel proxy fills its open shelves
+and thickens its boards; one box per board keeps both.
 
-Object's own frame throughout (its sides along x and z, ``+Y`` up; ``proxies.object_yaw``), metres."""
+Object's own frame throughout (its sides along x and z, ``+Y`` up; ``grid.object_yaw``), metres."""
 
 from __future__ import annotations
 
@@ -361,7 +361,7 @@ def board_assembly(points: np.ndarray, normals: np.ndarray, thickness: float,
 def onto_frames(found: list[Face], free_space: FreeSpace) -> None:
     """Each face (in place) where the depth frames saw it (``boards.seen_plane``), not where the fusion put it; one
     they did not see (a top above the cameras or seen at too grazing an angle), as far as the median of the faces
-    facing its way that they saw (at least two): the fusion's bias, 2-4 mm down for the synth bookcases' tops."""
+    facing its way that they saw (at least two): the fusion's bias, a few millimetres down for thin boards' tops."""
     moves: dict[tuple[int, int], list[float]] = {}
     unseen = []
     for face in found:

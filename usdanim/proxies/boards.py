@@ -25,9 +25,8 @@ MIN_COLUMNS = 5  # sample columns seen in a height step, at least, for it to cou
 SHARED_BOARDS = 2
 SHARED_SPREAD = 0.01
 # a measured board thickness within this share of the prior is taken (a 1.5 cm bookcase board, a 7 cm seat): below
-# the fused tops the edges read 2-5 mm thin (seeds 29-41: 2.0-2.1 cm for 2.5 cm boards; the fused tops lie that much
-# low), and with half the prior as the lower bound a bookcase's 2 cm reading was refused and its back and sides took
-# the 4 cm prior
+# the fused tops the edges read a few millimetres thin (the fused tops lie that much low), and with half the prior
+# as the lower bound a bookcase's 2 cm reading would be refused and its back and sides take the 4 cm prior
 MEASURED = (0.3, 2.0)
 # how deep the material behind a point goes at most: to the object's far side (``to_far_side``)
 FAR_SIDE_ACROSS = 0.02  # m: a point facing the other way this near the line straight behind
@@ -49,8 +48,8 @@ def seen_plane(free_space: FreeSpace, axis: int, sign: int, offset: float, lo: n
     the fused mesh has at ``offset`` over the rectangle ``lo``-``hi`` (3,; the ``axis`` entries unused): the face's
     position (m along the axis) moved by the median of ``FreeSpace.surface_offsets`` on a ``PLANE_SPACING`` grid
     over it (at most ``PLANE_SAMPLES``), those within ``PLANE_REACH`` that ``PLANE_FRAMES`` frames saw; None where
-    under ``PLANE_MIN`` samples are. TSDF fusion puts a thin board's top 2-4 mm under where the frames saw it
-    (synth bookcases, seeds 19-41; the frames within 1 mm of the true tops)."""
+    under ``PLANE_MIN`` samples are. TSDF fusion puts a thin board's top a few millimetres under where the frames
+    saw it, and the frames see it within a millimetre."""
     others = [k for k in range(3) if k != axis]
     grids = [np.arange(lo[k] + 0.5 * PLANE_SPACING, hi[k], PLANE_SPACING) for k in others]
     if any(len(g) == 0 for g in grids):
@@ -219,8 +218,8 @@ def to_far_side(points: np.ndarray, normals: np.ndarray, thickness: np.ndarray) 
     """(n,) m: the material behind each point (n, 3; normals (n, 3)), ``thickness`` (n,) m, but only as deep as the
     object's far side where that is ``FAR_SIDE_THINNER`` or more nearer: a point facing the other way straight
     behind it (within ``FAR_SIDE_ACROSS`` of the line, looked for every ``FAR_SIDE_STEP`` along it among the points
-    thinned to ``FAR_SIDE_SPACING``). A 3 cm lamp pole took the 4 cm of a seat behind each side and came out 7-10 cm
-    thick (synth lamps 0.74-0.75 -> 0.77-0.80); a seat seen from above only, with nothing under it, keeps its 4 cm."""
+    thinned to ``FAR_SIDE_SPACING``). A 3 cm lamp pole would take a seat's 4 cm behind each side and come out twice
+    or three times as thick; a seat seen from above only, with nothing under it, keeps its 4 cm."""
     thickness = np.asarray(thickness, dtype=np.float64).copy()
     if len(points) == 0:
         return thickness

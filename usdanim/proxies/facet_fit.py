@@ -11,8 +11,8 @@ from ..geometry import TriMesh
 from .free_space import FreeSpace
 from .voxel_fill import shadows, thin_out
 
-# A facet moves when this share of it saw the surface. At 1/3, half-seen facets (a chair's back, a bin's side) stayed
-# on the voxel face: mean volume IoU over 33 synth objects 0.663 at 1/3, 0.669 at 1/5, 0.665 at 1/8.
+# A facet moves when this share of it saw the surface. Much higher, half-seen facets (a chair's back, a bin's side)
+# stay on the voxel face; much lower, a few stray points move a facet.
 SEEN_SHARE = 0.2
 # Carving by the depth frames (``_carve``)
 CARVE_MIN_FRAMES = 3  # frames that face and see a sample point, at least
@@ -145,8 +145,8 @@ def _not_off_the_ground(move: np.ndarray, comp: np.ndarray, low: float, voxel: f
     faces at positions along +Y, position p at height ``low`` + p · ``voxel``) that lie within half a voxel above
     the ``ground`` (m: the floor or table top a boxy object, solid down to it, stands on) or below it, kept from
     lifting them off it: no frame sees under it; the faces facing down that the fused mesh has there are the
-    undersides of a stack's overhanging books and the fusion's bias (a synth stack's bottom lifted 3-5 cm off its
-    table). Not for what is open underneath: a bookcase's lowest board 7.5 cm over the floor."""
+    undersides of a stack's overhanging books and the fusion's bias, which would lift its bottom centimetres off
+    the table. Not for what is open underneath: a bookcase's lowest board a few centimetres over the floor."""
     at = np.nonzero(comp)
     height = np.zeros(len(move) + 1)
     height[comp[at]] = low + at[1] * voxel

@@ -11,8 +11,8 @@ from .voxel_fill import (
     thin_out,
 )
 
-# object_yaw: synth headings 0.69° off on average refined within 5°, 0.56° within 15°; recentring the window on its
-# mean till it stayed (a mean shift) drifted a 40-frame monitor from 0.45° to 2.7° off
+# object_yaw: the heading is refined within this of the histogram's peak (a wider window averages more of the
+# sides' normals; recentring it on its mean until it stays, a mean shift, drifts on small objects)
 REFINE = np.radians(15)
 
 
@@ -99,10 +99,9 @@ def flattest_yaw(points: np.ndarray, normals: np.ndarray, around: float) -> floa
     ``FLAT_STEP`` steps, that lays the object's sides flattest, where it lays them ``FLAT_GAIN`` times as flat
     as ``around`` does (else ``around``): of the points (n, 3; thinned to ``FLAT_SPACING``) whose normals (n, 3)
     face along x or z in the turned frame, the counts per ``FLAT_BIN`` of position along that axis, squared,
-    summed, over the points. Where a side's facets lean off its plane the normals mislead: ``object_yaw`` was 0.9-2.6°
-    off seven synth chairs, monitors and bookcases, this within 0.6° (a 1 m bookcase back 1° off spreads over
-    1.7 cm, more than half its boards' thickness); a monitor and a table whose sides it laid only 1.1 times as flat
-    it would have put 0.4-0.8° farther off."""
+    summed, over the points. Where a side's facets lean off its plane the normals mislead by a degree or two, and
+    a 1 m bookcase back 1° off spreads over 1.7 cm, more than half its boards' thickness; the sides' points
+    themselves say the turn within a fraction of that. Under ``FLAT_GAIN`` the gain is noise."""
     keep = thin_index(points, FLAT_SPACING)
     points, normals = points[keep], normals[keep]
     steps = np.arange(-FLAT_REACH, FLAT_REACH + 1e-9, FLAT_STEP)

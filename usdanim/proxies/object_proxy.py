@@ -215,8 +215,8 @@ def _on_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]], apar
     """(n,) bool: the points (n, 3) within ``STRUCTURE_MARGIN`` of a wall among the ``blockers`` (unit normal into
     the room, offset: n · p = d), or behind it, over ``apart`` (m) from the object's main part (the points off the
     walls in clusters of ``apart`` cells that hold a tenth of them, ``main_cluster``): faces of the wall that its
-    masks took in away from it (seed 3 at 150 frames: the wall 63 cm behind a lamp, in a 2 cm band of its shade's
-    top, whose median radius it made 0.97 m), not the edges of a bookcase's back 1.6 cm off the wall.
+    masks took in away from it (a band of the wall behind a lamp, which would make its shade's radius the
+    distance to the wall), not the edges of a bookcase's back a centimetre or two off the wall.
     ``solid_voxels`` leaves every point within the margin out of its voxels."""
     on = on_planes(points, [(normal, offset) for normal, offset in blockers if is_wall(normal)])
     if not on.any() or on.all():
@@ -278,8 +278,7 @@ def with_twin(mesh: TriMesh, twin: TriMesh, blockers: list[tuple[np.ndarray, flo
     ``repeats.twin_placement``) in place of its own proxy ``mesh``, cut to the room side of the ``blockers``
     (floor, walls), within the face ``budget`` and closed: (mesh, genus); None where the twin adds under
     ``min_gain`` of its volume to the object's own proxy (both were seen whole). The twin, not the union of the
-    two: the union carries the errors of both (a synth chair: its own proxy 0.70, the twin's 0.75, their union
-    0.62 before decimation)."""
+    two: the union carries the errors of both and is worse than either."""
     own, other = mesh_to_manifold(mesh.vertices, mesh.faces), mesh_to_manifold(twin.vertices, twin.faces)
     if own is None or other is None or other.volume() <= 0:
         return None

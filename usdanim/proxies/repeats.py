@@ -35,9 +35,9 @@ PLANE_ITERATIONS = 30  # of its second stage, point-to-plane
 PLANE_REACH = 0.03  # m: the same for that stage
 NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
-# of the partial instance's points on the registered whole one, at least: a chair seen between the table's legs and
-# over its top lays 0.70 of them on the chair seen whole (seed 37; 0.58 seed 7, whose completion scores 0.69); what
-# keeps a wrong twin out is what the frames saw through and SCORE_MARGIN, not a high share
+# of the partial instance's points on the registered whole one, at least: a chair seen only between the table's
+# legs and over its top lays not much more than this on the chair seen whole; what keeps a wrong twin out is what
+# the frames saw through and SCORE_MARGIN, not a high share
 MIN_SHARE = 0.65
 MAX_SEEN_THROUGH = 0.3  # share of the whole one's surface, brought over, that the partial one's frames saw through
 SCORE_MARGIN = 0.1  # twins whose placement scores this much under the best one's are not chosen (``twin_placement``)
@@ -164,8 +164,8 @@ def unstuck(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, 
             tree: cKDTree, placed: Placement, level: bool) -> Placement:  # fmt: skip
     """A ``refine``d placement ``refine``d again from it moved ``JOG`` m each way along X and Z, while that lays
     more of the source's points on the target (at most ``JOG_ROUNDS`` times): a chair's back, 44 cm wide, slid
-    10 cm along another's still lays 0.80 of its points on it, and point-to-point steps reaching ``REACH`` do not
-    slide it back (synth seed 19: 0.98 of them on it, slid back; the chair's completion 0.58 -> 0.86)."""
+    10 cm along another's still lays most of its points on it, and point-to-point steps reaching ``REACH`` do not
+    slide it back; a jog does, and then nearly all its points lie on the other."""
     for _ in range(JOG_ROUNDS):
         tries = [refine(source, source_normals, target, target_normals, tree, placed.turn, placed.shift + jog, level)
                  for jog in JOGS]  # fmt: skip
@@ -212,9 +212,8 @@ def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarr
     about +Y (about the pairs' centre) and shift (no vertical one when ``level``) that bring the source points,
     paired as ``refine`` pairs them within ``PLANE_REACH``, onto their target points' planes. A twin's proxy is
     flat-sided; matched point to point, the seen sides of a chair stop where the two samplings balance, not where
-    the surfaces meet (eight synth chairs behind tables 1.0-1.9 cm off their true place, 0.3-1.8 cm on the planes).
-    Only the chosen placement is so refined: refining every candidate let a wrong one outscore the right (synth
-    seed 37)."""
+    the surfaces meet, a centimetre or two off. Only the chosen placement is so refined: refining every candidate
+    can let a wrong one outscore the right."""
     generator = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])  # d turn_matrix / d turn at 0
     columns = [0, 1, 3] if level else [0, 1, 2, 3]
 
@@ -242,8 +241,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
     which, and where the frames saw into the space round it, what they saw). Of the twins with such a placement
     scoring within ``SCORE_MARGIN`` of the best, the one with the most surface: two chairs behind the table register
     best on each other, and complete each other least; but a twin whose only placement scores far below another's is
-    placed wrong (seed 19: a chair turned 180° on the larger twin, 0.57, against 0.87 on the other). None where no
-    twin has one."""
+    placed wrong (a chair turned 180° on the larger twin). None where no twin has one."""
     if len(points) == 0:
         return None
     tree = cKDTree(points)

@@ -18,8 +18,8 @@ def vertical_axis(points: np.ndarray, normals: np.ndarray, min_radial: float = 0
                   min_span: float = np.radians(120)) -> np.ndarray | None:  # fmt: skip
     """(2,) x, z of the vertical axis that the side of a round object turns about, or None when the object is not
     round: the point nearest (least squares) to every side point's normal line in the X-Z plane, accepted when at
-    least ``min_radial`` of the side normals point away from it (cos > 0.9; boxes, chairs, tables: 0.1-0.57; bins and
-    vases: 0.89-0.99 on synth scans) and the side points span at least ``min_span`` around it.
+    least ``min_radial`` of the side normals point away from it (cos > 0.9: most of a bin's or a vase's do, few of
+    a box's, a chair's or a table's) and the side points span at least ``min_span`` around it.
 
     points, normals: (n, 3); side points are those whose normal is within 60° of horizontal.
     """
@@ -63,9 +63,9 @@ def circle_centre(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, s
     circle, by ``GEOMETRIC_STEPS`` Gauss-Newton steps on their distances (the algebraic fit's radii come out short
     on an arc). ``centre`` (x, z; from the side normals, ``vertical_axis``) is kept where the fit is underdetermined
     or lands over ``reach`` (m) from it. The normals' lines of a fused thin shell seen from one side cross off its
-    axis (a lamp's shade at 150 frames: 3.4 cm off, its radii 3.5 cm short; by positions 0.5 cm); a solid round
-    thing's do not, and its fused surface, shifted towards the cameras, shifts the circle through it (synth vases:
-    1-3 mm), so ``make_proxy`` takes this for round sections only."""
+    axis by centimetres, where the circle through its points is within millimetres; a solid round thing's do not,
+    and its fused surface, shifted towards the cameras, shifts the circle through it by a few millimetres, so
+    ``make_proxy`` takes this for round sections only."""
     side = np.abs(normals[:, 1]) < 0.5
     p = points[side][:, [0, 2]]
     band = np.floor(points[side, 1] / spacing).astype(np.int64)

@@ -85,7 +85,7 @@ def _backing_walls(points: np.ndarray, blockers: list[tuple[np.ndarray, float]],
     """The walls (blockers with a horizontal normal) an object stands against: the nearest one by the 5th
     percentile of its points' distances (n, 3; a few points of a wall its mask took in do not count), if within
     ``reach``, and any other as near within ``corner`` m (a corner unit). A sofa 40 cm from a side wall is not
-    filled out to it (seed 29: 9 cm past its arm where the depth frames saw nothing, p95 4.3 voxels)."""
+    filled out to it where the depth frames saw nothing past its arm."""
     walls = [(n, d) for n, d in blockers if is_wall(n)]
     if not walls or len(points) == 0:
         return []

@@ -45,9 +45,9 @@ def standing_on_it(points: np.ndarray, feet: list[Foot]) -> np.ndarray:
     """(n,) bool: the points (n, 3) of an object that belong to another standing on it, given where the others
     stand (``feet``): its points over ``ABOVE`` above another's foot, in clusters (``CELL`` cells, 26-connected)
     that lie all within that one's footprint (its hull, or within ``REACH`` of its points) and under its top
-    (``OVER_TOP``). A table's faces round the feet of a vase and a monitor on it (synth: 0.2-2.4 % of a table's
-    points, up to 25 cm above its top; seed 11's table 0.75 -> 0.82 without them); not the back of a chair that a
-    backpack on its seat leans on, which reaches past the backpack's sides or above it."""
+    (``OVER_TOP``). A table's faces round the feet of a vase and a monitor on it (a few per cent of its points, up
+    to a quarter metre above its top, which would make the table's proxy a box up to them); not the back of a
+    chair that a backpack on its seat leans on, which reaches past the backpack's sides or above it."""
     from scipy.spatial import cKDTree
 
     out = np.zeros(len(points), dtype=bool)

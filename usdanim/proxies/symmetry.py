@@ -11,10 +11,9 @@ from .free_space import FreeSpace
 from .voxel_fill import main_cluster, thin_out
 
 NEAR = 0.02  # m: a mirrored point this close to a scanned one agrees with it
-# Share of the mirrored points that agree, at least, for a plane of symmetry. Synth chairs agree 0.73-0.95 across,
-# 0.30-0.45 front to back (their back); tables 0.61-0.82 (strays of the chairs pushed under them). Mean volume IoU
-# over 74 synth objects (without ``MIN_POINTS``, points thinned to 1 cm): 0.795 unmirrored; 0.796 at 0.6, 0.800 at
-# 0.7, 0.796 at 0.8. Thinned to 2 cm (``SPACING``) the planes are found in a third of the time, IoU within ±0.01
+# Share of the mirrored points that agree, at least, for a plane of symmetry: a chair agrees well across, and not
+# front to back (its back); a table a little less (strays of the chairs pushed under it). Points are thinned to
+# ``SPACING``: the planes are found in a third of the time of 1 cm points, as well
 MIN_AGREEMENT = 0.7
 SEARCH = 0.15  # the plane is looked for within this share of the object's extent either side of its middle
 COARSE, STEP = 0.02, 0.005  # m: between candidate planes, first and round the best of those
@@ -26,9 +25,8 @@ FACING = 0.7  # |normal · axis| over this: an image facing along the mirror's a
 REFINE_REACH = 0.05  # m: surfaces seen this near an image, at most
 REFINE_MIN = 20  # images that some frame saw a surface near, at least
 # of the images, at least this share more lie where no frame saw past them once moved, or they stay: a shelf's
-# mirrored side 2 cm inside it, where the frames saw through (seeds 19, 31: 13 % and 95 %), not a chair's leg a
-# centimetre off what the frames glimpsed of it (ten synth scans' chairs: -2 % to +4 %; moved all the same, three
-# of them lost 0.02-0.08 of volume IoU)
+# mirrored side a few centimetres inside it, where the frames saw through, moves; a chair's leg a centimetre off
+# what the frames glimpsed of it gains little by moving and would lose more than it gains
 REFINE_GAIN = 0.08
 
 
@@ -61,8 +59,8 @@ def _plane_correction(images: np.ndarray, normals: np.ndarray, axis: int, free_s
     depth frames saw their surface: the median, over the images facing along the axis (``FACING``) that some frames
     saw a surface within ``REFINE_REACH`` of (``FreeSpace.surface_offsets``), of that surface's offset along the
     axis; 0 where under ``REFINE_MIN`` such images. A shelf's side panel the frames saw in glimpses only (holes at
-    grazing incidence) has its plane of symmetry found from its boards' ends, a centimetre off, which put the
-    mirrored panel inside the shelf, where the frames saw through (seeds 19 and 31)."""
+    grazing incidence) has its plane of symmetry found from its boards' ends, a centimetre off, which puts the
+    mirrored panel inside the shelf, where the frames saw through."""
     facing = np.nonzero(np.abs(normals[:, axis]) > FACING)[0]
     facing = facing[:: max(1, len(facing) // PROBES)]
     if len(facing) < REFINE_MIN:

@@ -23,7 +23,8 @@ EDGE_ON_SHARE = 0.7  # of a layer region's outline shut in by the object, at lea
 EDGE_ON_COVER = 0.5  # of a layer region under or over the object's occupied voxels, less than this
 EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
 # share of its box that a boxy object's footprint fills, under which two of its sides seen from one corner say where
-# its hidden two are (``hidden_corner_box``): synth book stacks seen on two sides 0.64-0.65, everything else 0.81-1
+# its hidden two are (``hidden_corner_box``): the hull of an L of two sides fills about half its box, a box seen on
+# three sides or more nearly all of it
 CORNER_FILL = 0.75
 HANGING_SHARE = 0.8  # of a small cluster's cells under the object's main part: it hangs from it (``main_cluster``)
 
@@ -69,8 +70,8 @@ def resting_on(points: np.ndarray, normals: np.ndarray, margin: float = SUPPORT_
     """(n,) bool: upward-facing points (n, 3; normals (n, 3), +Y up) within ``margin`` of the object's lowest
     point: the table top around a vase's foot, which the object's mask took in (an object's own underside faces
     down, and its lowest upward faces, a monitor's 2 cm foot, lie higher). The lowest point of its main part (a
-    2 cm-connected cluster of at least half its points), not of a fragment of something else below it (seed 23's
-    monitor: 3 % of its points 20 cm under its table). None for objects under 3 margins tall."""
+    2 cm-connected cluster of at least half its points), not of a fragment of something else below it (a few
+    points of a monitor's mask on the floor under its table). None for objects under 3 margins tall."""
     if len(points) == 0:
         return np.zeros(0, dtype=bool)
     main = main_cluster(np.floor(points / 0.02).astype(np.int64), 0.5)  # not a stray fragment below it
@@ -85,8 +86,8 @@ def main_cluster(ijk: np.ndarray, min_share: float = 0.1, hanging: bool = False)
     """(n,) bool: the points (voxel indices ``ijk``) in 26-connected clusters holding at least ``min_share`` of
     them (stray faces that the object subset picked up far from the object are dropped). With ``hanging``, also
     those of a smaller cluster ``HANGING_SHARE`` of whose cells lie under those clusters' cells (a kept cell higher
-    in the same column): a chair's back legs, seen up to 34 cm, under a seat whose underside no frame saw at the
-    back (seed 7: 1000 points each, 4 % of the chair's), not a table's edge or a stray face beside it."""
+    in the same column): a chair's back legs, cut off from a seat whose underside no frame saw at the back, each a
+    few per cent of the chair's points; not a table's edge or a stray face beside it."""
     lo = ijk.min(axis=0)
     shape = tuple(ijk.max(axis=0) - lo + 1)
     if np.prod(shape) > 50_000_000:

@@ -22,13 +22,13 @@ class FusionOptions:
     depth_max: float = 5.0
     # TSDF truncation (voxels): 3 × 2 cm = 6 cm, over twice the depth noise at 4 m. Beyond a board's thickness,
     # the views of one side write 'behind the surface' into the space past its other side: a 4 cm board seen from
-    # both sides fuses 5.6 cm thick at 3, 8 cm at 4, 13 cm at Open3D's default 8 (tests/test_fusion.py). Synth
-    # seed 3, 300 frames: mesh accuracy 6.4 → 3.4 mm and F-score 0.983 → 0.998 from 8 to 3.
+    # both sides fuses 5.6 cm thick at 3, 8 cm at 4, 13 cm at Open3D's default 8 (tests/test_fusion.py); the whole
+    # room's mesh is more accurate at 3 too.
     trunc_voxels: float = 3.0
     device: str = "CPU:0"
     # Components of fewer faces are dropped as floating noise (at 2 cm voxels 200 faces are about 0.04 m2). A fixed
-    # count, not a share of the room: a lamp shade over a pole too thin to fuse is a component of its own, 966 faces
-    # of the 535,000 of synth seed 47's room, and 0.2 % of them dropped it.
+    # count, not a share of the room: a lamp shade over a pole too thin to fuse is a component of its own, a few
+    # hundred faces however large the room, and a share of a large room's faces would drop it.
     min_component_faces: int = 200
 
 

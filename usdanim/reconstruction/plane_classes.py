@@ -66,8 +66,8 @@ def classify_planes(
 
 def _against_walls(planes: list[Plane]) -> list[Plane]:
     """The wall-labelled planes that lie ``IN_FRONT`` in front of a larger wall facing the same way
-    (within 5°): the back of a bookcase 4 cm from the wall it stands against, 1.8 m tall and 0.84 m² (seed 31),
-    has nothing scanned 15 cm behind it, yet it is an object's face, not the room's."""
+    (within 5°): the back of a tall bookcase a few centimetres from the wall it stands against is large and has
+    nothing scanned behind it, yet it is an object's face, not the room's."""
     walls = [p for p in planes if p.label == "wall"]
     out = []
     for plane in walls:
