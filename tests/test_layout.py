@@ -84,3 +84,18 @@ def test_steps_import_only_earlier_steps_and_usd_imports_no_step():
 def test_no_module_much_over_400_lines():
     long = {str(p.relative_to(PACKAGE)): n for p in _modules() if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert long == {}
+
+
+def test_code_says_what_rules_do_not_their_tuning_history():
+    """Tuning history ("seed 29: 9 cm past its arm", "0.693 -> 0.732") belongs in commit messages, not the code."""
+    import re
+
+    history = re.compile(r"\bseeds? \d+|\b0\.\d+ ?(->|→) ?0\.\d+|\bsynth (seed|scans?|chairs?|bookcases?|lamps?)\b")
+    found = []
+    for path in _modules():
+        if path.relative_to(PACKAGE).parts[0] == "synth":
+            continue
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            if history.search(line):
+                found.append(f"{path.relative_to(PACKAGE)}:{n}: {line.strip()}")
+    assert found == []
