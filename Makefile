@@ -6,8 +6,10 @@ STAMP  := $(VENV)/.installed
 # Blender (bpy 5.0.1) needs numpy < 2: it gets a virtual environment of its own, for the Blender import check.
 BLENDER_VENV  ?= .venv-blender
 BLENDER_STAMP := $(BLENDER_VENV)/.installed
-# Seconds the slow-marked tests may take after the default suite (make test SLOW_BUDGET=0 skips them).
-SLOW_BUDGET ?= 3000
+# Seconds the slow-marked tests may take after the default suite (make test SLOW_BUDGET=0 skips them); running past
+# it fails the run, naming the test that was running. The whole .ci/run on a fresh clone stays well inside 90 min.
+SLOW_BUDGET ?= 2400
+SHELL := /bin/bash
 
 .PHONY: install browser demo test test-fast test-slow check bench golden clean
 
@@ -38,8 +40,15 @@ demo: $(STAMP)
 test: $(STAMP) $(BLENDER_STAMP) browser
 	$(PY) -m pytest -q -m "not slow"
 	@if [ "$(SLOW_BUDGET)" -gt 0 ]; then \
-		USDANIM_BLENDER_VENV=$(BLENDER_VENV) timeout $(SLOW_BUDGET) $(PY) -m pytest -q -m slow; rc=$$?; \
-		if [ $$rc -eq 124 ]; then echo "slow tests stopped after $(SLOW_BUDGET) s (time budget)"; exit 0; fi; \
+		log=$$(mktemp); \
+		USDANIM_BLENDER_VENV=$(BLENDER_VENV) timeout $(SLOW_BUDGET) $(PY) -u -m pytest -v -m slow 2>&1 | tee $$log; \
+		rc=$${PIPESTATUS[0]}; \
+		if [ $$rc -eq 124 ]; then \
+			running=$$(grep -E '^tests/.*::' $$log | grep -vE ' (PASSED|FAILED|SKIPPED|ERROR|XFAIL|XPASS)' | tail -1); \
+			echo "FAILED: the slow tests ran past their budget of $(SLOW_BUDGET) s; running then: $${running:-unknown}"; \
+			rm -f $$log; exit 1; \
+		fi; \
+		rm -f $$log; \
 		if [ $$rc -eq 5 ]; then exit 0; fi; exit $$rc; \
 	fi
 
