@@ -41,3 +41,56 @@ def test_shot_imports_into_blender_with_an_action_and_a_moving_body(demo_shot):
     assert report["armatures"] == 1 and report["action"], report
     assert report["action_range"][0] <= 0 + 1 and report["action_range"][1] >= end - 1, report
     assert report["skinned_body"] and report["body_moves"] > 0.05, report
+
+
+@pytest.mark.slow
+def test_usdanim_blender_opens_the_shot_as_a_user_should(demo_shot, tmp_path, monkeypatch):
+    """``usdanim blender``: objects and their proxies by name with their labels, the room in its colours, 30 fps
+    over the shot's frames, a .blend saved, and a rendered frame that shows the room's colours and the avatar where
+    the stage puts it."""
+    import numpy as np
+
+    from usdanim.cli import main
+    from usdanim.commands.blender import open_in_blender
+    from usdanim.scan.images import read_image
+    from usdanim.usd.read import objects, open_stage
+
+    monkeypatch.setenv("USDANIM_BLENDER", str(_blender_python()))
+    shot, _ = demo_shot
+    stage = open_stage(shot)
+    report = open_in_blender(shot, tmp_path / "shot.blend", tmp_path / "frame.png", size=(640, 360))
+    expected = objects(stage)
+    assert expected
+    for name, (label, _) in expected.items():
+        assert name in report["objects"] and f"{name}_proxy" in report["objects"], name
+        assert report["labels"][name] == label
+    assert report["fps"] == 30
+    assert report["frame_range"] == [0, int(stage.GetEndTimeCode())]
+    assert {"ScanColour", "Body"} <= set(report["materials"])
+    assert (tmp_path / "shot.blend").stat().st_size > 100_000
+    image = read_image(tmp_path / "frame.png")[..., :3].astype(np.float64) / 255
+    saturation = image.max(axis=2) - image.min(axis=2)
+    assert (saturation > 0.08).mean() > 0.1  # colours, not uniform grey (grey has none)
+    u, v, depth = report["hips_in_view"]
+    assert 0 < u < 1 and 0 < v < 1 and depth > 0
+    h, w = image.shape[:2]
+    x, y = int(u * w), int(v * h)
+    patch = image[max(0, y - 12) : y + 12, max(0, x - 12) : x + 12].reshape(-1, 3)
+    orange = (patch[:, 0] - patch[:, 2] > 0.2) & (patch[:, 0] > patch[:, 1])
+    assert orange.mean() > 0.3  # the avatar's body is at its hips' place in the picture
+    (Path(__file__).resolve().parents[1] / "test-artifacts").mkdir(exist_ok=True)
+    (Path(__file__).resolve().parents[1] / "test-artifacts" / "blender_frame.png").write_bytes(
+        (tmp_path / "frame.png").read_bytes())  # fmt: skip
+    # the command line: one line and exit 1 for what is not a stage
+    (tmp_path / "bad.usda").write_text("not usd")
+    assert main(["blender", str(tmp_path / "bad.usda")]) == 1
+
+
+def test_usdanim_blender_without_blender_says_how_to_get_it(built_scene, monkeypatch, capsys):
+    import usdanim.commands.blender as blender_module
+    from usdanim.cli import main
+
+    monkeypatch.setattr(blender_module, "find_blender", lambda: None)
+    assert main(["blender", str(built_scene / "scene.usda")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bpy==5.0.1" in err[0]

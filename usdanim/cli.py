@@ -251,6 +251,36 @@ def preview_command(stage: Path, out: Path, proxies: bool, every: int) -> None:
     info(f"preview: {preview(stage, out, proxies, every=every)}")
 
 
+@cli.command(name="blender")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    "blend",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Save the Blender scene here (.blend).",
+)
+@click.option(
+    "--render",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Render one frame (Workbench, the scan's colours) to this .png.",
+)
+@click.option("--frame", type=int, default=None, help="The frame to show and render (default: the middle).")
+def blender_command(stage: Path, blend: Path | None, render: Path | None, frame: int | None) -> None:
+    """Open STAGE in Blender as it should be: guides, 30 fps, the shot's frame range, names kept, a camera on the
+    action; save a .blend (-o) and render a frame (--render)."""
+    from .commands.blender import open_in_blender
+
+    report = open_in_blender(stage, blend, render, frame)
+    info(f"blender: {len(report['objects'])} objects, {report['fps']:g} fps, frames "
+         f"{report['frame_range'][0]}-{report['frame_range'][1]}")  # fmt: skip
+    for key in ("blend", "render"):
+        if key in report:
+            info(f"blender: {key} -> {report[key]}")
+
+
 @cli.command(name="demo")
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path), default="demo", required=False)
 @click.option("--seed", type=int, default=3, show_default=True)
@@ -270,9 +300,8 @@ The demo shot is ready:
 
 Open it:
   usdview:  usdview {shot}
-  Blender:  File > Import > Universal Scene Description, pick {shot.name}, tick "Guide" to see the
-            collision proxies; set the scene to 30 fps (Blender does not take it from the stage). Or:
-            blender --python-expr "import bpy; bpy.ops.wm.usd_import(filepath='{shot}', import_guide=True)"
+  Blender:  usdanim blender {shot} -o demo.blend   (then open demo.blend; or File > Import >
+            Universal Scene Description with "Guide" ticked, and set the scene to 30 fps)
   draw:     usdanim draw {paths["scene"].resolve()} --shot demo
             (a web page: edit the demo's strokes or draw your own on the scan's photos, animate, save)
   check:    usdanim check {shot}

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 from .. import __version__
 from .layout import TIME_CODES_PER_SECOND
@@ -47,6 +47,36 @@ def define_triangle_mesh(stage: Usd.Stage, path: str, vertices: np.ndarray, face
     lo, hi = points.min(axis=0), points.max(axis=0)
     mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
     return mesh
+
+
+def preview_material(stage: Usd.Stage, path: str, colour: tuple[float, float, float] | None = None,
+                     roughness: float = 0.9) -> UsdShade.Material:  # fmt: skip
+    """A ``UsdPreviewSurface`` material at ``path``, its diffuse colour the mesh's ``displayColor`` primvar (through a
+    ``UsdPrimvarReader_float3``), or the linear ``colour`` when given. Blender's importer makes it a Principled BSDF
+    fed by the mesh's colour attribute, so Material Preview and renders show the scan's colours."""
+    parent = stage.GetPrimAtPath(path.rsplit("/", 1)[0])
+    if not parent:
+        UsdGeom.Scope.Define(stage, path.rsplit("/", 1)[0])
+    material = UsdShade.Material.Define(stage, path)
+    surface = UsdShade.Shader.Define(stage, f"{path}/Surface")
+    surface.CreateIdAttr("UsdPreviewSurface")
+    diffuse = surface.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f)
+    if colour is None:
+        reader = UsdShade.Shader.Define(stage, f"{path}/DisplayColor")
+        reader.CreateIdAttr("UsdPrimvarReader_float3")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("displayColor")
+        reader.CreateInput("fallback", Sdf.ValueTypeNames.Float3).Set(Gf.Vec3f(0.5, 0.5, 0.5))
+        diffuse.ConnectToSource(reader.ConnectableAPI(), "result", UsdShade.AttributeType.Output,
+                                Sdf.ValueTypeNames.Float3)  # fmt: skip
+    else:
+        diffuse.Set(Gf.Vec3f(*colour))
+    surface.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(roughness)
+    material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+    return material
+
+
+def bind_material(prim: Usd.Prim, material: UsdShade.Material) -> None:
+    UsdShade.MaterialBindingAPI.Apply(prim).Bind(material)
 
 
 def typeless_to_over(layer: Sdf.Layer, path: str = "/World") -> None:

@@ -17,6 +17,8 @@ OBJECTS = "/World/Objects"
 ROOM = "/World/Room"
 SKETCH = "/World/Sketch"
 AVATAR = "/World/Avatar"
+SCAN_MATERIAL = "/World/Looks/ScanColour"  # UsdPreviewSurface from displayColor, bound to the scan's meshes
+BODY_MATERIAL = "/World/Avatar/Looks/Body"
 
 PLANE_FAMILY = "plane"
 OBJECT_FAMILY = "object"

@@ -13,8 +13,16 @@ import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, Vt
 
 from ..geometry import TriMesh
-from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
-from .layout import PLANE_FAMILY, SCAN_MESH, SCAN_TO_STAGE_KEY, SCAN_XFORM, SCENE_LAYERS_STRONGEST_FIRST, WORLD
+from .layers import bind_material, create_layer, define_triangle_mesh, preview_material, stage_for, typeless_to_over
+from .layout import (
+    PLANE_FAMILY,
+    SCAN_MATERIAL,
+    SCAN_MESH,
+    SCAN_TO_STAGE_KEY,
+    SCAN_XFORM,
+    SCENE_LAYERS_STRONGEST_FIRST,
+    WORLD,
+)
 
 if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
     from ..reconstruction.planes import Plane
@@ -32,7 +40,8 @@ def _define_world(stage: Usd.Stage) -> None:
 
 
 def write_scan_layer(path: str | Path, mesh: TriMesh) -> None:
-    """``/World/Scan/Mesh``: points, triangles, vertex normals and vertex displayColor (linear)."""
+    """``/World/Scan/Mesh``: points, triangles, vertex normals and vertex displayColor (linear), bound to a
+    preview material that shows that colour (``/World/Looks/ScanColour``)."""
     layer = create_layer(path, "scan")
     stage = stage_for(layer)
     _define_world(stage)
@@ -45,6 +54,7 @@ def write_scan_layer(path: str | Path, mesh: TriMesh) -> None:
     if mesh.colors is not None:
         color = usd_mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
         color.Set(Vt.Vec3fArray.FromNumpy(srgb_to_linear(mesh.colors).astype(np.float32)))
+    bind_material(usd_mesh.GetPrim(), preview_material(stage, SCAN_MATERIAL))
     layer.Save()
 
 

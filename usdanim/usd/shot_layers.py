@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
-from .layout import AVATAR, SKETCH, TIME_CODES_PER_SECOND
+from .layers import bind_material, create_layer, define_triangle_mesh, preview_material, stage_for, typeless_to_over
+from .layout import AVATAR, BODY_MATERIAL, SKETCH, TIME_CODES_PER_SECOND
 
 if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
     from ..anim.compose import Animation
@@ -85,7 +85,9 @@ def write_animation_layer(path: str | Path, skel: Skeleton, body: Body, anim: An
     binding = UsdSkel.BindingAPI.Apply(skeleton.GetPrim())
     binding.CreateAnimationSourceRel().SetTargets([animation.GetPath()])
     mesh = define_triangle_mesh(stage, f"{AVATAR}/Body", body.points, body.faces)
-    mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(0.85, 0.45, 0.2)]))
+    body_colour = (0.85, 0.45, 0.2)
+    mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([Gf.Vec3f(*body_colour)]))
+    bind_material(mesh.GetPrim(), preview_material(stage, BODY_MATERIAL, body_colour, roughness=0.6))
     # the body's extent over the whole shot (its rest extent would be wrong once it moves)
     lo, hi = anim.root.min(axis=0) - 1.2, anim.root.max(axis=0) + 1.2
     mesh.GetExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
