@@ -105,9 +105,9 @@ def test_proxies_layer_says_which_proxies_are_boards(tmp_path):
                "shelf_01": make_proxy(pts, ProxyOptions(), blockers, frames, normals)}  # fmt: skip
     write_proxies_layer(tmp_path / "proxies.usda", proxies, [])
     stage = Usd.Stage.Open(str(tmp_path / "proxies.usda"))
-    boards = stage.GetPrimAtPath("/World/Objects/shelf_00/Proxy").GetCustomDataByKey("usdanim:boards")
+    boards = stage.GetPrimAtPath("/World/Objects/shelf_00/shelf_00_proxy").GetCustomDataByKey("usdanim:boards")
     assert boards == proxies["shelf_00"].boards >= 8
-    assert stage.GetPrimAtPath("/World/Objects/shelf_01/Proxy").GetCustomDataByKey("usdanim:boards") is None
+    assert stage.GetPrimAtPath("/World/Objects/shelf_01/shelf_01_proxy").GetCustomDataByKey("usdanim:boards") is None
 
 
 def test_boards_go_where_the_depth_frames_saw_them_not_where_the_fusion_put_them():

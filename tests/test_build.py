@@ -54,14 +54,16 @@ def test_stage_composes_world_mesh_and_floor(built_scene):
     assert len(mesh.GetDisplayColorPrimvar().Get()) == len(points)
     assert mesh.GetDisplayColorPrimvar().GetInterpolation() == UsdGeom.Tokens.vertex
     assert len(mesh.GetNormalsAttr().Get()) == len(points)
-    planes = subsets(stage, "plane")
+    planes = subsets(stage, "plane")  # face indices of the whole scan: the room's mesh, then the objects'
     assert "floor" in planes and any(k.startswith("wall_") for k in planes)
-    floor_faces = np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)[planes["floor"]]
-    floor_y = points[floor_faces.ravel(), 1]
+    from usdanim.usd.read import scan_mesh
+
+    whole = scan_mesh(stage)
+    floor_y = whole.vertices[whole.faces[planes["floor"]].ravel(), 1]
     assert abs(np.median(floor_y)) < 0.01 and np.percentile(np.abs(floor_y), 95) < 0.03
     all_faces = np.concatenate(list(planes.values()))
     assert len(np.unique(all_faces)) == len(all_faces)  # non-overlapping family
-    assert all_faces.max() < n_faces
+    assert all_faces.max() < len(whole.faces) and n_faces < len(whole.faces)
     assert UsdGeom.Subset.GetFamilyType(UsdGeom.Imageable(mesh.GetPrim()), "plane") == "nonOverlapping"
 
 

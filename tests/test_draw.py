@@ -152,7 +152,19 @@ def test_token_and_bad_requests(draw_server):
     assert client.call("GET", f"{server.state.token}x/api/state", url=base)[0] == 403
     assert client.call("POST", "api/strokes", raw=b"{not json")[0] == 400
     assert client.call("POST", "api/strokes", raw=b"[1, 2]")[0] == 400
-    assert client.call("POST", "api/strokes", raw=b" " * (MAX_BODY + 10))[0] == 413
+    # a body over the limit: the answer comes from its Content-Length, before the body is read (a raw socket, so
+    # that the client reads the answer instead of sending on into a closed connection)
+    host, port = server.sock.getsockname()[:2]
+    with socket.create_connection((host, port), timeout=10) as raw:
+        raw.sendall(f"POST /{server.state.token}/api/strokes HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                    f"Content-Length: {MAX_BODY + 10}\r\n\r\n".encode() + b" " * 1000)  # fmt: skip
+        answer = b""
+        while b"request body over" not in answer:
+            chunk = raw.recv(4096)
+            if not chunk:
+                break
+            answer += chunk
+    assert answer.startswith(b"HTTP/1.1 413") and b"request body over" in answer
     assert client.call("POST", "api/strokes", {"points": [[1, 2]], "view": "3d"})[0] == 400
     assert client.call("POST", "api/strokes", {"points": [[1, "a"], [2, 3]], "view": "3d"})[0] == 400
     assert client.call("POST", "api/strokes", {"points": [[1, 2], [3, 4]], "view": "photo:99999"})[0] == 404

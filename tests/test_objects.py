@@ -136,7 +136,9 @@ def test_objects_layer_follows_the_contract(built_scene):
     assert "layers/objects.usda" in stage.GetRootLayer().subLayerPaths
     objects = stage.GetPrimAtPath("/World/Objects").GetChildren()
     assert len(objects) >= 5
-    faces = subsets(stage, "object")
+    from usdanim.usd.read import objects as read_objects
+
+    faces = {name: f for name, (_, f) in read_objects(stage).items()}
     for prim in objects:
         label = prim.GetAttribute("userProperties:semanticClass").Get()
         assert prim.GetName().rsplit("_", 1)[0] == prim_name(label)
@@ -147,6 +149,11 @@ def test_objects_layer_follows_the_contract(built_scene):
         assert abs(sum(data["usdanim:labels"].values()) - 1) < 1e-3 and data["usdanim:framesSeen"] >= 3
         assert data["usdanim:labels"][label] == pytest.approx(data["usdanim:score"], abs=1e-4)
         assert len(faces[prim.GetName()]) >= 20
+        # its own scan faces: a mesh named after it, beside its proxy, so that importers show it by name
+        scan = prim.GetChild(f"{prim.GetName()}_scan")
+        assert scan.IsA(UsdGeom.Mesh) and len(UsdGeom.Mesh(scan).GetFaceVertexCountsAttr().Get()) == len(
+            faces[prim.GetName()])  # fmt: skip
+        assert prim.GetChild(f"{prim.GetName()}_proxy").IsA(UsdGeom.Mesh)
     all_faces = np.concatenate(list(faces.values()))
     assert len(np.unique(all_faces)) == len(all_faces)
     # no object takes floor or wall faces

@@ -94,7 +94,7 @@ def test_degenerate_objects_give_a_proxy_or_a_clear_skip():
 def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
     stage = open_stage(built_scene / "scene.usda")
     objects = stage.GetPrimAtPath("/World/Objects").GetChildren()
-    proxies = [o.GetChild("Proxy") for o in objects if o.GetChild("Proxy")]
+    proxies = [o.GetChild(f"{o.GetName()}_proxy") for o in objects if o.GetChild(f"{o.GetName()}_proxy")]
     room = stage.GetPrimAtPath("/World/Room").GetChildren()
     assert len(proxies) == len(objects) and {"Floor"} <= {p.GetName() for p in room}
     assert any(p.GetName().startswith("Wall_") for p in room)

@@ -26,6 +26,31 @@ class TriMesh:
         normals = None if self.normals is None else (self.normals @ r.T).astype(np.float32)
         return TriMesh(self.vertices @ r.T + t, self.faces, self.colors, normals)
 
+    def submesh(self, faces: np.ndarray) -> TriMesh:
+        """The mesh of the faces ``faces`` (k,) indices, in that order, with only the vertices they use (in
+        their order here)."""
+        tri = self.faces[np.asarray(faces, dtype=np.int64)]
+        used, inverse = np.unique(tri.ravel(), return_inverse=True)
+        return TriMesh(self.vertices[used], inverse.reshape(-1, 3).astype(np.int64),
+                       None if self.colors is None else self.colors[used],
+                       None if self.normals is None else self.normals[used])  # fmt: skip
+
+    @staticmethod
+    def concatenate(meshes: list[TriMesh]) -> TriMesh:
+        """One mesh of ``meshes`` in order (faces re-indexed); colours and normals where every part has them."""
+        offsets = np.cumsum([0] + [len(m.vertices) for m in meshes])
+        vertices = np.vstack([m.vertices for m in meshes]) if meshes else np.zeros((0, 3))
+        faces = (
+            np.vstack([m.faces + o for m, o in zip(meshes, offsets, strict=False)])
+            if meshes
+            else np.zeros((0, 3), np.int64)
+        )
+        colors = np.vstack([m.colors for m in meshes]) if meshes and all(m.colors is not None for m in meshes) else None
+        normals = (
+            np.vstack([m.normals for m in meshes]) if meshes and all(m.normals is not None for m in meshes) else None
+        )
+        return TriMesh(vertices, faces.astype(np.int64), colors, normals)
+
     def face_centroids(self) -> np.ndarray:
         """(m, 3) float64."""
         return self.vertices[self.faces].mean(axis=1)

@@ -214,12 +214,13 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
     from ..usd.layout import OBJECTS_LAYER, PLANES_LAYER, PROXIES_LAYER, SCAN_LAYER, SCENE
     from ..usd.objects_layer import write_objects_layer
     from ..usd.proxies_layer import write_proxies_layer
-    from ..usd.scene_layers import write_planes_layer, write_root, write_scan_layer
+    from ..usd.scene_layers import scan_parts, write_planes_layer, write_root, write_scan_layer
 
     out = Path(out)
     with staged_directory(out) as stage_dir, status("build: writing the stage"):
-        write_scan_layer(stage_dir / SCAN_LAYER, model.mesh)
-        write_planes_layer(stage_dir / PLANES_LAYER, model.segmentation.planes, model.segmentation.face_plane)
+        parts = scan_parts(len(model.mesh.faces), [(o.name, o.faces) for o in model.objects or []])
+        write_scan_layer(stage_dir / SCAN_LAYER, model.mesh, parts)
+        write_planes_layer(stage_dir / PLANES_LAYER, model.segmentation.planes, model.segmentation.face_plane, parts)
         present = [SCAN_LAYER, PLANES_LAYER]
         if model.objects is not None:
             write_objects_layer(stage_dir / OBJECTS_LAYER, model.objects)

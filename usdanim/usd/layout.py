@@ -21,7 +21,17 @@ SCAN_MATERIAL = "/World/Looks/ScanColour"  # UsdPreviewSurface from displayColor
 BODY_MATERIAL = "/World/Avatar/Looks/Body"
 
 PLANE_FAMILY = "plane"
-OBJECT_FAMILY = "object"
+
+
+def object_scan_path(name: str) -> str:
+    """An object's own scan faces: a mesh named after it, so that importers that fold an Xform into its only
+    child, or list children by name, still show ``bed_00``."""
+    return f"{OBJECTS}/{name}/{name}_scan"
+
+
+def object_proxy_path(name: str) -> str:
+    return f"{OBJECTS}/{name}/{name}_proxy"
+
 
 TIME_CODES_PER_SECOND = 30.0
 SCAN_TO_STAGE_KEY = "usdanim:scanToStage"

@@ -9,7 +9,7 @@ from pxr import UsdGeom, UsdPhysics
 
 from ..geometry import TriMesh
 from .layers import create_layer, define_triangle_mesh, stage_for, typeless_to_over
-from .layout import OBJECTS, ROOM
+from .layout import OBJECTS, ROOM, object_proxy_path
 
 if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
     from ..proxies.object_proxy import Proxy
@@ -33,7 +33,7 @@ def write_proxies_layer(path: str | Path, proxies: dict[str, Proxy], room: list[
     stage.OverridePrim("/World")
     for name in sorted(proxies):
         stage.OverridePrim(f"{OBJECTS}/{name}")
-        mesh = _define_proxy_mesh(stage, f"{OBJECTS}/{name}/Proxy", proxies[name].mesh, UsdPhysics.Tokens.none)
+        mesh = _define_proxy_mesh(stage, object_proxy_path(name), proxies[name].mesh, UsdPhysics.Tokens.none)
         prim = mesh.GetPrim()
         prim.SetCustomDataByKey("usdanim:voxels", proxies[name].voxels)
         if proxies[name].boards:

@@ -7,11 +7,11 @@ from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
-from pxr import Usd, UsdGeom
+from pxr import Usd, UsdGeom, UsdPhysics
 
 from ..errors import InputError
 from ..geometry import TriMesh
-from .layout import OBJECT_FAMILY, OBJECTS, ROOM, SCAN_MESH, SCAN_TO_STAGE_KEY
+from .layout import OBJECTS, ROOM, SCAN_MESH, SCAN_TO_STAGE_KEY, object_proxy_path, object_scan_path
 
 T = TypeVar("T")
 
@@ -51,17 +51,35 @@ def scan_to_stage(stage: Usd.Stage) -> np.ndarray:
     return np.array(data[SCAN_TO_STAGE_KEY], dtype=np.float64).T
 
 
-def scan_mesh(stage: Usd.Stage) -> TriMesh:
-    """``/World/Scan/Mesh`` as a triangle mesh in the stage frame (colours as authored, linear)."""
+def scan_parts(stage: Usd.Stage) -> list[tuple[Usd.Prim, TriMesh]]:
+    """The parts of the fused scan, stage frame: ``/World/Scan/Mesh`` (the room) first, then each object's own
+    ``<name>_scan`` mesh in the order of ``/World/Objects``."""
     prim = stage.GetPrimAtPath(SCAN_MESH)
     if not prim or not prim.IsA(UsdGeom.Mesh):
         raise InputError(stage.GetRootLayer().realPath, f"no mesh at {SCAN_MESH}")
+    prims = [prim]
+    root = stage.GetPrimAtPath(OBJECTS)
+    if root:
+        for obj in root.GetChildren():
+            part = stage.GetPrimAtPath(object_scan_path(obj.GetName()))
+            if part and part.IsA(UsdGeom.Mesh):
+                prims.append(part)
+    return [(p, _scan_part(stage, p)) for p in prims]
+
+
+def scan_mesh(stage: Usd.Stage) -> TriMesh:
+    """The whole fused scan (the room's mesh, then every object's, in ``scan_parts`` order) as one triangle mesh in
+    the stage frame (colours as authored, linear). Face indices of ``subsets`` and ``objects`` refer to it."""
+    return TriMesh.concatenate([m for _, m in scan_parts(stage)])
+
+
+def _scan_part(stage: Usd.Stage, prim: Usd.Prim) -> TriMesh:
     mesh = UsdGeom.Mesh(prim)
     points = np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
     counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get())
     indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int64)
     if len(counts) and not np.all(counts == 3):
-        raise InputError(stage.GetRootLayer().realPath, f"{SCAN_MESH} is not a triangle mesh")
+        raise InputError(stage.GetRootLayer().realPath, f"{prim.GetPath()} is not a triangle mesh")
     colors = mesh.GetDisplayColorPrimvar().Get()
     normals = mesh.GetNormalsAttr().Get()
     return TriMesh(
@@ -73,20 +91,29 @@ def scan_mesh(stage: Usd.Stage) -> TriMesh:
 
 
 def subsets(stage: Usd.Stage, family: str) -> dict[str, np.ndarray]:
-    """Name → face indices of the GeomSubsets of ``/World/Scan/Mesh`` in ``family``."""
-    mesh = UsdGeom.Imageable(stage.GetPrimAtPath(SCAN_MESH))
-    out = {}
-    for subset in UsdGeom.Subset.GetGeomSubsets(mesh, UsdGeom.Tokens.face, family):
-        out[subset.GetPrim().GetName()] = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int64)
-    return out
+    """Name → face indices (of ``scan_mesh``'s whole scan) of the GeomSubsets in ``family`` of every part of the
+    scan; a plane that spans several parts (a table's top and the room's faces beside it) is one entry."""
+    out: dict[str, list[np.ndarray]] = {}
+    offset = 0
+    for prim, mesh in scan_parts(stage):
+        for subset in UsdGeom.Subset.GetGeomSubsets(UsdGeom.Imageable(prim), UsdGeom.Tokens.face, family):
+            local = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int64)
+            out.setdefault(subset.GetPrim().GetName(), []).append(local + offset)
+        offset += len(mesh.faces)
+    return {name: np.sort(np.concatenate(parts)) for name, parts in out.items()}
 
 
 def objects(stage: Usd.Stage) -> dict[str, tuple[str, np.ndarray]] | None:
-    """Object name → (label, face indices of the scan mesh), or None when the stage has no objects layer."""
+    """Object name → (label, indices of its faces in ``scan_mesh``), or None when the stage has no objects layer."""
     root = stage.GetPrimAtPath(OBJECTS)
     if not root:
         return None
-    faces = subsets(stage, OBJECT_FAMILY)
+    faces: dict[str, np.ndarray] = {}
+    offset = 0
+    for prim, mesh in scan_parts(stage):
+        if prim.GetPath() != SCAN_MESH:
+            faces[prim.GetParent().GetName()] = np.arange(offset, offset + len(mesh.faces))
+        offset += len(mesh.faces)
     out = {}
     for prim in root.GetChildren():
         label = prim.GetAttribute("userProperties:semanticClass").Get()
@@ -103,7 +130,7 @@ def triangle_mesh(prim: Usd.Prim) -> TriMesh:
 
 def proxy_mesh(stage: Usd.Stage, name: str) -> TriMesh | None:
     """The collision proxy of object ``name`` (stage frame), or None."""
-    prim = stage.GetPrimAtPath(f"{OBJECTS}/{name}/Proxy")
+    prim = stage.GetPrimAtPath(object_proxy_path(name))
     return triangle_mesh(prim) if prim else None
 
 
@@ -113,5 +140,6 @@ def collision_meshes(stage: Usd.Stage) -> list[tuple[str, TriMesh]]:
     for root in (OBJECTS, ROOM):
         prim = stage.GetPrimAtPath(root)
         if prim:
-            out += [(root, triangle_mesh(p)) for p in Usd.PrimRange(prim) if p.IsA(UsdGeom.Mesh)]
+            out += [(root, triangle_mesh(p)) for p in Usd.PrimRange(prim)
+                    if p.IsA(UsdGeom.Mesh) and p.HasAPI(UsdPhysics.CollisionAPI)]  # fmt: skip
     return out

@@ -15,6 +15,7 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom, Vt
 from ..geometry import TriMesh
 from .layers import bind_material, create_layer, define_triangle_mesh, preview_material, stage_for, typeless_to_over
 from .layout import (
+    OBJECTS,
     PLANE_FAMILY,
     SCAN_MATERIAL,
     SCAN_MESH,
@@ -22,6 +23,7 @@ from .layout import (
     SCAN_XFORM,
     SCENE_LAYERS_STRONGEST_FIRST,
     WORLD,
+    object_scan_path,
 )
 
 if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports no step
@@ -39,22 +41,42 @@ def _define_world(stage: Usd.Stage) -> None:
     Usd.ModelAPI(world.GetPrim()).SetKind(Kind.Tokens.assembly)
 
 
-def write_scan_layer(path: str | Path, mesh: TriMesh) -> None:
-    """``/World/Scan/Mesh``: points, triangles, vertex normals and vertex displayColor (linear), bound to a
-    preview material that shows that colour (``/World/Looks/ScanColour``)."""
+def scan_parts(n_faces: int, objects: Sequence[tuple[str, np.ndarray]]) -> list[tuple[str, np.ndarray]]:
+    """(mesh path, the scan mesh's face indices it holds) of each part of the scan: ``/World/Scan/Mesh`` the room's
+    (every face no object has), then each object's own (``objects``: name, face indices), in order."""
+    taken = np.zeros(n_faces, dtype=bool)
+    for _, faces in objects:
+        taken[np.asarray(faces, dtype=np.int64)] = True
+    parts = [(SCAN_MESH, np.nonzero(~taken)[0])]
+    return parts + [(object_scan_path(name), np.sort(np.asarray(faces, dtype=np.int64))) for name, faces in objects
+                    if len(faces)]  # fmt: skip
+
+
+def write_scan_layer(path: str | Path, mesh: TriMesh, parts: Sequence[tuple[str, np.ndarray]] | None = None) -> None:
+    """The fused mesh in ``parts`` (``scan_parts``; default one part, ``/World/Scan/Mesh``): each a mesh of its
+    faces with vertex normals and vertex displayColor (linear), bound to a preview material that shows that colour
+    (``/World/Looks/ScanColour``). An object's part lies under its prim (``/World/Objects/bed_00/bed_00_scan``)."""
     layer = create_layer(path, "scan")
     stage = stage_for(layer)
     _define_world(stage)
     UsdGeom.Xform.Define(stage, SCAN_XFORM)
-    usd_mesh = define_triangle_mesh(stage, SCAN_MESH, mesh.vertices, mesh.faces)
-    usd_mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
-    if mesh.normals is not None:
-        usd_mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(mesh.normals.astype(np.float32)))
-        usd_mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
-    if mesh.colors is not None:
-        color = usd_mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
-        color.Set(Vt.Vec3fArray.FromNumpy(srgb_to_linear(mesh.colors).astype(np.float32)))
-    bind_material(usd_mesh.GetPrim(), preview_material(stage, SCAN_MATERIAL))
+    material = preview_material(stage, SCAN_MATERIAL)
+    for part_path, faces in parts or [(SCAN_MESH, np.arange(len(mesh.faces)))]:
+        part = mesh.submesh(faces)
+        if part_path != SCAN_MESH:
+            if not stage.GetPrimAtPath(OBJECTS):
+                UsdGeom.Scope.Define(stage, OBJECTS)
+            UsdGeom.Xform.Define(stage, part_path.rsplit("/", 1)[0])
+        usd_mesh = define_triangle_mesh(stage, part_path, part.vertices, part.faces)
+        usd_mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+        if part.normals is not None:
+            usd_mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(part.normals.astype(np.float32)))
+            usd_mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        if part.colors is not None:
+            color = usd_mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex)
+            color.Set(Vt.Vec3fArray.FromNumpy(srgb_to_linear(part.colors).astype(np.float32)))
+        bind_material(usd_mesh.GetPrim(), material)
+    typeless_to_over(layer)
     layer.Save()
 
 
@@ -72,22 +94,40 @@ def plane_subset_names(planes: Sequence[Plane]) -> list[str]:
     return names
 
 
-def write_planes_layer(path: str | Path, planes: Sequence[Plane], face_plane: np.ndarray) -> None:
-    """GeomSubsets (family ``plane``, non-overlapping) of ``/World/Scan/Mesh``; every floor plane in ``floor``.
+def write_planes_layer(path: str | Path, planes: Sequence[Plane], face_plane: np.ndarray,
+                       parts: Sequence[tuple[str, np.ndarray]] | None = None) -> None:  # fmt: skip
+    """GeomSubsets (family ``plane``, non-overlapping) of each part of the scan (``scan_parts``; default the one
+    ``/World/Scan/Mesh``) that holds faces of the plane; every floor plane in ``floor``. A table's top is a subset
+    of the table's own scan mesh.
 
-    Each subset carries ``usdanim:class`` (token) and its plane: ``usdanim:normal`` (float3, unit, stage
-    frame), ``usdanim:offset`` (float, normal · p = offset, metres) and ``usdanim:area`` (float, m²).
+    Each subset carries ``usdanim:class`` (token) and its plane (the whole plane's, on every part it spans):
+    ``usdanim:normal`` (float3, unit, stage frame), ``usdanim:offset`` (float, normal · p = offset, metres) and
+    ``usdanim:area`` (float, m²).
     """
     layer = create_layer(path, "planes")
     stage = stage_for(layer)
-    mesh_prim = stage.OverridePrim(SCAN_MESH)
     names = plane_subset_names(planes)
     groups: dict[str, list[int]] = {}
     for index, name in enumerate(names):
         groups.setdefault(name, []).append(index)
+    for part_path, part_faces in parts or [(SCAN_MESH, np.arange(len(face_plane)))]:
+        local_plane = np.asarray(face_plane)[part_faces]
+        if not np.any(local_plane >= 0):
+            continue
+        mesh_prim = stage.OverridePrim(part_path)
+        _plane_subsets(stage, part_path, planes, groups, local_plane)
+        UsdGeom.Subset.SetFamilyType(UsdGeom.Imageable(mesh_prim), PLANE_FAMILY, UsdGeom.Tokens.nonOverlapping)
+    typeless_to_over(layer)
+    layer.Save()
+
+
+def _plane_subsets(stage: Usd.Stage, mesh_path: str, planes: Sequence[Plane], groups: dict[str, list[int]],
+                   face_plane: np.ndarray) -> None:  # fmt: skip
     for name, members in groups.items():
         faces = np.sort(np.concatenate([np.nonzero(face_plane == i)[0] for i in members])).astype(np.int32)
-        subset = UsdGeom.Subset.Define(stage, f"{SCAN_MESH}/{name}")
+        if not len(faces):
+            continue
+        subset = UsdGeom.Subset.Define(stage, f"{mesh_path}/{name}")
         subset.CreateElementTypeAttr(UsdGeom.Tokens.face)
         subset.CreateFamilyNameAttr(PLANE_FAMILY)
         subset.CreateIndicesAttr(Vt.IntArray.FromNumpy(faces))
@@ -103,9 +143,6 @@ def write_planes_layer(path: str | Path, planes: Sequence[Plane], face_plane: np
         )
         prim.CreateAttribute("usdanim:offset", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(offset), 5))
         prim.CreateAttribute("usdanim:area", Sdf.ValueTypeNames.Float, custom=True).Set(round(float(area), 4))
-    UsdGeom.Subset.SetFamilyType(UsdGeom.Imageable(mesh_prim), PLANE_FAMILY, UsdGeom.Tokens.nonOverlapping)
-    typeless_to_over(layer)
-    layer.Save()
 
 
 def write_root(path: str | Path, scan_to_stage: np.ndarray, present: Sequence[str], options: dict) -> None:
