@@ -15,7 +15,7 @@ from usdanim.usd.read import open_stage
 
 def test_check_passes_a_built_stage_and_names_what_is_wrong(built_scene, tmp_path, capsys):
     assert main(["check", str(built_scene / "scene.usda")]) == 0
-    assert "ok" in capsys.readouterr().out
+    assert capsys.readouterr().out.strip() == f"{built_scene / 'scene.usda'}: ok"
     broken = tmp_path / "broken"
     shutil.copytree(built_scene, broken)
     layer = Sdf.Layer.FindOrOpen(str(broken / "layers" / "planes.usda"))
@@ -24,8 +24,11 @@ def test_check_passes_a_built_stage_and_names_what_is_wrong(built_scene, tmp_pat
     objects = Sdf.Layer.FindOrOpen(str(broken / "layers" / "objects.usda"))
     first = objects.GetPrimAtPath("/World/Objects").nameChildren[0]
     first.properties["userProperties:semanticClass"].default = ""
+    stray = Sdf.CreatePrimInLayer(objects, "/World/Objects/stray_00")  # an object with neither scan nor proxy
+    stray.specifier, stray.typeName = Sdf.SpecifierDef, "Xform"
     objects.Save()
     problems = check(open_stage(broken / "scene.usda"))
+    assert any(p.startswith("/World/Objects/stray_00: neither its scan faces") for p in problems), problems
     assert any("planes.usda: timeCodesPerSecond is 24" in p for p in problems), problems
     assert any(p.startswith(f"/World/Objects/{first.name}: no userProperties:semanticClass") for p in problems)
     assert main(["check", str(broken / "scene.usda")]) == 1

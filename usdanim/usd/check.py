@@ -69,6 +69,9 @@ def contract(stage: Usd.Stage) -> list[str]:
                 out.append(f"{path}: no semantics:labels:class")
             if not prim.GetAttribute("userProperties:semanticClass").Get():
                 out.append(f"{path}: no userProperties:semanticClass")
+            name = prim.GetName()
+            if not (prim.GetChild(f"{name}_scan") or prim.GetChild(f"{name}_proxy")):
+                out.append(f"{path}: neither its scan faces ({name}_scan) nor its proxy ({name}_proxy)")
         if prim.IsA(UsdGeom.Subset):
             subset = UsdGeom.Subset(prim)
             parent = prim.GetParent()
