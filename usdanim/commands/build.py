@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import staged_directory
+from ..atomic import checkpoint, output_lock, staged_directory
 from ..errors import InputError
 from ..geometry import TriMesh
 from ..objects.instances import InstanceMap, InstanceOptions
@@ -80,6 +80,8 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     free_depths = []
     for k, frame in enumerate(track(scan.iter_frames(), "build: fusing frames", total=len(scan))):
         fusion.integrate(frame)
+        if k == 1:
+            checkpoint("fusion")
         poses.append(frame.pose)
         if k % free_every == 0:
             free_depths.append((frame.depth_raw, frame.pose))
@@ -130,6 +132,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     t = time.perf_counter()
     free = FreeSpace(np.stack([d for d, _ in free_depths]), np.stack([np.linalg.inv(m @ p) for _, p in free_depths]),
                      scan.K_depth, options.depth_scale)  # fmt: skip
+    checkpoint("proxies")
     model.proxies = object_proxies(model, options, free)
     model.room = room_parts(seg.planes, seg.face_plane, mesh)
     timings["proxies"] = time.perf_counter() - t
@@ -220,6 +223,7 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
     with staged_directory(out) as stage_dir, status("build: writing the stage"):
         parts = scan_parts(len(model.mesh.faces), [(o.name, o.faces) for o in model.objects or []])
         write_scan_layer(stage_dir / SCAN_LAYER, model.mesh, parts)
+        checkpoint("write")
         write_planes_layer(stage_dir / PLANES_LAYER, model.segmentation.planes, model.segmentation.face_plane, parts)
         present = [SCAN_LAYER, PLANES_LAYER]
         if model.objects is not None:
@@ -235,8 +239,9 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
 
 def build(scan_dir: str | Path, out: str | Path, options: BuildOptions = BuildOptions()) -> Path:
     """The whole ``usdanim build``; returns the path of ``scene.usda``."""
-    model = reconstruct(scan_dir, options)
-    path = write_scene(out, model, options, Path(scan_dir).resolve().name)
+    with output_lock(out):
+        model = reconstruct(scan_dir, options)
+        path = write_scene(out, model, options, Path(scan_dir).resolve().name)
     counts: dict[str, int] = {}
     for p in model.segmentation.planes:
         counts[p.label] = counts.get(p.label, 0) + 1

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..anim.compose import Animation, Segment, compose
 from ..anim.skeleton import body, skeleton
-from ..atomic import staged_directory
+from ..atomic import checkpoint, output_lock, staged_directory
 from ..errors import InputError
 from ..progress import info
 from ..sketch.recognize import MotionRecognizer
@@ -79,10 +79,11 @@ def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot",
     records = [StrokeRecord(tr.path, s.points, tr.motion, sc, anim.ranges[i])
                for i, (tr, s, sc) in enumerate(zip(trajectories, strokes.strokes, scores, strict=True))]  # fmt: skip
     out = stage_path.parent
-    with staged_directory(out) as staged:
+    with output_lock(out), staged_directory(out) as staged:
         shots = staged / "shots"
         write_strokes_layer(shots / name / "strokes.usda", records)
         write_animation_layer(shots / name / "animation.usda", skel, body(skel), anim)
+        checkpoint("sketch-write")
         write_shot_root(shots / f"{name}.usda", anim.frames, f"{name}/strokes.usda", f"{name}/animation.usda",
                         {"usdanim:strokes": Path(strokes_path).name, "usdanim:recognizer": method})  # fmt: skip
     timings["write"] = time.perf_counter() - t
