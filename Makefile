@@ -11,7 +11,7 @@ BLENDER_STAMP := $(BLENDER_VENV)/.installed
 SLOW_BUDGET ?= 2400
 SHELL := /bin/bash
 
-.PHONY: install browser demo test test-fast test-slow check bench golden clean
+.PHONY: install browser demo test test-fast test-slow check bench golden fuzz clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -51,6 +51,10 @@ test: $(STAMP) $(BLENDER_STAMP) browser
 		rm -f $$log; \
 		if [ $$rc -eq 5 ]; then exit 0; fi; exit $$rc; \
 	fi
+
+# A longer fuzzing campaign than make test's (5000 examples per reader; about 10 minutes).
+fuzz: $(STAMP)
+	USDANIM_FUZZ_EXAMPLES=5000 $(PY) -m pytest -q tests/test_fuzz.py
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"

@@ -147,7 +147,9 @@ class Recognizer:
         s = self.scores(np.asarray(points, dtype=np.float64))
         best: dict[str, float] = {}
         for label, score in zip(self.labels, s, strict=True):
-            if score > best.get(label, -np.inf):
+            if np.isfinite(score) and score > best.get(label, -np.inf):
                 best[label] = float(score)
+        if not best:  # a degenerate stroke (no extent after normalising): it matches nothing
+            return Match("", 0.0, ())
         ranking = tuple(sorted(best.items(), key=lambda kv: (-kv[1], kv[0])))
         return Match(ranking[0][0], ranking[0][1], ranking)

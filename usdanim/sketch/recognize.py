@@ -78,6 +78,8 @@ class MotionRecognizer:
     def classify(self, points: np.ndarray, name: str = "stroke") -> Recognition:
         """Recognise one stroke of (n, 2) pixels (v down); ``NoMatchError`` names ``name`` when nothing fits."""
         points = np.asarray(points, dtype=np.float64)
+        if not np.all(np.isfinite(points)) or np.abs(points).max(initial=0.0) > 1e9:
+            raise NoMatchError(f"{name}: its points are not pixels (non-finite, or beyond ±1e9)")
         if len(points) < 2 or path_length(points) < 1e-6:
             raise NoMatchError(f"{name}: a stroke needs at least two distinct points")
         ratio = straightness(points)
@@ -99,7 +101,7 @@ class MotionRecognizer:
             if consistent:
                 label = shape
                 match = Match(shape, consistent[0][1], match.ranking)
-        if match.score < self.min_score:
+        if match.score < self.min_score or not match.ranking:
             ranked = ", ".join(f"{label} {score:.2f}" for label, score in match.ranking[:3])
             raise NoMatchError(
                 f"{name}: matches no motion well (best: {ranked}; need {self.min_score:.2f}); draw a straight "

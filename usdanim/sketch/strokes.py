@@ -16,6 +16,8 @@ import numpy as np
 
 from ..errors import InputError
 
+MAX_COORDINATE = 1e9  # pixels and milliseconds beyond this are no drawing (and overflow the recognizer's maths)
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -113,6 +115,8 @@ def parse_strokes(data: object, path: str | Path) -> StrokeSet:
         arr = np.array(pts, dtype=np.float64)
         if not np.all(np.isfinite(arr)):
             raise InputError(path, f"$.strokes[{i}].points: non-finite value")
+        if np.abs(arr).max() > MAX_COORDINATE:
+            raise InputError(path, f"$.strokes[{i}].points: a value beyond ±{MAX_COORDINATE:g} (pixels, ms)")
         times = arr[:, 2] if arr.shape[1] == 3 else None
         cam = camera_from_json(s["camera"], size, f"$.strokes[{i}].camera", path) if "camera" in s else camera
         strokes.append(Stroke(i, arr[:, :2], times, cam, s.get("motion")))
