@@ -53,6 +53,17 @@ def test_cat_renders_usdc_as_text(built_scene, capsys):
     assert main(["cat", str(built_scene / "layers" / "scan.usdc")]) == 0
     out = capsys.readouterr().out
     assert out.startswith("#usda 1.0") and 'def Mesh "Mesh"' in out
+    # the text is the layer: imported back, it holds the same meshes, points and colours
+    again = Sdf.Layer.CreateAnonymous(".usda")
+    assert again.ImportFromString(out)
+    original = Sdf.Layer.FindOrOpen(str(built_scene / "layers" / "scan.usdc"))
+    for path in ("/World/Scan/Mesh", *(f"{p.path}" for p in original.GetPrimAtPath("/World/Objects").nameChildren)):
+        for name in ("points", "faceVertexIndices", "primvars:displayColor"):
+            prim = original.GetPrimAtPath(path)
+            mesh_path = path if prim.typeName == "Mesh" else f"{path}/{prim.name}_scan"
+            a = original.GetAttributeAtPath(f"{mesh_path}.{name}").default
+            b = again.GetAttributeAtPath(f"{mesh_path}.{name}").default
+            assert len(a) > 0 and list(a) == list(b), (mesh_path, name)
 
 
 def test_diff_is_empty_for_identical_builds_and_summarises_changes(built_scene, tmp_path, capsys):

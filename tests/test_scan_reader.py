@@ -133,7 +133,7 @@ def test_corrupt_png(capsys, small_scan, tmp_path):
     bad = small_scan / "depth" / "2.png"
     bad.write_bytes(bad.read_bytes()[:300])
     line = _fail(capsys, ["build", str(small_scan), "-o", str(tmp_path / "out")])
-    assert "depth/2.png" in line and "corrupt" in line or "cannot read" in line
+    assert "depth/2.png" in line and ("corrupt" in line or "cannot read" in line)
 
 
 def test_corrupt_png_can_be_skipped(small_scan):

@@ -102,12 +102,17 @@ def test_jump_apex_matches_the_sketch_and_flips_turn(demo_shot):
         assert abs(rise - sketched) < 0.10, (s["motion"], rise, sketched)
         up = hips[:, 1, :3]  # the hips' local +Y in the world (row-vector matrices)
         side = np.cross(up[:-1], up[1:])
-        lateral = hips[8, 0, :3]  # the flip's own side axis, after the blend from the previous motion
-        turn = np.degrees(np.sum(np.arctan2(side @ lateral, np.einsum("ij,ij->i", up[:-1], up[1:]))))
+        travel = s["path"][-1] - s["path"][0]
+        travel[1] = 0.0
+        travel /= np.linalg.norm(travel)
+        forward_axis = np.cross([0.0, 1.0, 0.0], travel)  # turning about it takes the head forward: a front flip
+        turn = np.degrees(np.sum(np.arctan2(side @ forward_axis, np.einsum("ij,ij->i", up[:-1], up[1:]))))
         if s["motion"] == "jump":
             assert abs(turn) < 30
+        elif s["motion"] == "frontflip":
+            assert 330 < turn < 390, turn  # head over forwards
         else:
-            assert 330 < abs(turn) < 390, (s["motion"], turn)
+            assert -390 < turn < -330, turn  # head over backwards
     fronts = [s for s in _strokes(stage) if s["motion"] == "frontflip"]
     assert fronts
 
@@ -133,16 +138,28 @@ def test_a_stroke_that_misses_the_scene_is_named(demo_shot, built_scene, tmp_pat
     assert not (built_scene / "shots" / "bad.usda").exists()
 
 
-@pytest.mark.parametrize("motion", ["walk", "jump"])
+@pytest.mark.parametrize("motion", ["walk", "backflip"])
 def test_forced_motion_overrides_recognition(demo_shot, built_scene, tmp_path, motion):
+    """The demo's jump arc forced to another motion: a walk along it, or a back flip over it."""
     doc = json.loads(demo_shot[1].read_text())
+    assert json.loads(demo_shot[1].read_text())["strokes"][2].get("motion") is None
+    demo = Usd.Stage.Open(str(demo_shot[0]))
+    jump = demo.GetPrimAtPath("/World/Sketch/Stroke_02")
+    assert jump.GetAttribute("usdanim:motion").Get() == "jump"  # what the stroke is when not forced
     doc["strokes"] = [dict(doc["strokes"][2], motion=motion)]
     path = tmp_path / "forced.json"
     path.write_text(json.dumps(doc))
     shot = sketch(built_scene / "scene.usda", path, f"forced_{motion}")
     stage = Usd.Stage.Open(str(shot))
-    got = stage.GetPrimAtPath("/World/Sketch/Stroke_00").GetAttribute("usdanim:motion").Get()
-    assert got == motion or (motion == "walk" and got == "climb")
+    stroke = stage.GetPrimAtPath("/World/Sketch/Stroke_00")
+    assert stroke.GetAttribute("usdanim:motion").Get() == motion
+    assert stroke.GetAttribute("usdanim:score").Get() == 1.0  # forced, not recognised
+    pts = np.asarray(UsdGeom.BasisCurves(stroke).GetPointsAttr().Get())
+    apex = np.asarray(UsdGeom.BasisCurves(jump).GetPointsAttr().Get())[:, 1].max()
+    if motion == "walk":  # on the surfaces under the arc (the floor, mostly), not up in the air
+        assert np.median(np.abs(pts[:, 1])) < 0.05 and pts[:, 1].max() < apex - 0.3
+    else:  # over the jump's own arc
+        assert abs(pts[:, 1].max() - apex) < 0.05
 
 
 @pytest.mark.slow
