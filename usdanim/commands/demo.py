@@ -37,7 +37,10 @@ def run_demo(out: str | Path = "demo", seed: int = 3, frames: int = 150) -> dict
     stage = open_stage(scene)
     floor = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Room/Floor"))
     pts = np.asarray(floor.GetPointsAttr().Get())
-    strokes = demo_strokes(SceneRays(scene_meshes(stage)), pts[:, [0, 2]].min(0), pts[:, [0, 2]].max(0))
+    try:
+        strokes = demo_strokes(SceneRays(scene_meshes(stage)), pts[:, [0, 2]].min(0), pts[:, [0, 2]].max(0))
+    except ValueError as exc:
+        raise UsdanimError(f"{scene}: {exc} ({frames} frames saw too little of the room; try --frames 150)") from None
     strokes_file = scene.parent / "shots" / "demo.strokes.json"  # where usdanim draw --shot demo reopens it
     write_text(strokes_file, json.dumps(stroke_set_to_json(strokes), indent=1) + "\n")
     shot = sketch(scene, strokes_file, "demo")
