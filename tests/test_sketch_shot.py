@@ -188,3 +188,43 @@ def test_sketch_over_a_real_scan_from_one_of_its_own_views(tmp_path):
     assert check(stage) == []
     body = SkinnedBody(stage)
     assert np.isfinite(body.points_at(int(stage.GetEndTimeCode()))).all()
+
+
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """(n,) distance of each point (n, d) to the polyline (m, d)."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    t = np.clip(np.einsum("nmd,md->nm", points[:, None] - a[None], ab) / np.maximum((ab * ab).sum(-1), 1e-12), 0, 1)
+    nearest = a[None] + t[..., None] * ab[None]
+    return np.linalg.norm(points[:, None] - nearest, axis=-1).min(axis=1)
+
+
+def _hips_in(body, frames: tuple[int, int]) -> np.ndarray:
+    a, b = frames
+    margin = min(6, (b - a) // 4)  # past the blends
+    return np.array([body.joint_world(f)[0, 3, :3] for f in range(a + margin, b - margin + 1)])
+
+
+def test_the_hips_follow_each_ground_path(demo_shot):
+    """Walk and run: the hips stay over the stroke's 3D path (X-Z) between the blends."""
+    stage = open_stage(demo_shot[0])
+    body = SkinnedBody(stage)
+    ground = [s for s in _strokes(stage) if s["motion"] in ("walk", "run")]
+    assert len(ground) == 2
+    for s in ground:
+        off = _distance_to_polyline(_hips_in(body, s["frames"])[:, [0, 2]], s["path"][:, [0, 2]])
+        assert off.max() < 0.15, (s["motion"], off.max())
+
+
+@pytest.mark.xfail(strict=True, reason="known (#25): on the 40-frame room the climb's path keeps 0.16 m of the "
+                   "stroke's 0.8 m or more up the wall, and the hips rise 4 cm")  # fmt: skip
+def test_a_climb_rises_along_its_wall(demo_shot):
+    """The demo's climb stroke runs 0.8-1.5 m up a wall: its path rises so, and the hips with it, at the wall."""
+    stage = open_stage(demo_shot[0])
+    body = SkinnedBody(stage)
+    (climb,) = [s for s in _strokes(stage) if s["motion"] == "climb"]
+    hips = _hips_in(body, climb["frames"])
+    rise = climb["path"][:, 1].max() - climb["path"][:, 1].min()
+    assert rise > 0.7, rise
+    assert np.ptp(hips[:, 1]) > 0.5 * rise, (rise, np.ptp(hips[:, 1]))
+    assert np.median(_distance_to_polyline(hips[:, [0, 2]], climb["path"][:, [0, 2]])) < 0.5
