@@ -216,10 +216,9 @@ def test_the_hips_follow_each_ground_path(demo_shot):
         assert off.max() < 0.15, (s["motion"], off.max())
 
 
-@pytest.mark.xfail(strict=True, reason="known (#25): on the 40-frame room the climb's path keeps 0.16 m of the "
-                   "stroke's 0.8 m or more up the wall, and the hips rise 4 cm")  # fmt: skip
 def test_a_climb_rises_along_its_wall(demo_shot):
-    """The demo's climb stroke runs 0.8-1.5 m up a wall: its path rises so, and the hips with it, at the wall."""
+    """The demo's climb stroke runs 0.8-1.5 m up a wall, its foot on something standing before it: the path rises
+    so on the wall (the face most of the stroke lands on), and the hips with it, at the wall."""
     stage = open_stage(demo_shot[0])
     body = SkinnedBody(stage)
     (climb,) = [s for s in _strokes(stage) if s["motion"] == "climb"]

@@ -22,6 +22,7 @@ from .strokes import Camera
 T_MAX = 25
 H_MAX = 2.5
 CLIMB_RISE = 0.1
+FACE_BAND = 0.15  # m: a climb's points within this of the face it climbs, along the face's normal
 UP = np.array([0.0, 1.0, 0.0])
 
 
@@ -117,8 +118,13 @@ def ground_path(rays: SceneRays, camera: Camera, uv: np.ndarray, motion: str, na
             wall = normals[vertical].mean(axis=0) if vertical.any() else normals.mean(axis=0)
             wall[1] = 0.0
             wall /= max(np.linalg.norm(wall), 1e-9)
-            # keep the points on the face being climbed (rays that slip onto other surfaces would zigzag)
-            on_face = vertical & (np.abs((points - points[vertical][0]) @ wall) < 0.15)
+            # keep the points on the face being climbed, the vertical face most of the stroke lands on (rays that
+            # slip onto other surfaces would zigzag; the stroke's foot may land on something standing before it)
+            offsets = points @ wall
+            vertical_offsets = offsets[vertical] if vertical.any() else offsets
+            support = (np.abs(vertical_offsets[:, None] - vertical_offsets[None]) < FACE_BAND).sum(axis=1)
+            face = vertical_offsets[int(np.argmax(support))]
+            on_face = vertical & (np.abs(offsets - face) < FACE_BAND)
             path = points[on_face] if on_face.sum() >= 2 else points
             return Trajectory("climb", path[np.argsort(path[:, 1], kind="stable")], wall_normal=wall)
     return Trajectory(motion, points)
