@@ -14,10 +14,10 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
             template_dir: Path | None = None) -> DrawApp:  # fmt: skip
     """Everything the page serves for the stage at ``stage_path`` (a build's scene.usda). With ``shot``, a saved
     ``shots/SHOT.strokes.json`` is reopened for editing."""
-    from ..usd.read import collision_meshes, open_stage, proxy_mesh, scan_mesh, scan_to_stage
+    from ..usd.read import collision_meshes, open_stage, proxy_mesh, scan_mesh, scan_to_stage, triangle_mesh
     from ..usd.read import objects as read_objects
     from .photos import ScanPhotos, find_scan
-    from .scene_view import MOVING_FACES, display_proxies, display_scan, object_labels, opening_view
+    from .scene_view import MOVING_FACES, camera_json, display_proxies, display_scan, object_labels, opening_view
     from .session import DrawSession, valid_shot_name
 
     stage_path = Path(stage_path)
@@ -27,11 +27,7 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
         stage = open_stage(stage_path)
         scan_m = scan_mesh(stage)
         floor_prim = stage.GetPrimAtPath("/World/Room/Floor")
-        floor = None
-        if floor_prim:
-            from ..usd.read import triangle_mesh
-
-            floor = triangle_mesh(floor_prim)
+        floor = triangle_mesh(floor_prim) if floor_prim else None
         objects = read_objects(stage) or {}
         proxies = {name: m for name in objects if (m := proxy_mesh(stage, name)) is not None}
         labels = object_labels(proxies, {name: label for name, (label, _) in objects.items()})
@@ -52,7 +48,7 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
                 if scan is not None:
                     raise
                 notes.append(f"no scan photos: {exc}")
-    cameras = {} if photos is None else {f"photo:{k}": _camera(p.camera) for k, p in enumerate(photos.photos)}
+    cameras = {} if photos is None else {f"photo:{k}": camera_json(p.camera) for k, p in enumerate(photos.photos)}
     with status("draw: preparing ray casting and the recognizer"):
         session = DrawSession(stage_path, shot, method, cameras)
     saved = stage_path.parent / "shots" / f"{shot}.strokes.json"
@@ -61,12 +57,6 @@ def prepare(stage_path: str | Path, shot: str = "shot", scan: Path | None = None
         info(f"draw: reopened {saved} ({len(session.strokes)} strokes)")
     opening = opening_json(opening_view(floor, scan_m))
     return DrawApp(session, display, moving, proxies_mesh, labels, opening, photos, new_token(), notes, template_dir)
-
-
-def _camera(camera) -> dict:
-    from .scene_view import camera_json
-
-    return camera_json(camera)
 
 
 def serve(stage_path: str | Path, shot: str = "shot", host: str = "127.0.0.1", port: int = 8780,

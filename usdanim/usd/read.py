@@ -51,8 +51,8 @@ def scan_to_stage(stage: Usd.Stage) -> np.ndarray:
     return np.array(data[SCAN_TO_STAGE_KEY], dtype=np.float64).T
 
 
-def scan_parts(stage: Usd.Stage) -> list[tuple[Usd.Prim, TriMesh]]:
-    """The parts of the fused scan, stage frame: ``/World/Scan/Mesh`` (the room) first, then each object's own
+def _part_prims(stage: Usd.Stage) -> list[Usd.Prim]:
+    """The mesh prims of the fused scan: ``/World/Scan/Mesh`` (the room) first, then each object's own
     ``<name>_scan`` mesh in the order of ``/World/Objects``."""
     prim = stage.GetPrimAtPath(SCAN_MESH)
     if not prim or not prim.IsA(UsdGeom.Mesh):
@@ -64,7 +64,22 @@ def scan_parts(stage: Usd.Stage) -> list[tuple[Usd.Prim, TriMesh]]:
             part = stage.GetPrimAtPath(object_scan_path(obj.GetName()))
             if part and part.IsA(UsdGeom.Mesh):
                 prims.append(part)
-    return [(p, _scan_part(stage, p)) for p in prims]
+    return prims
+
+
+def _face_offsets(stage: Usd.Stage) -> list[tuple[Usd.Prim, int, int]]:
+    """(part prim, index of its first face in ``scan_mesh``, its face count), without reading points or colours."""
+    out, offset = [], 0
+    for prim in _part_prims(stage):
+        n = len(UsdGeom.Mesh(prim).GetFaceVertexCountsAttr().Get() or [])
+        out.append((prim, offset, n))
+        offset += n
+    return out
+
+
+def scan_parts(stage: Usd.Stage) -> list[tuple[Usd.Prim, TriMesh]]:
+    """The parts of the fused scan as meshes, stage frame, in ``_part_prims`` order."""
+    return [(p, _scan_part(stage, p)) for p in _part_prims(stage)]
 
 
 def scan_mesh(stage: Usd.Stage) -> TriMesh:
@@ -94,12 +109,10 @@ def subsets(stage: Usd.Stage, family: str) -> dict[str, np.ndarray]:
     """Name → face indices (of ``scan_mesh``'s whole scan) of the GeomSubsets in ``family`` of every part of the
     scan; a plane that spans several parts (a table's top and the room's faces beside it) is one entry."""
     out: dict[str, list[np.ndarray]] = {}
-    offset = 0
-    for prim, mesh in scan_parts(stage):
+    for prim, offset, _ in _face_offsets(stage):
         for subset in UsdGeom.Subset.GetGeomSubsets(UsdGeom.Imageable(prim), UsdGeom.Tokens.face, family):
             local = np.asarray(subset.GetIndicesAttr().Get(), dtype=np.int64)
             out.setdefault(subset.GetPrim().GetName(), []).append(local + offset)
-        offset += len(mesh.faces)
     return {name: np.sort(np.concatenate(parts)) for name, parts in out.items()}
 
 
@@ -108,12 +121,8 @@ def objects(stage: Usd.Stage) -> dict[str, tuple[str, np.ndarray]] | None:
     root = stage.GetPrimAtPath(OBJECTS)
     if not root:
         return None
-    faces: dict[str, np.ndarray] = {}
-    offset = 0
-    for prim, mesh in scan_parts(stage):
-        if prim.GetPath() != SCAN_MESH:
-            faces[prim.GetParent().GetName()] = np.arange(offset, offset + len(mesh.faces))
-        offset += len(mesh.faces)
+    faces = {prim.GetParent().GetName(): np.arange(offset, offset + n)
+             for prim, offset, n in _face_offsets(stage) if prim.GetPath() != SCAN_MESH}  # fmt: skip
     out = {}
     for prim in root.GetChildren():
         label = prim.GetAttribute("userProperties:semanticClass").Get()
