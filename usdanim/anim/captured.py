@@ -1,0 +1,232 @@
+"""Captured clips laid along sketched paths (the report's retiming rules).
+
+Cycles: the loop repeats along the ground path with its phase following distance (distance / stride), so a
+planted foot lands where the clip puts it; the clip's sway, bob and surge ride on the path, the body turns with
+the path's smoothed heading, and each planted foot is then locked where it touched down (two-bone IK on the
+legs, eased in and out over ``EASE`` frames). In-air clips: anticipation and launch at the clip's own speed on
+the take-off point, ascent and descent resampled onto the sketched trajectory's frames (the root's arc replaced
+by the trajectory), landing and follow-through at the clip's speed on the landing point.
+Stage frame: Y-up, metres, 30 frames per second.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation as R
+
+from .mocap.analysis import TOE_HEIGHT
+from .mocap.capture import world_pose
+from .mocap.library import Clip
+from .mocap.prepare import sample
+from .mocap.retarget import swing
+from .skeleton import ANKLE_HEIGHT, Skeleton
+
+FPS = 30
+EASE = 3
+UP = np.array([0.0, 1.0, 0.0])
+
+
+def arc(points: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def at(points: np.ndarray, s_points: np.ndarray, s: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(s, s_points, points[:, a]) for a in range(3)], axis=-1)
+
+
+def path_yaw(path: np.ndarray, s: np.ndarray, look: float = 0.3) -> np.ndarray:
+    """(F,) heading (rad, about +Y, 0 = +Z) along ``path`` at arc lengths ``s``, from a ±``look`` m chord,
+    unwrapped and smoothed over ±4 frames."""
+    s_pts = arc(path)
+    total = float(s_pts[-1])
+    ahead = at(path, s_pts, np.clip(s + look, 0, total)) - at(path, s_pts, np.clip(s - look, 0, total))
+    ahead[:, 1] = 0.0
+    for f in range(len(ahead)):
+        if np.linalg.norm(ahead[f]) < 1e-6:
+            ahead[f] = ahead[f - 1] if f else [0.0, 0.0, 1.0]
+    yaw = np.unwrap(np.arctan2(ahead[:, 0], ahead[:, 2]))
+    k = 4
+    padded = np.pad(yaw, k, mode="edge")
+    return np.convolve(padded, np.ones(2 * k + 1) / (2 * k + 1), mode="valid")
+
+
+def _turned(rotations: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    out = rotations.copy()
+    out[:, 0] = (R.from_euler("y", yaw[:, None]) * R.from_quat(rotations[:, 0])).as_quat()
+    return out
+
+
+def cycle(skel: Skeleton, path: np.ndarray, clip: Clip) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(root (F, 3), rotations (F, J, 4), contacts (F, 2), ground level (F,)) of ``clip`` repeated along
+    ``path`` (n, 3)."""
+    s_pts = arc(path)
+    total = float(s_pts[-1])
+    frames = max(2, int(round(total / clip.speed * FPS)) + 1)
+    s = np.linspace(0.0, total, frames)
+    centre = at(path, s_pts, s)
+    yaw = path_yaw(path, s)
+    n = len(clip.root)
+    t = s / clip.stride * n  # fractional clip frame, unwrapped
+    lo = np.floor(t).astype(int)
+    w = (t - lo)[:, None]
+    r0 = clip.root[lo % n] + np.floor_divide(lo, n)[:, None] * [0.0, 0.0, clip.stride]
+    r1 = clip.root[(lo + 1) % n] + np.floor_divide(lo + 1, n)[:, None] * [0.0, 0.0, clip.stride]
+    offset = r0 * (1 - w) + r1 * w - np.stack([np.zeros(frames), np.zeros(frames), s], axis=1)
+    spin = R.from_euler("y", yaw[:, None])
+    root = centre + spin.apply(offset * [1.0, 0.0, 1.0]) + UP * offset[:, 1:2]
+    rotations = _turned(sample(clip.rotations, t, wrap=True), yaw)
+    contacts = clip.contacts[np.round(t).astype(int) % n].copy()
+    return root, rotations, contacts, centre[:, 1]
+
+
+def in_air(skel: Skeleton, trajectory: np.ndarray, ascent: int, clip: Clip):
+    """(root, rotations, contacts, states) of a jump or flip over ``trajectory`` (ascent + descent + 1, 3):
+    the body's ground point from take-off to landing."""
+    st = clip.states
+    fps = clip.fps
+    a0, t0 = st["anticipate"][0], st["ascent"][0]
+    apex, land, last = st["ascent"][1], st["landing"][0], st["follow_through"][1]
+    flight = len(trajectory) - 1
+    descent = flight - ascent
+    n_pre = max(2, int(round((t0 - 1 - a0) / fps * FPS)) + 1)
+    n_post = max(1, int(round((last - land) / fps * FPS)))
+    k = np.arange(1, flight + 1)  # trajectory points after take-off; the last is the landing point
+    flight_t = np.where(k <= ascent, (t0 - 1) + (apex - (t0 - 1)) * k / max(ascent, 1),
+                        apex + (land - apex) * (k - ascent) / max(descent, 1))  # fmt: skip
+    post_t = land + (last - land) * np.arange(1, n_post + 1) / n_post
+    times = np.concatenate([np.linspace(a0, t0 - 1, n_pre), flight_t, post_t])
+    ground_dir = trajectory[-1] - trajectory[0]
+    ground_dir[1] = 0.0
+    yaw = float(np.arctan2(ground_dir[0], ground_dir[2])) if np.linalg.norm(ground_dir) > 1e-6 else 0.0
+    spin = R.from_euler("y", yaw)
+    clip_root = np.stack([np.interp(times, np.arange(len(clip.root)), clip.root[:, a]) for a in range(3)], axis=1)
+    landing = clip.root[land] * [1.0, 0.0, 1.0]  # hips over the landing point (landing on the take-off level)
+    root = np.zeros((len(times), 3))
+    # the clip's origin is the take-off point (hips over it, its ground at y = 0)
+    root[:n_pre] = trajectory[0] + spin.apply(clip_root[:n_pre])
+    h0, h1 = clip.root[t0 - 1], clip.root[land] - landing
+    u = (k / flight)[:, None]
+    root[n_pre : n_pre + flight] = trajectory[1:] + spin.apply(h0 * (1 - u) + h1 * u)
+    # after landing the hips settle over the landing point, where the next motion starts
+    settle_w = 1.0 - np.arange(1, n_post + 1)[:, None] / n_post * [1.0, 0.0, 1.0]
+    root[n_pre + flight :] = trajectory[-1] + spin.apply((clip_root[n_pre + flight :] - landing) * settle_w)
+    rotations = _turned(sample(clip.rotations, times, wrap=False), np.full(len(times), yaw))
+    near = np.clip(np.round(times).astype(int), 0, len(clip.contacts) - 1)
+    contacts = clip.contacts[near].copy()
+    contacts[n_pre : n_pre + flight] = False
+    pre_launch = n_pre - 1 - int(round((t0 - 1 - st["launch"][0]) / fps * FPS))
+    settle = n_pre + flight + int(round((st["landing"][1] - land) / fps * FPS))
+    end = len(times) - 1
+    states = {"anticipate": (0, max(0, pre_launch - 1)), "launch": (max(0, pre_launch), n_pre - 1),
+              "ascent": (n_pre, n_pre + ascent - 1), "descent": (n_pre + ascent, n_pre + flight - 1),
+              "landing": (min(n_pre + flight, end), min(settle, end)), "follow_through": (min(settle + 1, end), end),
+              "apex": (n_pre + ascent - 1, n_pre + ascent - 1)}  # fmt: skip
+    return root, rotations, contacts, states
+
+
+def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts: np.ndarray, level: np.ndarray,
+              airborne: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """(root, rotations, contacts) with each planted foot held still. The foot pivots on its heel or its toe,
+    whichever is lower (the point set down on the ground ``level`` (F,) when the contact starts); two-bone IK
+    on the legs, eased over ``EASE`` frames either side; the hips lowered where a held foot is out of reach
+    (not next to a flight: there the foot leaves the ground, and ``contacts`` says so); no sole below
+    ``level`` (``-inf``: no floor) at any frame. ``airborne`` (F,): frames in flight."""
+    frames = len(root)
+    trans = np.repeat(skel.offsets[None], frames, 0)
+    trans[:, 0] = root
+    world, pos = world_pose(skel.parents, rotations, trans)
+    goals = np.zeros((frames, 2, 3))
+    for k, side in enumerate(("Left", "Right")):
+        ankle = pos[:, skel.index(f"{side}Foot")]
+        toe = pos[:, skel.index(f"{side}ToeBase")]
+        points = np.stack([ankle - [0.0, ANKLE_HEIGHT, 0.0], toe - [0.0, TOE_HEIGHT, 0.0]], 1)
+        corr = np.zeros((frames, 3))
+        weight = np.zeros(frames)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], contacts[:, k].astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2] - 1, strict=True):
+            kind = int(np.argmin(points[a, :, 1]))
+            anchor = points[a, kind].copy()
+            anchor[1] = max(anchor[1], level[a])
+            run = np.zeros((b - a + 1, 3))
+            for f in range(a, b + 1):
+                other = 1 - kind
+                if f > a and points[f, other, 1] < points[f, kind, 1] - 0.005:  # it rolls onto its other end,
+                    anchor = points[f - 1, other] + run[f - a - 1]  # held where that end was a frame before
+                    kind = other
+                run[f - a] = anchor - points[f, kind]
+            for f in range(max(0, a - EASE), min(frames, b + EASE + 1)):
+                wf = 1.0 if a <= f <= b else 1.0 - (a - f if f < a else f - b) / (EASE + 1)
+                if wf > weight[f]:
+                    weight[f] = wf
+                    corr[f] = run[int(np.clip(f - a, 0, b - a))] * wf
+        goal = ankle + corr
+        lowest = points[:, :, 1].min(axis=1) + corr[:, 1]
+        below = np.where(np.isfinite(level), level - lowest, 0.0)
+        goal[:, 1] += np.maximum(below, 0.0)
+        goals[:, k] = goal
+    drop = _reach_drop(skel, pos, goals)
+    if airborne.any():  # take-off and landing keep the clip's hips: a stretched foot there leaves the ground
+        near = np.convolve(airborne.astype(float), np.ones(2 * EASE + 3), mode="same") > 0
+        drop[near] = 0.0
+    if drop.any():  # hips lowered where a held foot is out of the leg's reach
+        root = root - UP * drop[:, None]
+        trans[:, 0] = root
+        world, pos = world_pose(skel.parents, rotations, trans)
+    contacts = contacts.copy()
+    for k, side in enumerate(("Left", "Right")):
+        hip = pos[:, skel.index(f"{side}UpLeg")]
+        reach = np.linalg.norm(skel.offsets[skel.index(f"{side}Leg")]) + np.linalg.norm(
+            skel.offsets[skel.index(f"{side}Foot")])  # fmt: skip
+        contacts[:, k] &= np.linalg.norm(goals[:, k] - hip, axis=1) < reach * 0.999
+    return root, legs_ik(skel, world, pos, goals, root), contacts
+
+
+def _reach_drop(skel: Skeleton, pos: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """(F,) how far to lower the hips so that both legs reach their ankle goals (F, 2, 3), smoothed."""
+    need = np.zeros(len(pos))
+    for k, side in enumerate(("Left", "Right")):
+        hip = pos[:, skel.index(f"{side}UpLeg")]
+        reach = 0.995 * (np.linalg.norm(skel.offsets[skel.index(f"{side}Leg")])
+                         + np.linalg.norm(skel.offsets[skel.index(f"{side}Foot")]))  # fmt: skip
+        d = goals[:, k] - hip
+        horizontal = np.minimum(np.linalg.norm(d[:, [0, 2]], axis=1), reach)
+        vertical = np.sqrt(reach * reach - horizontal * horizontal)
+        need = np.maximum(need, np.maximum(-d[:, 1] - vertical, 0.0) * (np.linalg.norm(d, axis=1) > reach))
+    if not need.any():
+        return need
+    w = 4
+    padded = np.pad(need, w, mode="edge")
+    held = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1).max(axis=1)  # no less than needed
+    kernel = np.hanning(2 * w + 3)[1:-1]
+    smooth = np.convolve(np.pad(held, w, mode="edge"), kernel / kernel.sum(), mode="valid")
+    return np.maximum(smooth, need)
+
+
+def legs_ik(skel: Skeleton, world: np.ndarray, pos: np.ndarray, goals: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """Local rotations (F, J, 4) with each leg bent (knee toward where it points now) so that its ankle
+    reaches goals[:, k]; world (F, J, 4) and pos (F, J, 3) the pose before."""
+    world = world.copy()
+    for k, side in enumerate(("Left", "Right")):
+        a, b, c = (skel.index(f"{side}{j}") for j in ("UpLeg", "Leg", "Foot"))
+        hip, knee, ankle = pos[:, a], pos[:, b], pos[:, c]
+        l1, l2 = np.linalg.norm(skel.offsets[b]), np.linalg.norm(skel.offsets[c])
+        d = goals[:, k] - hip
+        dist = np.clip(np.linalg.norm(d, axis=1), 1e-4, (l1 + l2) * 0.9999)
+        u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+        pole = knee - hip
+        side_dir = pole - np.sum(pole * u, axis=1, keepdims=True) * u
+        side_dir /= np.maximum(np.linalg.norm(side_dir, axis=1, keepdims=True), 1e-9)
+        along = (l1 * l1 - l2 * l2 + dist * dist) / (2 * dist)
+        height = np.sqrt(np.maximum(l1 * l1 - along * along, 0.0))
+        new_knee = hip + u * along[:, None] + side_dir * height[:, None]
+        new_ankle = hip + u * dist[:, None]
+        turn_thigh = swing(knee - hip, new_knee - hip)
+        foot_world = world[:, c].copy()
+        world[:, a] = (turn_thigh * R.from_quat(world[:, a])).as_quat()
+        turn_shin = swing(turn_thigh.apply(ankle - knee), new_ankle - new_knee) * turn_thigh
+        world[:, b] = (turn_shin * R.from_quat(world[:, b])).as_quat()
+        world[:, c] = foot_world  # the foot (and so its toes) keeps its orientation in the world
+    local = np.zeros_like(world)
+    for i, p in enumerate(skel.parents):
+        local[:, i] = world[:, i] if p < 0 else (R.from_quat(world[:, p]).inv() * R.from_quat(world[:, i])).as_quat()
+    return local
