@@ -6,8 +6,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation as R
 
 from usdanim.anim.clips import RUN, WALK
-from usdanim.anim.compose import Segment, compose
+from usdanim.anim.compose import Segment
 from usdanim.anim.kinematics import forward
+from usdanim.anim.sequence import compose
 from usdanim.anim.skeleton import skeleton
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom
 
-from usdanim.anim.skeleton import ANKLE_HEIGHT, HIP_HEIGHT
+from usdanim.anim.mocap.analysis import TOE_HEIGHT
+from usdanim.anim.skeleton import ANKLE_HEIGHT
 from usdanim.cli import main
 from usdanim.commands.shot import scene_meshes, sketch
 from usdanim.sketch.trajectory import SceneRays
@@ -56,9 +57,16 @@ def test_every_frame_skins_and_the_body_moves(demo_shot):
 
 
 def _feet(body, frames):
-    idx = [list(body.skel_query.GetJointOrder()).index(j) for j in ("Hips/LeftUpLeg/LeftLeg/LeftFoot",
-                                                                    "Hips/RightUpLeg/RightLeg/RightFoot")]  # fmt: skip
-    return np.array([body.joint_world(f)[idx, 3, :3] for f in frames])
+    """(F, 2, 2, 3): per frame, per foot (left, right), its heel and toe on the sole (the joints lowered by
+    their rest heights above the ground)."""
+    order = list(body.skel_query.GetJointOrder())
+    out = []
+    for side in ("Left", "Right"):
+        ankle = order.index(f"Hips/{side}UpLeg/{side}Leg/{side}Foot")
+        toe = order.index(f"Hips/{side}UpLeg/{side}Leg/{side}Foot/{side}ToeBase")
+        joints = np.array([body.joint_world(f)[[ankle, toe], 3, :3] for f in frames])
+        out.append(joints - [[0.0, ANKLE_HEIGHT, 0.0], [0.0, TOE_HEIGHT, 0.0]])
+    return np.stack(out, axis=1)
 
 
 def test_feet_stay_on_the_surface_and_do_not_slide(demo_shot, built_scene):
@@ -69,22 +77,27 @@ def test_feet_stay_on_the_surface_and_do_not_slide(demo_shot, built_scene):
         if s["motion"] not in ("walk", "run"):
             continue
         a, b = s["frames"]
-        frames = np.arange(a + 8, b - 2)  # after the blend from the previous motion
-        feet = _feet(body, frames)  # (F, 2, 3)
-        lower = np.argmin(feet[:, :, 1], axis=1)
-        planted = feet[np.arange(len(frames)), lower]
-        down = np.tile([0.0, -1.0, 0.0], (len(planted), 1))
-        hit, _, ok = rays.cast(planted + [0, 0.5, 0], down)
-        gap = np.where(ok, planted[:, 1] - ANKLE_HEIGHT - hit[:, 1], np.nan)
+        frames = np.arange(a + 6, b - 1)  # after the blend from the previous motion (its own test: no pop)
+        feet = _feet(body, frames)  # (F, 2, 2, 3)
+        low = feet[..., 1].min(axis=2)  # each foot's lowest point
+        lower = np.argmin(low, axis=1)
+        pts = feet[np.arange(len(frames)), lower]  # (F, 2, 3) heel and toe of the lower foot
+        down = np.tile([0.0, -1.0, 0.0], (len(frames), 1))
+        sole = pts[np.arange(len(frames)), np.argmin(pts[:, :, 1], axis=1)]
+        hit, _, ok = rays.cast(sole + [0, 0.5, 0], down)
+        gap = np.where(ok, sole[:, 1] - hit[:, 1], np.nan)
         assert ok.mean() > 0.9
-        assert np.nanmin(gap) > -0.05  # never through the floor
-        on_ground = np.abs(gap) < 0.05
-        # walking always has a foot down; running has flight phases (a foot is down ~70 % of a cycle)
-        assert on_ground[ok].mean() > (0.98 if s["motion"] == "walk" else 0.55), (s["motion"], on_ground.mean())
-        planted_now = np.abs(gap) < 0.01
-        same = (lower[1:] == lower[:-1]) & planted_now[1:] & planted_now[:-1]
-        speed = np.linalg.norm(np.diff(planted, axis=0), axis=1)[same] * 30
-        assert same.sum() >= 3 and speed.mean() < 0.05, (s["motion"], speed.mean())
+        assert np.nanmin(gap) > -0.02  # never more than 2 cm into the floor
+        on_ground = np.abs(gap) < 0.03
+        # walking always has a foot down; running has flight phases
+        assert on_ground[ok].mean() > (0.95 if s["motion"] == "walk" else 0.3), (s["motion"], on_ground.mean())
+        # a foot on the ground pivots on its heel or its toe: the slower of the two stays put. Planted: on the
+        # floor while the other foot is clear of it (not the moments both touch, one rolling off its toe)
+        clear = np.abs(low[:, 0] - low[:, 1]) > 0.02
+        planted = (np.abs(gap) < 0.015) & clear
+        same = (lower[1:] == lower[:-1]) & planted[1:] & planted[:-1]
+        speed = np.linalg.norm(np.diff(pts, axis=0), axis=2).min(axis=1)[same] * 30
+        assert same.sum() >= 2 and speed.mean() < 0.02, (s["motion"], speed.mean())
         if len(frames) >= 30:  # the feet take turns
             assert 0.2 < lower.mean() < 0.8
 
@@ -98,7 +111,9 @@ def test_jump_apex_matches_the_sketch_and_flips_turn(demo_shot):
         a, b = s["frames"]
         hips = np.array([body.joint_world(f)[0] for f in range(a, b + 1)])
         sketched = s["path"][:, 1].max() - s["path"][0, 1]
-        rise = hips[:, 3, 1].max() - (s["path"][0, 1] + HIP_HEIGHT)
+        feet = _feet(body, range(a, b + 1))[..., 1].min(axis=(1, 2)) - s["path"][0, 1]
+        take_off = np.flatnonzero(feet > 0.03)[0] - 1  # the last frame with a foot on the ground
+        rise = hips[:, 3, 1].max() - hips[take_off, 3, 1]  # the hips rise above their take-off height
         assert abs(rise - sketched) < 0.10, (s["motion"], rise, sketched)
         up = hips[:, 1, :3]  # the hips' local +Y in the world (row-vector matrices)
         side = np.cross(up[:-1], up[1:])

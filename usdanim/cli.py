@@ -92,12 +92,17 @@ def eval_command(out: Path, scan: Path) -> None:
 @click.argument("strokes", type=click.Path(path_type=Path))
 @click.option("--name", default="shot", show_default=True, help="Shot name: OUT/shots/NAME.usda.")
 @click.option("--recognizer", type=click.Choice(["dollar", "protractor"]), default="dollar", show_default=True)
-def sketch_command(stage: Path, strokes: Path, name: str, recognizer: str) -> None:
+@click.option("--clips", type=click.Choice(["captured", "procedural"]), default="captured", show_default=True,
+              help="Captured motion clips (usdanim clips list), or the built-in procedural ones.")  # fmt: skip
+@click.option("--character", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A UsdSkel character (.usd/.usda/.usdc/.usdz) to play the shot instead of the built-in body; "
+                   "it is referenced, not copied.")  # fmt: skip
+def sketch_command(stage: Path, strokes: Path, name: str, recognizer: str, clips: str, character: Path | None) -> None:
     """Turn the strokes in STROKES into an avatar animation over STAGE (a build's scene.usda)."""
     from .commands.shot import sketch
 
     start = time.perf_counter()
-    path = sketch(stage, strokes, name, recognizer)
+    path = sketch(stage, strokes, name, recognizer, clips=clips, character=character)
     info(f"sketch: {path} in {time.perf_counter() - start:.1f} s")
 
 
@@ -129,6 +134,15 @@ _template_dir_option = click.option(
     default=None,
     help="User template folder (default: $USDANIM_TEMPLATES or ~/.local/share/usdanim/templates).",
 )
+
+
+def _add_clips() -> None:
+    from .clips_cli import clips
+
+    cli.add_command(clips)
+
+
+_add_clips()
 
 
 @cli.group()
@@ -202,10 +216,12 @@ def templates_test(folder: Path, recognizer: str) -> None:
 @click.argument("stage", type=click.Path(path_type=Path))
 def check_command(stage: Path) -> None:
     """Validate STAGE: every UsdValidation validator plus the usdanim contract; exit 1 on problems."""
-    from .usd.check import check
+    from .usd.check import check_split
     from .usd.read import open_stage
 
-    problems = check(open_stage(stage))
+    problems, theirs = check_split(open_stage(stage))
+    for p in theirs:
+        click.echo(f"warning (in the referenced character asset): {p}", err=True)
     for p in problems:
         click.echo(p)
     if problems:

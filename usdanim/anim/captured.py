@@ -142,11 +142,13 @@ def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts:
         points = np.stack([ankle - [0.0, ANKLE_HEIGHT, 0.0], toe - [0.0, TOE_HEIGHT, 0.0]], 1)
         corr = np.zeros((frames, 3))
         weight = np.zeros(frames)
+        foot_level = level.copy()  # a planted foot keeps the level it was set down on
         edges = np.flatnonzero(np.diff(np.concatenate([[0], contacts[:, k].astype(int), [0]])))
         for a, b in zip(edges[::2], edges[1::2] - 1, strict=True):
             kind = int(np.argmin(points[a, :, 1]))
             anchor = points[a, kind].copy()
             anchor[1] = max(anchor[1], level[a])
+            foot_level[a : b + 1] = level[a]
             run = np.zeros((b - a + 1, 3))
             for f in range(a, b + 1):
                 other = 1 - kind
@@ -161,7 +163,7 @@ def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts:
                     corr[f] = run[int(np.clip(f - a, 0, b - a))] * wf
         goal = ankle + corr
         lowest = points[:, :, 1].min(axis=1) + corr[:, 1]
-        below = np.where(np.isfinite(level), level - lowest, 0.0)
+        below = np.where(np.isfinite(foot_level), foot_level - lowest, 0.0)
         goal[:, 1] += np.maximum(below, 0.0)
         goals[:, k] = goal
     drop = _reach_drop(skel, pos, goals)

@@ -14,10 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation as R
-from scipy.spatial.transform import Slerp
 
-from . import captured
-from .clips import CLIMB, CYCLES, IN_AIR, CycleClip, InAirClip
+from .clips import CLIMB, CycleClip, InAirClip
 from .kinematics import aim, two_bone_ik
 from .skeleton import ANKLE_HEIGHT, HIP_HEIGHT, SHIN, THIGH, Skeleton, skeleton
 
@@ -35,6 +33,7 @@ class Animation:
     ranges: list[tuple[int, int]] = field(default_factory=list)
     states: list[dict[str, tuple[int, int]]] = field(default_factory=list)
     contacts: list[np.ndarray] = field(default_factory=list)  # per motion: (F_m, 2) bool planted left/right
+    cuts: list[int] = field(default_factory=list)  # motions the shot cuts to (no walk reached their start)
 
     @property
     def frames(self) -> int:
@@ -253,54 +252,3 @@ class Segment:
     path: np.ndarray
     ascent: int = 0
     wall_normal: np.ndarray | None = None
-
-
-def compose(segments: list[Segment], builder: PoseBuilder | None = None, clips: dict | None = None) -> Animation:
-    """All segments one after the other, blended over ``BLEND_FRAMES`` where they meet. ``clips``: motion →
-    captured :class:`~usdanim.anim.mocap.library.Clip`; a motion without one keeps its procedural clip."""
-    builder = builder or PoseBuilder()
-    clips = clips or {}
-    roots, rots, ranges, states, contacts, levels, airs = [], [], [], [], [], [], []
-    frame = 0
-    for seg in segments:
-        clip = clips.get(seg.motion)
-        if clip is not None and seg.motion in IN_AIR:
-            root, rot, contact, st = captured.in_air(builder.skel, seg.path, seg.ascent, clip)
-            level = np.full(len(root), seg.path[0, 1])
-            level[st["descent"][0] :] = seg.path[-1, 1]
-            air = np.zeros(len(root), dtype=bool)
-            air[st["ascent"][0] : st["descent"][1] + 1] = True
-        elif clip is not None and seg.wall_normal is None:
-            root, rot, contact, level = captured.cycle(builder.skel, seg.path, clip)
-            air = np.zeros(len(root), dtype=bool)
-            st = {}
-        elif seg.motion in IN_AIR:
-            root, rot, contact, st = in_air(builder, seg.path, seg.ascent, IN_AIR[seg.motion])
-            level, air = np.full(len(root), -np.inf), np.zeros(len(root), dtype=bool)
-        else:
-            root, rot, contact, _ = ground_cycle(builder, seg.path, CYCLES[seg.motion], seg.wall_normal)
-            level, air = np.full(len(root), -np.inf), np.zeros(len(root), dtype=bool)
-            st = {}
-        if roots:
-            prev_root, prev_rot = roots[-1][-1], rots[-1][-1]
-            n = min(BLEND_FRAMES, len(root))
-            for k in range(n):
-                w = (k + 1) / (n + 1)
-                root[k] = prev_root * (1 - w) + root[k] * w
-                for jnt in range(rot.shape[1]):
-                    pair = R.from_quat(np.stack([prev_rot[jnt], rot[k, jnt]]))
-                    rot[k, jnt] = Slerp([0.0, 1.0], pair)([w]).as_quat()[0]
-        roots.append(root)
-        rots.append(rot)
-        levels.append(level)
-        airs.append(air)
-        ranges.append((frame, frame + len(root) - 1))
-        states.append({k: (a + frame, b + frame) for k, (a, b) in st.items()})
-        contacts.append(contact)
-        frame += len(root)
-    root, rot = np.vstack(roots), np.vstack(rots)
-    if clips:  # planted feet held after the blends (procedural motions' feet are held already)
-        root, rot, held = captured.lock_feet(builder.skel, root, rot, np.vstack(contacts), np.concatenate(levels),
-                                             np.concatenate(airs))  # fmt: skip
-        contacts = [held[a : b + 1] for a, b in ranges]
-    return Animation(root, rot, ranges, states, contacts)

@@ -15,6 +15,7 @@ from .mocap.capture import world_pose
 from .skeleton import Skeleton
 
 FPS = 30
+OBSTACLE = 0.1  # a sole deeper than this under the surface above it is inside an object, not in the ground
 
 
 def _segment_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
@@ -34,9 +35,9 @@ def joint_positions(skel: Skeleton, anim: Animation) -> np.ndarray:
 
 def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: list[np.ndarray],
                    ground: Callable[[np.ndarray], np.ndarray] | None = None) -> list[dict]:  # fmt: skip
-    """One dict per motion. ``paths``: each motion's 3D path (ground motions) or trajectory (in air, the
-    body's ground point per flight frame). ``ground(points (n, 3)) → (n,)`` the surface height under each point
-    (the floor at y = 0 when None)."""
+    """One dict per motion (frames at 30 per second; slides m/s; distances m). ``paths``: each motion's 3D
+    path (ground motions) or trajectory (in air, the body's ground point per flight frame).
+    ``ground(points (n, 3)) → (n,)``: the surface height under each point (the floor at y = 0 when None)."""
     feet = foot_points(skel, anim.root, anim.rotations)  # (F, 2, 2, 3)
     out = []
     for m, (motion, path, (a, b)) in enumerate(zip(motions, paths, anim.ranges, strict=True)):
@@ -48,12 +49,15 @@ def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: l
         planted = step[both]
         soles = feet[a : b + 1].reshape(-1, 3)
         under = ground(soles) if ground is not None else np.zeros(len(soles))
-        inside = np.nan_to_num(under - soles[:, 1], nan=0.0)
+        depth = np.nan_to_num(under - soles[:, 1], nan=0.0)
+        inside = np.where(depth <= OBSTACLE, depth, 0.0)  # below the surface the foot is on
+        in_obstacle = depth.reshape(-1, 4).max(axis=1) > OBSTACLE  # frames a foot is inside something
         root = anim.root[a : b + 1]
         row = {"motion": motion, "frames": b - a + 1,
                "foot_slide_mps": float(planted.mean()) if len(planted) else 0.0,
                "foot_slide_p95_mps": float(np.percentile(planted, 95)) if len(planted) else 0.0,
-               "feet_inside_m": float(max(inside.max(), 0.0))}  # fmt: skip
+               "feet_inside_m": float(max(inside.max(), 0.0)),
+               "frames_foot_in_obstacle": int(in_obstacle.sum())}  # fmt: skip
         flat_root, flat_path = root * [1.0, 0.0, 1.0], path * [1.0, 0.0, 1.0]
         if motion in ("jump", "frontflip", "backflip"):
             st = anim.states[m]
@@ -63,8 +67,8 @@ def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: l
             row["planted_in_air"] = int(contact[t0 : t1 + 1].sum())
             rise = root[t0 : t1 + 1, 1].max() - root[t0 - 1, 1]
             row["apex_error_m"] = float(abs(rise - (path[:, 1].max() - path[0, 1])))
-            lifted = root[t0 : t1 + 1] - [0.0, root[t0 - 1, 1] - path[0, 1], 0.0]  # hips over the ground point
-            row["root_to_path_m"] = float(_segment_distance(lifted, path).max())
+            # over the ground: the hips' height is the apex figure's (they dip below the arc as the legs land)
+            row["root_to_path_m"] = float(_segment_distance(flat_root[t0 : t1 + 1], flat_path).max())
         else:
             row["root_to_path_m"] = float(_segment_distance(flat_root, flat_path).max())
         row["start_error_m"] = float(np.linalg.norm(flat_root[0] - flat_path[0]))
@@ -74,13 +78,16 @@ def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: l
     return out
 
 
-def blend_ratios(skel: Skeleton, anim: Animation) -> list[float]:
+def blend_ratios(skel: Skeleton, anim: Animation) -> list[float | None]:
     """At each boundary between motions, the largest joint speed over the blend divided by the larger of the
-    two motions' own 95th-percentile joint speeds (≤ 1.5 is a blend without a pop)."""
+    two motions' own 95th-percentile joint speeds (≤ 1.5 is a blend without a pop); None at a cut."""
     pos = joint_positions(skel, anim)
     speed = np.linalg.norm(np.diff(pos, axis=0), axis=-1) * FPS  # (F-1, J)
-    ratios = []
-    for (a0, b0), (a1, b1) in zip(anim.ranges, anim.ranges[1:], strict=False):
+    ratios: list[float | None] = []
+    for k, ((a0, b0), (a1, b1)) in enumerate(zip(anim.ranges, anim.ranges[1:], strict=False)):
+        if k + 1 in anim.cuts:
+            ratios.append(None)
+            continue
         own = max(np.percentile(speed[a0:b0].max(axis=1), 95), np.percentile(speed[a1:b1].max(axis=1), 95))
         around = speed[max(b0 - 2, 0) : min(a1 + 8, len(speed))].max()
         ratios.append(float(around / max(own, 1e-6)))

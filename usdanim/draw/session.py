@@ -19,7 +19,7 @@ import numpy as np
 
 from ..anim.skeleton import body, skeleton
 from ..atomic import write_text
-from ..commands.shot import compose_shot, scene_meshes, sketch, stroke_motion
+from ..commands.shot import compose_shot, motion_clips, scene_meshes, sketch, stroke_motion, walkable_ground
 from ..errors import InputError, UsdanimError
 from ..sketch.recognize import MotionRecognizer
 from ..sketch.strokes import camera_from_json, load_strokes, parse_strokes
@@ -111,9 +111,11 @@ class DrawSession:
         self.stage_dir = self.stage_path.parent
         self.shot = valid_shot_name(shot)
         self.method = method
+        self.clips = motion_clips("captured")  # what usdanim sketch plays, so Animate shows what Save writes
         self.cameras = cameras or {}  # view id → camera JSON of the fixed views (the photos)
         stage = open_stage(self.stage_path)
         self.rays = SceneRays(scene_meshes(stage))
+        self.walkable = walkable_ground(stage)
         self.recognizer = MotionRecognizer(method)
         self.skel = skeleton()
         self.body = body_payload(self.skel, body(self.skel))
@@ -289,7 +291,7 @@ class DrawSession:
         t = time.perf_counter()
         strokes = parse_strokes(doc, "drawn strokes")
         trajectories = [stroke_motion(self.recognizer, self.rays, s, f"stroke {s.index}")[0] for s in strokes.strokes]
-        anim = compose_shot(trajectories)
+        anim = compose_shot(trajectories, self.clips, walkable=self.walkable)
         payload = animation_payload(self.skel, anim, [tr.motion for tr in trajectories])
         payload["seconds"] = round(time.perf_counter() - t, 3)
         return payload

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSemantics, UsdSkel, UsdValidation
 
-from .layout import OBJECTS, TIME_CODES_PER_SECOND, WORLD
+from .character_layer import ANIM_NAME
+from .layout import AVATAR, OBJECTS, TIME_CODES_PER_SECOND, WORLD
 
 
 def usd_validation(stage: Usd.Stage) -> list[str]:
@@ -20,7 +21,8 @@ def usd_validation(stage: Usd.Stage) -> list[str]:
     errors = UsdValidation.ValidationContext(validators).Validate(stage)
     out = []
     for e in errors:
-        sites = [str(s.GetPrim().GetPath()) if s.IsPrim() else str(s.GetLayer().identifier) for s in e.GetSites()]
+        sites = [str(s.GetPrim().GetPath()) if s.IsPrim() else str(s.GetLayer().identifier) if s.GetLayer() else ""
+                 for s in e.GetSites()]  # fmt: skip
         out.append(f"{', '.join(sites) or 'stage'}: {e.GetName()}: {e.GetMessage()}")
     return out
 
@@ -105,8 +107,8 @@ def _skinning(prim: Usd.Prim, n_points: int) -> list[str]:
     w = weights.reshape(-1, k)
     dup = np.zeros(len(per), dtype=bool)
     for a in range(k):
-        for b in range(a + 1, k):
-            dup |= per[:, a] == per[:, b]
+        for b in range(a + 1, k):  # a zero-weight pad (glTF exports) is no second listing
+            dup |= (per[:, a] == per[:, b]) & (w[:, a] > 0) & (w[:, b] > 0)
     if dup.any():
         out.append(f"{path}: {int(dup.sum())} vertices list a joint twice")
     skel = binding.GetInheritedSkeleton()
@@ -121,5 +123,21 @@ def _skinning(prim: Usd.Prim, n_points: int) -> list[str]:
     return out
 
 
+def referenced_assets(stage: Usd.Stage) -> list[str]:
+    """Prim paths under /World/Avatar that reference a user's character asset (its content is theirs)."""
+    avatar = stage.GetPrimAtPath(AVATAR)
+    if not avatar:
+        return []
+    return [str(p.GetPath()) for p in avatar.GetChildren() if p.HasAuthoredReferences()]
+
+
+def check_split(stage: Usd.Stage) -> tuple[list[str], list[str]]:
+    """(problems in our layers, problems inside a referenced character asset: the user's, reported only)."""
+    problems = usd_validation(stage) + contract(stage)
+    assets = referenced_assets(stage)
+    ours = [p for p in problems if not any(a + "/" in p for a in assets) or f"/{ANIM_NAME}" in p]
+    return ours, [p for p in problems if p not in ours]
+
+
 def check(stage: Usd.Stage) -> list[str]:
-    return usd_validation(stage) + contract(stage)
+    return check_split(stage)[0]

@@ -31,6 +31,9 @@ class SkinnedBody:
         self.indices = np.asarray(indices, dtype=np.int64).reshape(-1, k)
         self.weights = np.asarray(weights, dtype=np.float64).reshape(-1, k)
         self.geom_bind = np.array(self.skinning.GetGeomBindTransform(), dtype=np.float64)
+        # skinning happens in the skeleton's space; a referenced character's sits under transforms of its own
+        skel_prim = binding.GetSkeleton().GetPrim()
+        self.skel_to_world = np.array(UsdGeom.Xformable(skel_prim).ComputeLocalToWorldTransform(Usd.TimeCode.Default()))
 
     def joint_world(self, frame: float) -> np.ndarray:
         """(J, 4, 4) joint-to-world matrices (row-vector convention, as Gf) at ``frame``."""
@@ -45,4 +48,4 @@ class SkinnedBody:
         out = np.zeros((len(p), 4))
         for c in range(self.indices.shape[1]):
             out += self.weights[:, c : c + 1] * np.einsum("vi,vij->vj", p, m[self.indices[:, c]])
-        return out[:, :3]
+        return (out @ self.skel_to_world)[:, :3]

@@ -20,6 +20,7 @@ from .capture import world_pose
 
 CONTACT_HEIGHT = 0.05
 CONTACT_SPEED = 0.6
+ON_GROUND = 0.015  # a heel or toe this close to the ground is on it, however the capture lets it skate
 TOE_HEIGHT = 0.02  # the avatar's toe joint above its sole in the rest pose
 MAX_HOLD = 0.7  # seconds of anticipation / follow-through kept around a flight
 
@@ -63,12 +64,13 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def planted_points(points: np.ndarray, fps: float, ground: np.ndarray | float) -> np.ndarray:
     """(F, 2, 2) which heel / toe points (F, 2, 2, 3) are planted: within CONTACT_HEIGHT of ``ground`` (a
-    height, or (F, 2) per foot) and slower than CONTACT_SPEED."""
+    height, or (F, 2) per foot) and slower than CONTACT_SPEED, or within ON_GROUND of it."""
     vel = np.gradient(points, axis=0) * fps
     speed = np.linalg.norm(vel, axis=-1)
     level = np.asarray(ground, dtype=float)
     level = level[..., None] if level.ndim == 2 else level
-    return (points[..., 1] - level < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)
+    height = points[..., 1] - level
+    return ((height < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)) | (height < ON_GROUND)
 
 
 def contacts(points: np.ndarray, fps: float, ground: np.ndarray | float) -> np.ndarray:

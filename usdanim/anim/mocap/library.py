@@ -21,7 +21,7 @@ from ...types import GROUND_MOTIONS, IN_AIR_MOTIONS, MOTIONS
 from ..skeleton import Skeleton, skeleton
 from .analysis import analyse_cycle, analyse_in_air, contacts, foot_points, planted_level
 from .capture import Capture
-from .prepare import half_cycle, in_air_clip, loop_clip
+from .prepare import half_cycle, in_air_clip, in_place, loop_clip, root_motion_from_feet
 from .retarget import Rig, retarget
 from .rigmap import map_joints
 
@@ -137,6 +137,8 @@ def make_clip(path: str | Path, motion: str, frames: tuple[int, int] | None = No
         info = analyse_in_air(skel, root, local, cap.fps, str(path))
         r, q, c, states = in_air_clip(root, local, info)
         return Clip(root=r, rotations=q, contacts=c, states=states, apex_height=info.apex_height, **common)
+    if in_place(skel, root, local):
+        root = root_motion_from_feet(skel, root, local)
     try:
         info = analyse_cycle(skel, root, local, cap.fps, str(path))
         r, q, c = loop_clip(skel, root, local, cap.fps, info)

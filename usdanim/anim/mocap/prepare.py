@@ -101,17 +101,33 @@ def half_cycle(skel: Skeleton, root: np.ndarray, local: np.ndarray, fps: float, 
     return fr, fq, full_c, 2 * half
 
 
+def in_place(skel: Skeleton, root: np.ndarray, local: np.ndarray) -> bool:
+    """Whether a cycle was captured on the spot (a treadmill or game clip): its hips travel less than a tenth
+    of what its feet sweep."""
+    points = foot_points(skel, root, local)[:, :, 0, [0, 2]]
+    feet = np.linalg.norm(np.diff(points, axis=0), axis=-1).sum(axis=0).mean()
+    hips = np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=-1).sum()
+    return bool(feet > 0.2 and hips < 0.1 * feet)
+
+
+def root_motion_from_feet(skel: Skeleton, root: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """Root positions (F, 3) for an on-the-spot cycle: the hips carried forward by what the lower foot (the one
+    on the ground) sweeps backward, frame to frame."""
+    points = foot_points(skel, root, local)[:, :, 0]  # heels
+    lower = np.argmin(points[:, :, 1], axis=1)
+    step = np.diff(points, axis=0)  # (F - 1, 2, 3)
+    sweep = -step[np.arange(len(step)), lower[:-1]] * [1.0, 0.0, 1.0]
+    return root + np.concatenate([np.zeros((1, 3)), np.cumsum(sweep, axis=0)])
+
+
 def in_air_clip(root: np.ndarray, local: np.ndarray, info: Analysis):
-    """(root, local, contacts, states) trimmed to anticipate..follow-through, turned so that take-off →
-    landing runs along +Z (or the hips' facing at take-off, for a jump on the spot), the take-off point at
-    the origin and the take-off ground at y = 0."""
+    """(root, local, contacts, states) trimmed to anticipate..follow-through, turned so that the body faces +Z
+    at take-off (a back flip may travel backwards; the sketched trajectory replaces its travel), the take-off
+    point at the origin and the take-off ground at y = 0."""
     first, last = info.states["anticipate"][0], info.states["follow_through"][1]
     t0 = info.flight[0]
-    if info.direction is not None:
-        yaw = heading_to_z(info.direction)
-    else:
-        facing = R.from_quat(local[t0 - 1, 0]).apply([0.0, 0.0, 1.0])
-        yaw = heading_to_z(facing)
+    facing = R.from_quat(local[t0 - 1, 0]).apply([0.0, 0.0, 1.0])  # the avatar faces along its motion
+    yaw = heading_to_z(facing)
     r, q = turn(root[first : last + 1], local[first : last + 1], yaw, root[t0 - 1])
     r[:, 1] -= info.ground
     states = {k: (a - first, b - first) for k, (a, b) in info.states.items()}

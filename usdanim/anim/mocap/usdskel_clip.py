@@ -66,8 +66,10 @@ def _decompose(matrices) -> tuple[np.ndarray, np.ndarray]:
     return np.array(rots, dtype=np.float64), np.array(trans, dtype=np.float64)
 
 
-def read_skeleton(path: str | Path) -> tuple[Usd.Stage, UsdSkeleton]:
-    """The first Skeleton of the file at ``path`` (the stage is returned too: keep it while using prims)."""
+def read_skeleton(path: str | Path, relative_to_asset: bool = False) -> tuple[Usd.Stage, UsdSkeleton]:
+    """The first Skeleton of the file at ``path`` (the stage is returned too: keep it while using prims).
+    ``relative_to_asset``: ``skel_root_path`` becomes the asset's top prim above the SkelRoot (its default
+    prim: what a reference to the asset brings along, materials included)."""
     path = Path(path)
     stage = _open(path)
     skel = _skeleton_prim(path, stage)
@@ -92,6 +94,11 @@ def read_skeleton(path: str | Path) -> tuple[Usd.Stage, UsdSkeleton]:
     root = skel.GetPrim()
     while root and not root.IsA(UsdSkel.Root):
         root = root.GetParent()
+    if relative_to_asset:
+        if not root:
+            raise InputError(path, f"{skel.GetPath()} is not under a SkelRoot")
+        while root.GetParent() and not root.GetParent().IsPseudoRoot():
+            root = root.GetParent()
     names = tuple(j.split("/")[-1] for j in joints)
     return stage, UsdSkeleton(tuple(joints), names, parents, rot, trans, str(skel.GetPath()),
                               str(root.GetPath()) if root else "", xf, float(mpu))  # fmt: skip
