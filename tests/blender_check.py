@@ -37,6 +37,18 @@ if armatures:
             mesh = evaluated.to_mesh()
             positions.append([tuple(evaluated.matrix_world @ v.co) for v in mesh.vertices[:50]])
             evaluated.to_mesh_clear()
+        scene.frame_set(scene.frame_start)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        evaluated = body.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        world = [evaluated.matrix_world @ v.co for v in mesh.vertices]
+        # Blender is Z-up: back to the stage's Y-up axes (x, z, -y)
+        stage_pts = [(p[0], p[2], -p[1]) for p in world]
+        report["bounds_first_frame"] = [
+            [min(p[i] for p in stage_pts) for i in range(3)],
+            [max(p[i] for p in stage_pts) for i in range(3)],
+        ]
+        evaluated.to_mesh_clear()
         pairs = zip(positions[0], positions[1], strict=True)
         report["body_moves"] = max(max(abs(a[i] - b[i]) for i in range(3)) for a, b in pairs)
 print("BLENDER_REPORT " + json.dumps(report))

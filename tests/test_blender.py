@@ -44,6 +44,36 @@ def test_shot_imports_into_blender_with_an_action_and_a_moving_body(demo_shot):
 
 
 @pytest.mark.slow
+def test_a_shot_on_cesium_man_imports_and_plays_in_blender(demo_shot, built_scene):
+    """The user's own character (referenced, not copied) as Blender 5.0.1 opens it: its armature animated over
+    the shot, its skinned mesh where usdanim's own skinning puts it."""
+    import numpy as np
+    from conftest import shared_data
+
+    from usdanim.commands.shot import sketch
+    from usdanim.usd.read import open_stage
+    from usdanim.usd.skinning import SkinnedBody
+
+    python = _blender_python()
+    _, strokes = demo_shot
+    shot = sketch(built_scene / "scene.usda", strokes, "cesium_blender",
+                  character=shared_data("usd/cesium/test_assets/USDZ/CesiumMan/CesiumMan.usdz"))  # fmt: skip
+    result = subprocess.run([str(python), str(ROOT / "tests" / "blender_check.py"), str(shot)],
+                            capture_output=True, text=True, timeout=600)  # fmt: skip
+    line = next((ln for ln in result.stdout.splitlines() if ln.startswith("BLENDER_REPORT ")), None)
+    assert line, result.stdout[-2000:] + result.stderr[-2000:]
+    report = json.loads(line.split(" ", 1)[1])
+    from pxr import Sdf
+
+    end = Sdf.Layer.FindOrOpen(str(shot)).endTimeCode
+    assert report["armatures"] == 1 and report["action"], report
+    assert report["action_range"][0] <= 1 and report["action_range"][1] >= end - 1, report
+    assert report["skinned_body"] and report["body_moves"] > 0.05, report
+    points = SkinnedBody(open_stage(shot)).points_at(0)
+    np.testing.assert_allclose(report["bounds_first_frame"], [points.min(axis=0), points.max(axis=0)], atol=0.02)
+
+
+@pytest.mark.slow
 def test_usdanim_blender_opens_the_shot_as_a_user_should(demo_shot, tmp_path, monkeypatch):
     """``usdanim blender``: objects and their proxies by name with their labels, the room in its colours, 30 fps
     over the shot's frames, a .blend saved, and a rendered frame that shows the room's colours and the avatar where

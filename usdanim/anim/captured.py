@@ -105,11 +105,12 @@ def in_air(skel: Skeleton, trajectory: np.ndarray, ascent: int, clip: Clip):
     # the clip's origin is the take-off point (hips over it, its ground at y = 0)
     root[:n_pre] = trajectory[0] + spin.apply(clip_root[:n_pre])
     h0, h1 = clip.root[t0 - 1], clip.root[land] - landing
-    u = (k / flight)[:, None]
+    # the hips ride the sketched arc at their take-off height, easing to their landing height on the way down
+    down = np.clip((k - ascent) / max(descent, 1), 0.0, 1.0)
+    u = (down * down * (3 - 2 * down))[:, None]
     root[n_pre : n_pre + flight] = trajectory[1:] + spin.apply(h0 * (1 - u) + h1 * u)
-    # after landing the hips settle over the landing point, where the next motion starts
-    settle_w = 1.0 - np.arange(1, n_post + 1)[:, None] / n_post * [1.0, 0.0, 1.0]
-    root[n_pre + flight :] = trajectory[-1] + spin.apply((clip_root[n_pre + flight :] - landing) * settle_w)
+    # after landing the hips stay over the landing point (the clip's own drift would undo the sketched landing)
+    root[n_pre + flight :] = trajectory[-1] + spin.apply((clip_root[n_pre + flight :] - landing) * [0.0, 1.0, 0.0])
     rotations = _turned(sample(clip.rotations, times, wrap=False), np.full(len(times), yaw))
     near = np.clip(np.round(times).astype(int), 0, len(clip.contacts) - 1)
     contacts = clip.contacts[near].copy()
