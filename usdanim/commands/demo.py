@@ -33,7 +33,7 @@ def run_demo(out: str | Path = "demo", seed: int = 3, frames: int = 150) -> dict
     synthesize(scan, SynthOptions(seed=seed, frames=frames))
     info("demo: 2/5 build")
     scene = build(scan, out / "stage", BuildOptions())
-    info("demo: 3/5 sketch: walk, run, jump, front flip, back flip, climb")
+    info("demo: 3/5 sketch: walk, run, jump, front flip, back flip, climb (captured clips: usdanim clips list)")
     stage = open_stage(scene)
     floor = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Room/Floor"))
     pts = np.asarray(floor.GetPointsAttr().Get())
