@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "usdanim"
 # the pipeline's steps in order: a step may import only earlier ones (and the shared modules)
 STEPS = ["scan", "reconstruction", "objects", "proxies", "sketch", "anim", "synth"]
 SHARED = {"errors", "atomic", "progress", "types", "geometry", "open3d_lib", "__init__", "__main__"}
-TOP = {"commands", "draw", "cli", "usd"}
+TOP = {"commands", "draw", "cli", "usd", "dataset", "clips_cli"}
 MAX_LINES = 420
 
 
@@ -58,7 +58,8 @@ def _modules():
 
 
 def test_every_stage_is_a_package_with_a_docstring():
-    for name in ["scan", "reconstruction", "objects", "proxies", "sketch", "anim", "usd", "synth", "commands", "draw"]:
+    for name in ["scan", "reconstruction", "objects", "proxies", "sketch", "anim", "usd", "synth", "commands", "draw",
+                 "dataset", "anim/mocap"]:
         init = PACKAGE / name / "__init__.py"
         assert init.exists(), f"usdanim/{name}/ is not a package"
         doc = ast.get_docstring(ast.parse(init.read_text()))

@@ -34,6 +34,39 @@ def synth(out: Path, seed: int, frames: int) -> None:
     info(f"synth: objects: {labels}; invalid poses: {len(summary['invalid_frames'])} frames")
 
 
+_BUILD_OPTIONS = [
+    click.option("--voxel-size", type=float, default=0.02, show_default=True, help="TSDF voxel size in metres."),
+    click.option("--frame-step", type=int, default=1, show_default=True, help="Use every K-th frame."),
+    click.option("--depth-scale", type=float, default=1000.0, show_default=True, help="Depth units per metre."),
+    click.option("--depth-max", type=float, default=5.0, show_default=True, help="Ignore depth beyond this (m)."),
+    click.option("--device", default="CPU:0", show_default=True, help="Open3D device for fusion, e.g. CUDA:0."),
+    click.option("--skip-corrupt", is_flag=True, help="Skip frames whose images are corrupt instead of failing."),
+    click.option("--proxy-voxel-size", type=float, default=0.05, show_default=True, help="Proxy voxel size (m)."),
+    click.option(
+        "--proxy-faces",
+        type=click.IntRange(min=12),
+        default=500,
+        show_default=True,
+        help="Face budget of each object proxy.",
+    ),  # fmt: skip
+]
+
+
+def build_options(f):
+    """The options of ``usdanim build`` (shared by ``build-all``)."""
+    for option in reversed(_BUILD_OPTIONS):
+        f = option(f)
+    return f
+
+
+def _options(kw: dict):
+    from .commands.build import BuildOptions
+
+    names = ("voxel_size", "frame_step", "depth_scale", "depth_max", "device", "skip_corrupt", "proxy_voxel_size",
+             "proxy_faces")  # fmt: skip
+    return BuildOptions(*(kw[n] for n in names))
+
+
 @cli.command()
 @click.argument("scan", type=click.Path(path_type=Path))
 @click.option(
@@ -43,36 +76,36 @@ def synth(out: Path, seed: int, frames: int) -> None:
     required=True,
     help="Output folder: OUT/scene.usda and OUT/layers/*.",
 )
-@click.option("--voxel-size", type=float, default=0.02, show_default=True, help="TSDF voxel size in metres.")
-@click.option("--frame-step", type=int, default=1, show_default=True, help="Use every K-th frame.")
-@click.option("--depth-scale", type=float, default=1000.0, show_default=True, help="Depth units per metre.")
-@click.option("--depth-max", type=float, default=5.0, show_default=True, help="Ignore depth beyond this (m).")
-@click.option("--device", default="CPU:0", show_default=True, help="Open3D device for fusion, e.g. CUDA:0.")
-@click.option("--skip-corrupt", is_flag=True, help="Skip frames whose images are corrupt instead of failing.")
-@click.option("--proxy-voxel-size", type=float, default=0.05, show_default=True, help="Proxy voxel size (m).")
-@click.option("--proxy-faces", type=click.IntRange(min=12), default=500, show_default=True,
-              help="Face budget of each object proxy.")  # fmt: skip
-def build(
-    scan: Path,
-    out: Path,
-    voxel_size: float,
-    frame_step: int,
-    depth_scale: float,
-    depth_max: float,
-    device: str,
-    skip_corrupt: bool,
-    proxy_voxel_size: float,
-    proxy_faces: int,
-) -> None:
+@build_options
+def build(scan: Path, out: Path, **kw) -> None:
     """Fuse the scan folder SCAN into OUT/scene.usda: mesh, gravity, floor, planes, objects and proxies."""
-    from .commands.build import BuildOptions
     from .commands.build import build as run_build
 
-    options = BuildOptions(voxel_size, frame_step, depth_scale, depth_max, device, skip_corrupt, proxy_voxel_size,
-                           proxy_faces)  # fmt: skip
     start = time.perf_counter()
-    run_build(scan, out, options)
+    run_build(scan, out, _options(kw))
     info(f"build: done in {time.perf_counter() - start:.1f} s")
+
+
+@cli.command(name="build-all")
+@click.argument("scans", type=click.Path(path_type=Path))
+@click.option("-o", "--out", "outs", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Output root: OUTS/<scan name>/scene.usda, OUTS/summary.json and summary.csv.")  # fmt: skip
+@click.option("--scheduler", default=None, help="A running Dask scheduler (tcp://host:8786); default: a local cluster.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes of the local cluster (default: half the cores).")  # fmt: skip
+@build_options
+def build_all_command(scans: Path, outs: Path, scheduler: str | None, workers: int | None, **kw) -> None:
+    """Build every scan folder under SCANS into OUTS/<name>/ on Dask: skips what is up to date, records what
+    fails and goes on, ends with a summary table. Exit 1 when a scan failed."""
+    from .dataset.runner import all_ok, build_all
+
+    start = time.perf_counter()
+    rows = build_all(scans, outs, _options(kw), scheduler, workers)
+    failed = [r["scan"] for r in rows if not all_ok([r])]
+    info(f"build-all: {len(rows) - len(failed)} of {len(rows)} scans built or up to date in "
+         f"{time.perf_counter() - start:.0f} s" + (f"; failed: {', '.join(failed)}" if failed else ""))  # fmt: skip
+    if failed:
+        raise SystemExit(1)
 
 
 @cli.command(name="eval")
