@@ -58,8 +58,20 @@ def _modules():
 
 
 def test_every_stage_is_a_package_with_a_docstring():
-    for name in ["scan", "reconstruction", "objects", "proxies", "sketch", "anim", "usd", "synth", "commands", "draw",
-                 "dataset", "anim/mocap"]:
+    for name in [
+        "scan",
+        "reconstruction",
+        "objects",
+        "proxies",
+        "sketch",
+        "anim",
+        "usd",
+        "synth",
+        "commands",
+        "draw",
+        "dataset",
+        "anim/mocap",
+    ]:
         init = PACKAGE / name / "__init__.py"
         assert init.exists(), f"usdanim/{name}/ is not a package"
         doc = ast.get_docstring(ast.parse(init.read_text()))
