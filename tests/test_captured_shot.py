@@ -12,6 +12,7 @@ import pytest
 from conftest import shared_data
 
 from usdanim.anim.compose import Segment
+from usdanim.anim.mocap.analysis import foot_points
 from usdanim.anim.mocap.library import library
 from usdanim.anim.motion_metrics import blend_ratios, motion_metrics
 from usdanim.anim.sequence import compose
@@ -58,7 +59,7 @@ def course_figures():
 
 def test_the_default_library_covers_what_the_samples_hold():
     lib = library()
-    assert set(lib) == {"walk", "run", "jump", "backflip"}  # climb and front flip stay procedural
+    assert set(lib) == {"walk", "run", "jump", "backflip", "climb"}  # the front flip stays procedural
     assert all(c.source.endswith(".bvh") for c in lib.values())
 
 
@@ -141,6 +142,25 @@ def test_a_gap_no_walk_can_cross_is_a_cut_with_the_feet_planted():
     assert a1 == b0 + 1
     assert anim.contacts[0][-1].any() and anim.contacts[1][0].any()  # planted either side of the cut
     assert blend_ratios(skeleton(), anim) == [None]
+
+
+def test_a_captured_climb_ends_standing_on_the_top_and_never_goes_into_the_face():
+    box = _box((1.0, 0.0, -0.5), (1.8, 0.9, 0.5))  # a wardrobe-like block: its face at x = 1, 0.9 m tall
+    walk = Segment("walk", np.column_stack([np.linspace(-1.5, 0.4, 20), np.zeros(20), np.zeros(20)]))
+    stroke = np.column_stack([np.full(10, 1.0), np.linspace(0.3, 0.88, 10), np.linspace(-0.1, 0.1, 10)])
+    climb = Segment("climb", stroke, wall_normal=np.array([-1.0, 0.0, 0.0]), top=0.9, top_depth=0.8)
+    anim = compose([walk, climb], clips=library(), bridge=Walkable([_floor(), box]).bridge)
+    a, b = anim.ranges[1]
+    feet = foot_points(skeleton(), anim.root, anim.rotations)[a : b + 1].reshape(-1, 3)
+    inside = (feet[:, 0] > 1.0 + 0.02) & (np.abs(feet[:, 2]) < 0.5) & (feet[:, 1] < 0.9 - 0.02)
+    assert not inside.any()  # no foot inside the block
+    end = foot_points(skeleton(), anim.root, anim.rotations)[b]
+    assert np.abs(end[..., 1].min(axis=1) - 0.9).max() < 0.02  # both feet on its top
+    assert 1.0 < anim.root[b, 0] < 1.8 - 0.1 and abs(anim.root[b, 2]) < 0.05  # on it, where the stroke climbed
+    rows = motion_metrics(skeleton(), anim, ["walk", "climb"], [walk.path, climb.path], None, [None, climb.wall_normal])
+    assert rows[1]["foot_slide_mps"] <= 0.02 and rows[1]["top_error_m"] < 0.02 and rows[1]["root_to_path_m"] < 0.05
+    assert max(blend_ratios(skeleton(), anim)) <= 1.5
+    assert anim.root[a : b + 1, 1].max() - anim.root[a, 1] > 0.6  # the hips rose with the climb
 
 
 @pytest.fixture(scope="module")

@@ -52,6 +52,11 @@ def _describe(clip) -> str:
                 f"loop {len(clip.root)} frames at {clip.fps:.0f} fps ({seconds:.2f} s), stride {clip.stride:.2f} m, "
                 f"speed {clip.speed:.2f} m/s, feet planted {100 * clip.contacts.mean():.0f} %")  # fmt: skip
     st = clip.states
+    if clip.motion == "climb":
+        return (f"climb: {clip.name} ({clip.source} frames {clip.frames_used[0]}-{clip.frames_used[1]}): "
+                f"{len(clip.root)} frames at {clip.fps:.0f} fps; a climb up of {clip.apex_height:.2f} m "
+                f"(climbs {0.5 * clip.apex_height:.2f}-{1.6 * clip.apex_height:.2f} m onto a top; other climbs hang "
+                f"on their wall, procedurally), climbing frames {st['climb'][0]}-{st['climb'][1]}")  # fmt: skip
     flight = (st["descent"][1] - st["ascent"][0] + 1) / clip.fps
     return (f"{clip.motion}: {clip.name} ({clip.source} frames {clip.frames_used[0]}-{clip.frames_used[1]}): "
             f"{len(clip.root)} frames at {clip.fps:.0f} fps; take-off {st['ascent'][0]}, apex {st['ascent'][1]}, "

@@ -125,13 +125,54 @@ def in_air(skel: Skeleton, trajectory: np.ndarray, ascent: int, clip: Clip):
     return root, rotations, contacts, states
 
 
+def climb_up(skel: Skeleton, path: np.ndarray, wall_normal: np.ndarray, floor: float, clip: Clip,
+             top: float | None = None, depth: float = 0.0):  # fmt: skip
+    """(root, rotations, contacts, states, level (F,), faces (F, 7)) of a captured climb up the face that the path
+    (n, 3) climbs (``wall_normal`` out of it), from the ``floor`` height to the path's top, facing into the face.
+    The clip's rise is stretched to the sketched one (to ``top`` when given) as the climb goes, its timing kept;
+    the hips keep to the vertical plane through the stroke (the capture's sideways drift left out), and past the
+    edge they go no further than ``depth`` (how far the top runs back) less 15 cm."""
+    n = wall_normal * [1.0, 0.0, 1.0]
+    n = n / max(np.linalg.norm(n), 1e-9)
+    yaw = float(np.arctan2(-n[0], -n[2]))
+    spin = R.from_euler("y", yaw)
+    face = path.mean(axis=0) * [1.0, 0.0, 1.0]  # where the stroke climbs the face, on the ground plane
+    start = face + n * clip.stride  # the hips at the climb's start stand this far out from it
+    top = float(path[:, 1].max()) if top is None else top
+    a, b = clip.states["climb"]
+    y = clip.root[:, 1]
+    progress = np.clip((y - y[a]) / max(y[b] - y[a], 1e-6), 0.0, 1.0)
+    progress[b:] = 1.0
+    extra = (top - floor) - clip.apex_height  # how much higher (or lower) the sketched top is than the clip's
+    times = np.linspace(0, len(clip.root) - 1, max(2, int(round((len(clip.root) - 1) / clip.fps * FPS)) + 1))
+    idx = np.arange(len(clip.root))
+    r = np.stack([np.interp(times, idx, clip.root[:, k]) for k in range(3)], axis=1)
+    r[:, 0] = 0.0  # no sideways drift: the clip climbed its own playground, this climbs the stroke's face
+    past = r[:, 2] - clip.stride  # ahead of the face
+    room = max(depth - 0.15, 0.0) if depth > 0 else np.inf
+    if past.max() > room:
+        r[:, 2] = np.where(past > 0, clip.stride + past * room / past.max(), r[:, 2])
+    p = np.interp(times, idx, progress)
+    root = start + spin.apply(r * [1.0, 0.0, 1.0]) + UP * (floor + r[:, 1:2] + extra * p[:, None])
+    rotations = _turned(sample(clip.rotations, times, wrap=False), np.full(len(times), yaw))
+    contacts = clip.contacts[np.clip(np.round(times).astype(int), 0, len(clip.contacts) - 1)].copy()
+    k0 = int(np.searchsorted(times, a))
+    k1 = int(np.searchsorted(times, b))
+    last = len(times) - 1
+    states = {"approach": (0, max(0, k0 - 1)), "climb": (k0, k1), "stand": (min(k1 + 1, last), last)}
+    level = np.where(p >= 0.8, top, np.where(p <= 0.05, floor, -np.inf))  # feet set on the top as the hips rise
+    faces = np.tile(np.concatenate([face + [0.0, floor, 0.0], n, [top]]), (len(times), 1))
+    return root, rotations, contacts, states, level, faces
+
+
 def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts: np.ndarray, level: np.ndarray,
-              airborne: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+              airborne: np.ndarray, faces: np.ndarray | None = None) -> tuple:  # fmt: skip
     """(root, rotations, contacts) with each planted foot held still. The foot pivots on its heel or its toe,
     whichever is lower (the point set down on the ground ``level`` (F,) when the contact starts); two-bone IK
     on the legs, eased over ``EASE`` frames either side; the hips lowered where a held foot is out of reach
     (not next to a flight: there the foot leaves the ground, and ``contacts`` says so); no sole below
-    ``level`` (``-inf``: no floor) at any frame. ``airborne`` (F,): frames in flight."""
+    ``level`` (``-inf``: no floor) at any frame. ``airborne`` (F,): frames in flight. ``faces`` (F, 7): per frame a
+    face being climbed (a point on it, its outward normal, its top height; NaN: none) that no foot goes into."""
     frames = len(root)
     trans = np.repeat(skel.offsets[None], frames, 0)
     trans[:, 0] = root
@@ -163,6 +204,11 @@ def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts:
                     weight[f] = wf
                     corr[f] = run[int(np.clip(f - a, 0, b - a))] * wf
         goal = ankle + corr
+        if faces is not None:  # out of the face being climbed, below its top
+            inside = np.einsum("fpk,fk->fp", points + corr[:, None] - faces[:, None, :3], faces[:, 3:6])
+            below = (points[:, :, 1] + corr[:, None, 1]) < faces[:, 6:7] - 0.02
+            push = np.nan_to_num(np.where(below, np.maximum(-inside, 0.0), 0.0)).max(axis=1)
+            goal += np.nan_to_num(faces[:, 3:6]) * push[:, None]
         lowest = points[:, :, 1].min(axis=1) + corr[:, 1]
         below = np.where(np.isfinite(foot_level), foot_level - lowest, 0.0)
         goal[:, 1] += np.maximum(below, 0.0)

@@ -252,3 +252,5 @@ class Segment:
     path: np.ndarray
     ascent: int = 0
     wall_normal: np.ndarray | None = None
+    top: float | None = None  # a climb's: the height it climbs up to (the path's top when None)
+    top_depth: float = 0.0  # ... and how far that top runs back from the face (m; 0: unknown)

@@ -34,10 +34,13 @@ def joint_positions(skel: Skeleton, anim: Animation) -> np.ndarray:
 
 
 def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: list[np.ndarray],
-                   ground: Callable[[np.ndarray], np.ndarray] | None = None) -> list[dict]:  # fmt: skip
+                   ground: Callable[[np.ndarray], np.ndarray] | None = None,
+                   wall_normals: list[np.ndarray | None] | None = None) -> list[dict]:  # fmt: skip
     """One dict per motion (frames at 30 per second; slides m/s; distances m). ``paths``: each motion's 3D
     path (ground motions) or trajectory (in air, the body's ground point per flight frame).
-    ``ground(points (n, 3)) → (n,)``: the surface height under each point (the floor at y = 0 when None)."""
+    ``ground(points (n, 3)) → (n,)``: the surface height under each point (the floor at y = 0 when None).
+    ``wall_normals``: per motion the face a climb climbs (out of it); a climb's ``root_to_path_m`` is then how
+    far along the face the hips are from the stroke, and ``top_error_m`` how far its feet end from the top."""
     feet = foot_points(skel, anim.root, anim.rotations)  # (F, 2, 2, 3)
     out = []
     for m, (motion, path, (a, b)) in enumerate(zip(motions, paths, anim.ranges, strict=True)):
@@ -69,6 +72,12 @@ def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: l
             row["apex_error_m"] = float(abs(rise - (path[:, 1].max() - path[0, 1])))
             # over the ground: the hips' height is the apex figure's (they dip below the arc as the legs land)
             row["root_to_path_m"] = float(_segment_distance(flat_root[t0 : t1 + 1], flat_path).max())
+        elif motion == "climb" and wall_normals is not None and wall_normals[m] is not None:
+            n = wall_normals[m] * [1.0, 0.0, 1.0]
+            side = np.cross([0.0, 1.0, 0.0], n / np.linalg.norm(n))
+            lateral, span = root @ side, path @ side
+            row["root_to_path_m"] = float(np.maximum(np.maximum(span.min() - lateral, lateral - span.max()), 0).max())
+            row["top_error_m"] = float(abs(feet[b].reshape(-1, 3)[:, 1].min() - path[:, 1].max()))
         else:
             row["root_to_path_m"] = float(_segment_distance(flat_root, flat_path).max())
         row["start_error_m"] = float(np.linalg.norm(flat_root[0] - flat_path[0]))

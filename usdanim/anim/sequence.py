@@ -20,13 +20,30 @@ BLEND_FRAMES = 6
 WALL_STAND = 0.35  # m in front of a wall where a climb begins
 
 
-def _segment_frames(builder: PoseBuilder, seg: Segment, clip) -> tuple:
-    """(root, rotations, contacts, states, ground level (F,), airborne (F,)) of one segment."""
+CLIMB_TOP_DEPTH = 0.3  # m of top behind the face that a climb up onto it needs to stand on
+
+
+def _climbable(seg: Segment, clip, floor: float) -> bool:
+    """A captured climb up serves a climb onto a top at least ``CLIMB_TOP_DEPTH`` deep whose rise is within
+    reach of the clip's own (half to 1.6 times it); other climbs hang on their wall (the procedural clip)."""
+    if clip is None or seg.wall_normal is None or seg.top is None or seg.top_depth < CLIMB_TOP_DEPTH:
+        return False
+    rise = (float(seg.path[:, 1].max()) if seg.top is None else seg.top) - floor
+    return 0.5 * clip.apex_height <= rise <= 1.6 * clip.apex_height
+
+
+def _segment_frames(builder: PoseBuilder, seg: Segment, clip, floor: float = 0.0) -> tuple:
+    """(root, rotations, contacts, states, ground level (F,), airborne (F,), faces climbed (F, 7), NaN where none)
+    of one segment; ``floor``: the height it starts from (a climb's)."""
+    if seg.motion == "climb" and _climbable(seg, clip, floor):
+        root, rot, contact, st, level, faces = captured.climb_up(builder.skel, seg.path, seg.wall_normal, floor,
+                                                                 clip, seg.top, seg.top_depth)  # fmt: skip
+        return root, rot, contact, st, level, np.zeros(len(root), dtype=bool), faces
     if clip is not None and seg.motion in IN_AIR:
         root, rot, contact, st = captured.in_air(builder.skel, seg.path, seg.ascent, clip)
         level = np.full(len(root), seg.path[0, 1])
         level[st["descent"][0] :] = seg.path[-1, 1]
-    elif clip is not None and seg.wall_normal is None:
+    elif clip is not None and seg.wall_normal is None and seg.motion != "climb":
         root, rot, contact, level = captured.cycle(builder.skel, seg.path, clip)
         st = {}
     elif seg.motion in IN_AIR:
@@ -36,9 +53,9 @@ def _segment_frames(builder: PoseBuilder, seg: Segment, clip) -> tuple:
         root, rot, contact, _ = ground_cycle(builder, seg.path, CYCLES[seg.motion], seg.wall_normal)
         level, st = np.full(len(root), -np.inf), {}
     air = np.zeros(len(root), dtype=bool)
-    if st:
+    if "ascent" in st:
         air[st["ascent"][0] : st["descent"][1] + 1] = True
-    return root, rot, contact, st, level, air
+    return root, rot, contact, st, level, air, np.full((len(root), 7), np.nan)
 
 
 def _ends(seg: Segment) -> tuple[np.ndarray, np.ndarray]:
@@ -88,14 +105,17 @@ def compose(segments: list[Segment], builder: PoseBuilder | None = None, clips: 
     frame = 0
     ranges: list[tuple[int, int]] = [(0, 0)] * len(segments)
     states: list[dict] = [{}] * len(segments)
+    floor = 0.0  # the stage's floor; then wherever the last motion ended
     for index, seg, cut in pieces:
-        root, rot, contact, st, level, air = _segment_frames(builder, seg, clips.get(seg.motion))
+        root, rot, contact, st, level, air, faces = _segment_frames(builder, seg, clips.get(seg.motion), floor)
+        floor = float(_ends(seg)[1][1]) if seg.wall_normal is None else float(
+            seg.path[:, 1].max() if seg.top is None else seg.top)  # fmt: skip
         if chunks and not cut:
             prev = chunks[-1][-1]
             _blend_in(root, rot, prev[0][-1], prev[1][-1])
         if cut or not chunks:
             chunks.append([])
-        chunks[-1].append((root, rot, contact, level, air))
+        chunks[-1].append((root, rot, contact, level, air, faces))
         if index is not None:
             ranges[index] = (frame, frame + len(root) - 1)
             states[index] = {k: (a + frame, b + frame) for k, (a, b) in st.items()}
@@ -105,7 +125,8 @@ def compose(segments: list[Segment], builder: PoseBuilder | None = None, clips: 
         root, rot = np.vstack([c[0] for c in chunk]), np.vstack([c[1] for c in chunk])
         contact = np.vstack([c[2] for c in chunk])
         root, rot, contact = captured.lock_feet(builder.skel, root, rot, contact, np.concatenate([c[3] for c in chunk]),
-                                                np.concatenate([c[4] for c in chunk]))  # fmt: skip
+                                                np.concatenate([c[4] for c in chunk]),
+                                                np.concatenate([c[5] for c in chunk]))  # fmt: skip
         roots.append(root)
         rots.append(rot)
         held.append(contact)

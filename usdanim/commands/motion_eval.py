@@ -43,7 +43,7 @@ def shot_figures(stage_path: str | Path, strokes_path: str | Path, clips: str = 
     anim = compose_shot(trajectories, motion_clips(clips), walkable=walkable_ground(stage))
     skel = skeleton()
     rows = motion_metrics(skel, anim, [t.motion for t in trajectories], [t.path for t in trajectories],
-                          surface_below(rays))  # fmt: skip
+                          surface_below(rays), [t.wall_normal for t in trajectories])  # fmt: skip
     return {"motions": rows, "blend_ratios": blend_ratios(skel, anim), "frames": anim.frames}
 
 

@@ -74,7 +74,9 @@ def compose_shot(trajectories: list[Trajectory], clips: dict | None = None, scal
         how = walkable.bridge(end * scale, start * scale)
         return Bridge(how.kind, None if how.path is None else how.path / scale)
 
-    segments = [Segment(tr.motion, tr.path / scale, tr.ascent, tr.wall_normal) for tr in trajectories]
+    segments = [Segment(tr.motion, tr.path / scale, tr.ascent, tr.wall_normal,
+                        None if tr.top is None else tr.top / scale, tr.top_depth / scale)
+                for tr in trajectories]  # fmt: skip
     return compose(segments, clips=clips, bridge=bridge if walkable is not None else None)
 
 

@@ -85,13 +85,32 @@ def run_centre_line(points: np.ndarray) -> np.ndarray:
 class Trajectory:
     """motion: after climb detection. path: (n, 3) stage points (ground: on the surface; in air: the body's
     ground point per frame, take-off to landing). ascent: frames up to the apex (in air). wall_normal: climb.
-    apex_height: sketched apex above take-off (in air)."""
+    apex_height: sketched apex above take-off (in air). top: a climb's top, the height of the surface found behind
+    its face's highest point (None: none found; the path's top serves); top_depth: how far that surface runs
+    back from the face (m)."""
 
     motion: str
     path: np.ndarray
     ascent: int = 0
     wall_normal: np.ndarray | None = None
     apex_height: float = 0.0
+    top: float | None = None
+    top_depth: float = 0.0
+
+
+def top_behind(rays: SceneRays, point: np.ndarray, wall: np.ndarray, reach: float = 0.5) -> tuple[float | None, float]:
+    """(height, depth) of the surface behind a face (``wall`` out of it) at ``point``, its top: cast down from
+    ``reach`` m above, 10 cm in, then every 5 cm further back while the surface stays at that height (up to
+    1.5 m). Height None when nothing is there within ``reach`` above or 5 cm below the point."""
+    steps = np.arange(0.1, 1.51, 0.05)
+    origins = point - wall * steps[:, None] + [0.0, reach, 0.0]
+    hit_points, _, hit = rays.cast(origins, np.tile([0.0, -1.0, 0.0], (len(steps), 1)))
+    if not hit[0] or not (point[1] - 0.05 <= hit_points[0, 1] <= point[1] + reach):
+        return None, 0.0
+    height = float(hit_points[0, 1])
+    level = hit & (np.abs(hit_points[:, 1] - height) < 0.04)
+    run = int(np.argmin(level)) if not level.all() else len(level)
+    return height, float(steps[run - 1])
 
 
 def _cast_points(rays: SceneRays, camera: Camera, uv: np.ndarray, name: str):
@@ -126,7 +145,9 @@ def ground_path(rays: SceneRays, camera: Camera, uv: np.ndarray, motion: str, na
             face = vertical_offsets[int(np.argmax(support))]
             on_face = vertical & (np.abs(offsets - face) < FACE_BAND)
             path = points[on_face] if on_face.sum() >= 2 else points
-            return Trajectory("climb", path[np.argsort(path[:, 1], kind="stable")], wall_normal=wall)
+            path = path[np.argsort(path[:, 1], kind="stable")]
+            top, depth = top_behind(rays, path[-1], wall)
+            return Trajectory("climb", path, wall_normal=wall, top=top, top_depth=depth)
     return Trajectory(motion, points)
 
 

@@ -62,21 +62,22 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
-def planted_points(points: np.ndarray, fps: float, ground: np.ndarray | float) -> np.ndarray:
+def planted_points(points: np.ndarray, fps: float, ground: np.ndarray | float, on_ground: bool = True) -> np.ndarray:
     """(F, 2, 2) which heel / toe points (F, 2, 2, 3) are planted: within CONTACT_HEIGHT of ``ground`` (a
-    height, or (F, 2) per foot) and slower than CONTACT_SPEED, or within ON_GROUND of it."""
+    height, or (F, 2) per foot) and slower than CONTACT_SPEED, or (``on_ground``) within ON_GROUND of it."""
     vel = np.gradient(points, axis=0) * fps
     speed = np.linalg.norm(vel, axis=-1)
     level = np.asarray(ground, dtype=float)
     level = level[..., None] if level.ndim == 2 else level
     height = points[..., 1] - level
-    return ((height < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)) | (height < ON_GROUND)
+    return ((height < CONTACT_HEIGHT) & (speed < CONTACT_SPEED)) | ((height < ON_GROUND) & on_ground)
 
 
-def contacts(points: np.ndarray, fps: float, ground: np.ndarray | float) -> np.ndarray:
+def contacts(points: np.ndarray, fps: float, ground: np.ndarray | float, on_ground: bool = True) -> np.ndarray:
     """(F, 2) planted feet (heel or toe planted) from heel / toe points (F, 2, 2, 3); gaps and runs shorter
-    than 0.05 s are closed and dropped."""
-    mask = planted_points(points, fps, ground).any(axis=2)
+    than 0.05 s are closed and dropped. ``on_ground``: a point on a fixed ground counts however it moves (not
+    for levels that follow the feet, as in the air)."""
+    mask = planted_points(points, fps, ground, on_ground).any(axis=2)
     shortest = max(1, int(round(0.05 * fps)))
     for k in range(2):
         for a, b in _runs(~mask[:, k]):
@@ -134,7 +135,7 @@ def analyse_in_air(skel: Skeleton, root: np.ndarray, local: np.ndarray, fps: flo
     points = foot_points(skel, root, local)
     ground = float(np.percentile(points[..., 1].min(axis=(1, 2)), 2))
     # take-off may be from higher or lower ground than landing: each foot's level is its lowest nearby
-    planted = contacts(points, fps, _local_level(points, fps))
+    planted = contacts(points, fps, _local_level(points, fps), on_ground=False)
     air = ~planted.any(axis=1)
     flights = [r for r in _runs(air) if r[0] > 0 and r[1] < len(root) - 1]
     if not flights:

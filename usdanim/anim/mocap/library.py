@@ -21,6 +21,7 @@ from ...types import GROUND_MOTIONS, IN_AIR_MOTIONS, MOTIONS
 from ..skeleton import Skeleton, skeleton
 from .analysis import analyse_cycle, analyse_in_air, contacts, foot_points, planted_level
 from .capture import Capture
+from .climb import climb_clip
 from .prepare import half_cycle, in_air_clip, in_place, loop_clip, root_motion_from_feet
 from .retarget import Rig, retarget
 from .rigmap import map_joints
@@ -32,7 +33,9 @@ FORMAT = "usdanim.clip/1"
 class Clip:
     """A clip on the avatar's skeleton. root (F, 3) hips (m), rotations (F, J, 4) local quaternions, contacts
     (F, 2) planted feet, fps. Cycles: the F frames are one loop travelling ``stride`` m along +Z at ``speed``
-    m/s. In-air: ``states`` name → (first, last) frame, take-off at the origin, along +Z, ``apex_height`` m."""
+    m/s. In-air: ``states`` name → (first, last) frame, take-off at the origin, along +Z, ``apex_height`` m.
+    A climb (a one-off climb up): ``states`` approach / climb / stand, ``apex_height`` its rise (m), ``stride``
+    the distance from the hips at the climb's start to the face climbed (m)."""
 
     motion: str
     name: str
@@ -49,7 +52,7 @@ class Clip:
 
     @property
     def cyclic(self) -> bool:
-        return self.motion in GROUND_MOTIONS
+        return self.motion in GROUND_MOTIONS and self.motion != "climb"
 
     def to_bytes(self) -> bytes:
         header = {"format": FORMAT, "motion": self.motion, "name": self.name, "fps": self.fps,
@@ -133,6 +136,9 @@ def make_clip(path: str | Path, motion: str, frames: tuple[int, int] | None = No
     root, local = retarget(cap.names, cap.parents, pos, avatar_rig(skel), str(path), cap.rest_world()[1])
     name = name or re.sub(r"[^A-Za-z0-9_-]+", "_", path.stem)
     common = dict(motion=motion, name=name, fps=cap.fps, source=path.name, frames_used=(first, last))
+    if motion == "climb":
+        r, q, c, states, rise, edge = climb_clip(skel, root, local, cap.fps, str(path))
+        return Clip(root=r, rotations=q, contacts=c, states=states, apex_height=rise, stride=edge, **common)
     if motion in IN_AIR_MOTIONS:
         info = analyse_in_air(skel, root, local, cap.fps, str(path))
         r, q, c, states = in_air_clip(root, local, info)
