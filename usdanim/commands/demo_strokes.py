@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..sketch.strokes import Camera, Stroke, StrokeSet
-from ..sketch.trajectory import SceneRays
+from ..sketch.trajectory import SceneRays, top_behind
 
 WIDTH, HEIGHT = 1280, 720
 
@@ -100,6 +100,47 @@ def _with_loop(uv: np.ndarray, kind: str) -> np.ndarray:
     return np.vstack([uv[: k + 1], ring[1:], uv[k + 1 :]])
 
 
+def _face_column(cast: _Caster, u: float, height: int):
+    """The column of pixels at ``u``: (pixels (90, 2), hits, normals, the foot of a face near the floor and the
+    last pixel up the same face), or None."""
+    column = np.stack([np.full(90, u), np.linspace(height - 40, 40, 90)], 1)
+    p, n, ok = cast.hit(column)
+    wall = ok & (np.abs(n[:, 1]) < 0.2)
+    if wall.sum() < 8:
+        return None
+    idx = np.nonzero(wall)[0]
+    low = idx[np.argmin(p[idx, 1])]
+    if p[low, 1] > 0.3:
+        return None
+    k = low  # up the face from its foot while the hits stay on it
+    while k + 1 < len(column) and wall[k + 1] and abs((p[k + 1] - p[low]) @ n[low]) < 0.05:
+        k += 1
+    return column, p, n, idx, low, k
+
+
+def _climb_stroke(cast: _Caster, rng: np.random.Generator, width: int, height: int) -> np.ndarray:
+    """A straight stroke up a face the camera looks at: up to the top edge of something with a top to stand on
+    (0.4-1.2 m up) where the view shows one, else 0.8-1.5 m up a wall."""
+    for _ in range(300):
+        found = _face_column(cast, rng.uniform(60, width - 60), height)
+        if found is None:
+            continue
+        column, p, n, _, low, k = found
+        normal = n[low] * [1.0, 0.0, 1.0]
+        top, depth = top_behind(cast.rays, p[k], normal / max(np.linalg.norm(normal), 1e-9))
+        if top is not None and depth >= 0.35 and abs(top - p[k, 1]) < 0.1 and 0.4 < top - p[low, 1] < 1.2:
+            return _line(column[low], column[k], 40)
+    for _ in range(400):
+        found = _face_column(cast, rng.uniform(300, width - 300), height)
+        if found is None:
+            continue
+        column, p, _, idx, low, _ = found
+        high = idx[(p[idx, 1] > p[low, 1] + 0.8) & (p[idx, 1] < p[low, 1] + 1.5)]
+        if len(high):
+            return _line(column[low], column[high[0]], 40)
+    raise ValueError("no wall in view for the demo climb stroke")
+
+
 def demo_strokes(rays: SceneRays, floor_lo: np.ndarray, floor_hi: np.ndarray, seed: int = 0,
                  camera: Camera | None = None) -> StrokeSet:  # fmt: skip
     """Six strokes (walk, run, jump, front flip, back flip, climb) that land on this stage, drawn from ``camera``
@@ -150,24 +191,7 @@ def demo_strokes(rays: SceneRays, floor_lo: np.ndarray, floor_hi: np.ndarray, se
         a, b = b, next_floor(b, 1.3, 2.0, ends, 0.0)
         uv = project(camera, _arc3d(a, b, apex))
         strokes.append(uv if motion == "jump" else _with_loop(uv, motion))
-    # climb: a straight stroke up the wall the camera looks at
-    for _ in range(400):
-        u = rng.uniform(300, WIDTH - 300)
-        column = np.stack([np.full(60, u), np.linspace(HEIGHT - 40, 40, 60)], 1)
-        p, n, ok = cast.hit(column)
-        wall = ok & (np.abs(n[:, 1]) < 0.2)
-        if wall.sum() < 8:
-            continue
-        idx = np.nonzero(wall)[0]
-        low = idx[np.argmin(p[idx, 1])]
-        high_candidates = idx[(p[idx, 1] > p[low, 1] + 0.8) & (p[idx, 1] < p[low, 1] + 1.5)]
-        if p[low, 1] > 0.3 or len(high_candidates) == 0:
-            continue
-        high = high_candidates[0]
-        strokes.append(_line(column[low], column[high], 40))
-        break
-    else:
-        raise ValueError("no wall in view for the demo climb stroke")
+    strokes.append(_climb_stroke(cast, rng, WIDTH, HEIGHT))
     out = []
     for i, uv in enumerate(strokes):
         times = np.linspace(0.0, 900.0 + 150 * i, len(uv))

@@ -100,15 +100,17 @@ class Trajectory:
 
 def top_behind(rays: SceneRays, point: np.ndarray, wall: np.ndarray, reach: float = 0.5) -> tuple[float | None, float]:
     """(height, depth) of the surface behind a face (``wall`` out of it) at ``point``, its top: cast down from
-    ``reach`` m above, 10 cm in, then every 5 cm further back while the surface stays at that height (up to
-    1.5 m). Height None when nothing is there within ``reach`` above or 5 cm below the point."""
+    ``reach`` m above, 10 cm in, then every 5 cm further back while the surface stays within 6 cm below to
+    25 cm above that height (up to 1.5 m). Height None when nothing is there within ``reach`` above or 5 cm
+    below the point."""
     steps = np.arange(0.1, 1.51, 0.05)
     origins = point - wall * steps[:, None] + [0.0, reach, 0.0]
     hit_points, _, hit = rays.cast(origins, np.tile([0.0, -1.0, 0.0], (len(steps), 1)))
     if not hit[0] or not (point[1] - 0.05 <= hit_points[0, 1] <= point[1] + reach):
         return None, 0.0
     height = float(hit_points[0, 1])
-    level = hit & (np.abs(hit_points[:, 1] - height) < 0.04)
+    rel = hit_points[:, 1] - height
+    level = hit & (rel > -0.06) & (rel < 0.25)  # still a top to stand on (a mattress, a cushion, scan noise)
     run = int(np.argmin(level)) if not level.all() else len(level)
     return height, float(steps[run - 1])
 

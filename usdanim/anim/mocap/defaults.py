@@ -15,7 +15,7 @@ DEFAULTS: dict[str, tuple[str, tuple[int, int] | None]] = {
     "run": ("mass/data/motion/run.bvh", None),
     "backflip": ("mass/data/motion/backflip.bvh", None),
     "jump": ("cmu_iclone/002_04.bvh", None),
-    "climb": ("cmu_iclone/001_08.bvh", (150, 420)),  # the climb up onto the playground's platform
+    "climb": ("cmu_iclone/001_08.bvh", (150, 390)),  # the climb up onto the playground's platform
 }
 
 
