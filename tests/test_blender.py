@@ -26,21 +26,26 @@ def _blender_python() -> Path:
     return python
 
 
-@pytest.mark.slow
-def test_shot_imports_into_blender_with_an_action_and_a_moving_body(demo_shot):
-    python = _blender_python()
-    shot, _ = demo_shot
-    result = subprocess.run([str(python), str(ROOT / "tests" / "blender_check.py"), str(shot)],
+def _plays_in_blender(shot: Path) -> dict:
+    """Blender's report on ``shot`` (tests/blender_check.py), checked for an animated armature over the shot's
+    frames and a skinned body that moves."""
+    from pxr import Sdf
+
+    result = subprocess.run([str(_blender_python()), str(ROOT / "tests" / "blender_check.py"), str(shot)],
                             capture_output=True, text=True, timeout=600)  # fmt: skip
     line = next((ln for ln in result.stdout.splitlines() if ln.startswith("BLENDER_REPORT ")), None)
     assert line, result.stdout[-2000:] + result.stderr[-2000:]
     report = json.loads(line.split(" ", 1)[1])
-    from pxr import Sdf
-
     end = Sdf.Layer.FindOrOpen(str(shot)).endTimeCode
     assert report["armatures"] == 1 and report["action"], report
-    assert report["action_range"][0] <= 0 + 1 and report["action_range"][1] >= end - 1, report
+    assert report["action_range"][0] <= 1 and report["action_range"][1] >= end - 1, report
     assert report["skinned_body"] and report["body_moves"] > 0.05, report
+    return report
+
+
+@pytest.mark.slow
+def test_shot_imports_into_blender_with_an_action_and_a_moving_body(demo_shot):
+    _plays_in_blender(demo_shot[0])
 
 
 @pytest.mark.slow
@@ -54,21 +59,11 @@ def test_a_shot_on_cesium_man_imports_and_plays_in_blender(demo_shot, built_scen
     from usdanim.usd.read import open_stage
     from usdanim.usd.skinning import SkinnedBody
 
-    python = _blender_python()
+    _blender_python()
     _, strokes = demo_shot
     shot = sketch(built_scene / "scene.usda", strokes, "cesium_blender",
                   character=shared_data("usd/cesium/test_assets/USDZ/CesiumMan/CesiumMan.usdz"))  # fmt: skip
-    result = subprocess.run([str(python), str(ROOT / "tests" / "blender_check.py"), str(shot)],
-                            capture_output=True, text=True, timeout=600)  # fmt: skip
-    line = next((ln for ln in result.stdout.splitlines() if ln.startswith("BLENDER_REPORT ")), None)
-    assert line, result.stdout[-2000:] + result.stderr[-2000:]
-    report = json.loads(line.split(" ", 1)[1])
-    from pxr import Sdf
-
-    end = Sdf.Layer.FindOrOpen(str(shot)).endTimeCode
-    assert report["armatures"] == 1 and report["action"], report
-    assert report["action_range"][0] <= 1 and report["action_range"][1] >= end - 1, report
-    assert report["skinned_body"] and report["body_moves"] > 0.05, report
+    report = _plays_in_blender(shot)
     points = SkinnedBody(open_stage(shot)).points_at(0)
     np.testing.assert_allclose(report["bounds_first_frame"], [points.min(axis=0), points.max(axis=0)], atol=0.02)
 
