@@ -18,8 +18,6 @@ from .compose import Animation, PoseBuilder, Segment, ground_cycle, in_air
 
 BLEND_FRAMES = 6
 WALL_STAND = 0.35  # m in front of a wall where a climb begins
-
-
 CLIMB_TOP_DEPTH = 0.3  # m of top behind the face that a climb up onto it needs to stand on
 
 
@@ -28,7 +26,7 @@ def _climbable(seg: Segment, clip, floor: float) -> bool:
     reach of the clip's own (half to 1.6 times it); other climbs hang on their wall (the procedural clip)."""
     if clip is None or seg.wall_normal is None or seg.top is None or seg.top_depth < CLIMB_TOP_DEPTH:
         return False
-    rise = (float(seg.path[:, 1].max()) if seg.top is None else seg.top) - floor
+    rise = seg.top - floor
     return 0.5 * clip.apex_height <= rise <= 1.6 * clip.apex_height
 
 
