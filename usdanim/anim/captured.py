@@ -14,24 +14,17 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation as R
 
+from .compose import arc, at
 from .mocap.analysis import TOE_HEIGHT
-from .mocap.capture import world_pose
+from .mocap.capture import local_from_world, posed
 from .mocap.library import Clip
 from .mocap.prepare import sample
-from .mocap.retarget import swing
+from .mocap.retarget import leg_joints, two_bone_legs
 from .skeleton import ANKLE_HEIGHT, Skeleton
 
 FPS = 30
 EASE = 3
 UP = np.array([0.0, 1.0, 0.0])
-
-
-def arc(points: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-
-
-def at(points: np.ndarray, s_points: np.ndarray, s: np.ndarray) -> np.ndarray:
-    return np.stack([np.interp(s, s_points, points[:, a]) for a in range(3)], axis=-1)
 
 
 def path_yaw(path: np.ndarray, s: np.ndarray, look: float = 0.3) -> np.ndarray:
@@ -174,9 +167,7 @@ def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts:
     ``level`` (``-inf``: no floor) at any frame. ``airborne`` (F,): frames in flight. ``faces`` (F, 7): per frame a
     face being climbed (a point on it, its outward normal, its top height; NaN: none) that no foot goes into."""
     frames = len(root)
-    trans = np.repeat(skel.offsets[None], frames, 0)
-    trans[:, 0] = root
-    world, pos = world_pose(skel.parents, rotations, trans)
+    world, pos = posed(skel.parents, skel.offsets, root, rotations)
     goals = np.zeros((frames, 2, 3))
     for k, side in enumerate(("Left", "Right")):
         ankle = pos[:, skel.index(f"{side}Foot")]
@@ -219,15 +210,17 @@ def lock_feet(skel: Skeleton, root: np.ndarray, rotations: np.ndarray, contacts:
         drop[near] = 0.0
     if drop.any():  # hips lowered where a held foot is out of the leg's reach
         root = root - UP * drop[:, None]
-        trans[:, 0] = root
-        world, pos = world_pose(skel.parents, rotations, trans)
+        world, pos = posed(skel.parents, skel.offsets, root, rotations)
     contacts = contacts.copy()
     for k, side in enumerate(("Left", "Right")):
         hip = pos[:, skel.index(f"{side}UpLeg")]
         reach = np.linalg.norm(skel.offsets[skel.index(f"{side}Leg")]) + np.linalg.norm(
             skel.offsets[skel.index(f"{side}Foot")])  # fmt: skip
         contacts[:, k] &= np.linalg.norm(goals[:, k] - hip, axis=1) < reach * 0.999
-    return root, legs_ik(skel, world, pos, goals, root), contacts
+    legs = leg_joints({n: i for i, n in enumerate(skel.names)})
+    poles = np.stack([pos[:, b] - pos[:, a] for a, b, _ in legs], axis=1)  # knees bend the way they point now
+    world = two_bone_legs(skel.parents, skel.offsets, legs, world, pos, goals, poles)
+    return root, local_from_world(skel.parents, world), contacts
 
 
 def _reach_drop(skel: Skeleton, pos: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -249,33 +242,3 @@ def _reach_drop(skel: Skeleton, pos: np.ndarray, goals: np.ndarray) -> np.ndarra
     kernel = np.hanning(2 * w + 3)[1:-1]
     smooth = np.convolve(np.pad(held, w, mode="edge"), kernel / kernel.sum(), mode="valid")
     return np.maximum(smooth, need)
-
-
-def legs_ik(skel: Skeleton, world: np.ndarray, pos: np.ndarray, goals: np.ndarray, root: np.ndarray) -> np.ndarray:
-    """Local rotations (F, J, 4) with each leg bent (knee toward where it points now) so that its ankle
-    reaches goals[:, k]; world (F, J, 4) and pos (F, J, 3) the pose before."""
-    world = world.copy()
-    for k, side in enumerate(("Left", "Right")):
-        a, b, c = (skel.index(f"{side}{j}") for j in ("UpLeg", "Leg", "Foot"))
-        hip, knee, ankle = pos[:, a], pos[:, b], pos[:, c]
-        l1, l2 = np.linalg.norm(skel.offsets[b]), np.linalg.norm(skel.offsets[c])
-        d = goals[:, k] - hip
-        dist = np.clip(np.linalg.norm(d, axis=1), 1e-4, (l1 + l2) * 0.9999)
-        u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        pole = knee - hip
-        side_dir = pole - np.sum(pole * u, axis=1, keepdims=True) * u
-        side_dir /= np.maximum(np.linalg.norm(side_dir, axis=1, keepdims=True), 1e-9)
-        along = (l1 * l1 - l2 * l2 + dist * dist) / (2 * dist)
-        height = np.sqrt(np.maximum(l1 * l1 - along * along, 0.0))
-        new_knee = hip + u * along[:, None] + side_dir * height[:, None]
-        new_ankle = hip + u * dist[:, None]
-        turn_thigh = swing(knee - hip, new_knee - hip)
-        foot_world = world[:, c].copy()
-        world[:, a] = (turn_thigh * R.from_quat(world[:, a])).as_quat()
-        turn_shin = swing(turn_thigh.apply(ankle - knee), new_ankle - new_knee) * turn_thigh
-        world[:, b] = (turn_shin * R.from_quat(world[:, b])).as_quat()
-        world[:, c] = foot_world  # the foot (and so its toes) keeps its orientation in the world
-    local = np.zeros_like(world)
-    for i, p in enumerate(skel.parents):
-        local[:, i] = world[:, i] if p < 0 else (R.from_quat(world[:, p]).inv() * R.from_quat(world[:, i])).as_quat()
-    return local

@@ -94,11 +94,11 @@ class PoseBuilder:
             local[j[f"{side}Foot"]] = shin_world.inv() * R.from_euler("y", yaw)  # foot flat, along the facing
 
 
-def _arc(points: np.ndarray) -> np.ndarray:
+def arc(points: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
 
 
-def _at(points: np.ndarray, s_points: np.ndarray, s: np.ndarray) -> np.ndarray:
+def at(points: np.ndarray, s_points: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(s, s_points, points[:, a]) for a in range(3)], axis=-1)
 
 
@@ -113,18 +113,18 @@ def _smooth(x: np.ndarray) -> np.ndarray:
 def ground_cycle(builder: PoseBuilder, path: np.ndarray, clip: CycleClip, wall_normal: np.ndarray | None = None):
     """Frames of a cycle along ``path`` (n, 3) on the surface. Returns (root (F, 3), rotations (F, J, 4),
     contacts (F, 2) bool, feet (F, 2, 3) world ankle targets)."""
-    s_pts = _arc(path)
+    s_pts = arc(path)
     total = float(s_pts[-1])
     frames = max(2, int(round(total / clip.speed * 30)) + 1)
     s = np.linspace(0.0, total, frames)
-    centre = _at(path, s_pts, s)
+    centre = at(path, s_pts, s)
     climbing = clip is CLIMB and wall_normal is not None
     if climbing:
         n = wall_normal / np.linalg.norm(wall_normal)
         yaw = np.full(frames, _yaw_of(-n))
         lateral = np.cross(UP, -n)
     else:
-        ahead = _at(path, s_pts, np.clip(s + 0.15, 0, total)) - _at(path, s_pts, np.clip(s - 0.15, 0, total))
+        ahead = at(path, s_pts, np.clip(s + 0.15, 0, total)) - at(path, s_pts, np.clip(s - 0.15, 0, total))
         ahead[:, 1] = 0.0
         for f in range(frames):  # keep the last good direction where the path is vertical or degenerate
             if np.linalg.norm(ahead[f]) < 1e-6:
@@ -141,7 +141,7 @@ def ground_cycle(builder: PoseBuilder, path: np.ndarray, clip: CycleClip, wall_n
         side = 1.0 if foot == 0 else -1.0
         plant_pos = []
         for ps in plants_s:
-            c = _at(path, s_pts, np.array([ps]))[0]
+            c = at(path, s_pts, np.array([ps]))[0]
             if climbing:
                 plant_pos.append(c + lateral * side * 0.12 + n * 0.02 + UP * ANKLE_HEIGHT)
             else:

@@ -11,7 +11,7 @@ import numpy as np
 
 from .compose import Animation
 from .mocap.analysis import foot_points
-from .mocap.capture import world_pose
+from .mocap.capture import posed
 from .skeleton import Skeleton
 
 FPS = 30
@@ -28,9 +28,7 @@ def _segment_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
 
 
 def joint_positions(skel: Skeleton, anim: Animation) -> np.ndarray:
-    trans = np.repeat(skel.offsets[None], anim.frames, 0)
-    trans[:, 0] = anim.root
-    return world_pose(skel.parents, anim.rotations, trans)[1]
+    return posed(skel.parents, skel.offsets, anim.root, anim.rotations)[1]
 
 
 def motion_metrics(skel: Skeleton, anim: Animation, motions: list[str], paths: list[np.ndarray],

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..anim.mocap.capture import posed
 from ..anim.mocap.library import avatar_rig, read_capture
 from ..anim.mocap.retarget import leg_length, retarget, up_alignment
 from ..anim.mocap.rigmap import map_joints
@@ -57,11 +58,7 @@ def retarget_fidelity(path: str | Path) -> dict[str, float]:
     sj, tj = map_joints(cap.names, cap.parents), map_joints(skel.names, skel.parents)
     align = up_alignment(pos, sj)
     src_leg, dst_leg = leg_length(cap.rest_world()[1], sj), leg_length(skel.rest_world(), tj)
-    from ..anim.mocap.capture import world_pose
-
-    trans = np.repeat(skel.offsets[None], len(root), 0)
-    trans[:, 0] = root
-    _, out = world_pose(skel.parents, local, trans)
+    _, out = posed(skel.parents, skel.offsets, root, local)
     errors = []
     for side in ("Left", "Right"):
         src = align.apply(pos[:, sj[f"{side}Foot"]] - pos[:, sj["Hips"]]) / src_leg

@@ -16,7 +16,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..skeleton import ANKLE_HEIGHT, Skeleton
-from .capture import world_pose
+from .capture import posed
 
 CONTACT_HEIGHT = 0.05
 CONTACT_SPEED = 0.6
@@ -46,9 +46,7 @@ class Analysis:
 def foot_points(skel: Skeleton, root: np.ndarray, local: np.ndarray) -> np.ndarray:
     """(F, 2, 2, 3) per frame, per foot (left, right), the heel (sole under the ankle) and the toe (sole under
     the toe joint)."""
-    trans = np.repeat(skel.offsets[None], len(root), 0)
-    trans[:, 0] = root
-    _, pos = world_pose(skel.parents, local, trans)
+    _, pos = posed(skel.parents, skel.offsets, root, local)
     out = np.zeros((len(root), 2, 2, 3))
     for k, side in enumerate(("Left", "Right")):
         out[:, k, 0] = pos[:, skel.index(f"{side}Foot")] - [0.0, ANKLE_HEIGHT, 0.0]
@@ -152,12 +150,8 @@ def analyse_in_air(skel: Skeleton, root: np.ndarray, local: np.ndarray, fps: flo
     states = {"anticipate": (first, max(first, launch - 1)), "launch": (launch, t0 - 1), "ascent": (t0, apex),
               "descent": (apex + 1, land - 1), "landing": (land, settle),
               "follow_through": (settle + 1, last)}  # fmt: skip
-    travel = root[land] - root[t0 - 1]
-    travel[1] = 0.0
-    norm = float(np.linalg.norm(travel))
-    direction = travel / norm if norm > 1e-3 else None
     return Analysis(ground, planted, states=states, apex_height=float(root[apex, 1] - root[t0 - 1, 1]),
-                    flight=(t0, apex, land), direction=direction)  # fmt: skip
+                    flight=(t0, apex, land))  # fmt: skip
 
 
 def _local_level(points: np.ndarray, fps: float) -> np.ndarray:

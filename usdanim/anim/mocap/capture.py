@@ -36,13 +36,6 @@ class Capture:
     def index(self, name: str) -> int:
         return self.names.index(name)
 
-    def depth(self) -> np.ndarray:
-        """(J,) number of ancestors of each joint."""
-        depth = np.zeros(len(self.names), dtype=int)
-        for i, p in enumerate(self.parents):
-            depth[i] = depth[p] + 1 if p >= 0 else 0
-        return depth
-
     def rest_world(self) -> tuple[np.ndarray, np.ndarray]:
         """World rest pose: rotations (J, 4) and positions (J, 3)."""
         rot, pos = world_pose(self.parents, self.rest_rotations[None], self.offsets[None])
@@ -102,6 +95,22 @@ def world_pose(parents: np.ndarray, local_rot: np.ndarray, local_pos: np.ndarray
         wrot[:, i] = (parent * R.from_quat(local_rot[:, i])).as_quat()
         wpos[:, i] = wpos[:, p] + parent.apply(local_pos[:, i])
     return wrot, wpos
+
+
+def local_from_world(parents: np.ndarray, world: np.ndarray) -> np.ndarray:
+    """World rotations (F, J, 4) → local ones (each in its parent's frame; roots' stay world)."""
+    local = np.zeros_like(world)
+    for i, p in enumerate(parents):
+        local[:, i] = world[:, i] if p < 0 else (R.from_quat(world[:, p]).inv() * R.from_quat(world[:, i])).as_quat()
+    return local
+
+
+def posed(parents: np.ndarray, offsets: np.ndarray, root: np.ndarray, local: np.ndarray):
+    """``world_pose`` of a skeleton whose joints sit at their rest ``offsets`` (J, 3) but for the root, at
+    ``root`` (F, 3): world rotations (F, J, 4) and positions (F, J, 3)."""
+    trans = np.repeat(offsets[None], len(root), 0)
+    trans[:, 0] = root
+    return world_pose(parents, local, trans)
 
 
 def unit_scale(rest_positions: np.ndarray) -> float:

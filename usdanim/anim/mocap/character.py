@@ -18,7 +18,7 @@ from pxr import Usd
 from scipy.spatial.transform import Rotation as R
 
 from ..skeleton import ANKLE_HEIGHT, Skeleton, skeleton
-from .capture import world_pose
+from .capture import posed
 from .retarget import Rig, leg_length, retarget
 from .rigmap import map_joints
 from .usdskel_clip import UsdSkeleton, fold_world, read_skeleton
@@ -77,9 +77,7 @@ def _rest_mesh_bottom(stage, sk: UsdSkeleton) -> float | None:
 def drive(character: Character, skel: Skeleton, root: np.ndarray, rotations: np.ndarray):
     """The avatar's animation (root (F, 3), rotations (F, J, 4), composed on paths magnified by 1 / ratio) →
     the character's joint rotations (F, Jc, 4) and translations (F, Jc, 3), skeleton space, stage units."""
-    trans = np.repeat(skel.offsets[None], len(root), 0)
-    trans[:, 0] = root
-    _, pos = world_pose(skel.parents, rotations, trans)
+    _, pos = posed(skel.parents, skel.offsets, root, rotations)
     c_root, local = retarget(skel.names, skel.parents, pos, character.rig, "the avatar", skel.rest_world())
     c_root = c_root + [0.0, character.sole_lift, 0.0]
     sk = character.skeleton

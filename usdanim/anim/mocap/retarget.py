@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation as R
 
-from .capture import world_pose
+from .capture import local_from_world, posed, world_pose
 from .rigmap import map_joints
 
 
@@ -135,11 +135,13 @@ def retarget(src_names: tuple[str, ...], src_parents: np.ndarray, src_pos: np.nd
     hips = src["Hips"] * scale
     # the target's hips joint sits where the source's does; its root joint (if above the hips) follows
     root = hips - (rest_pos[tj["Hips"]] - rest_pos[0]) if tj["Hips"] != 0 else hips
-    _legs_to_source_feet(world, root, target, tj, src, scale)
-    local = np.zeros_like(world)
-    for i, p in enumerate(target.parents):
-        local[:, i] = world[:, i] if p < 0 else (R.from_quat(world[:, p]).inv() * R.from_quat(world[:, i])).as_quat()
-    return root, local
+    # each leg bent so the ankle sits where the source's does relative to the hips, scaled; knee toward the source's
+    _, pos = posed(target.parents, target.offsets, root, local_from_world(target.parents, world))
+    sides = ("Left", "Right")
+    goals = np.stack([pos[:, tj["Hips"]] + (src[f"{s}Foot"] - src["Hips"]) * scale for s in sides], axis=1)
+    poles = np.stack([src[f"{s}Leg"] - src[f"{s}UpLeg"] for s in sides], axis=1)
+    world = two_bone_legs(target.parents, target.offsets, leg_joints(tj), world, pos, goals, poles)
+    return root, local_from_world(target.parents, world)
 
 
 def swing(a: np.ndarray, b: np.ndarray) -> R:
@@ -153,28 +155,19 @@ def swing(a: np.ndarray, b: np.ndarray) -> R:
     return R.from_rotvec(_unit(axis) * angle[:, None])
 
 
-def _legs_to_source_feet(world: np.ndarray, root: np.ndarray, target: Rig, tj: dict[str, int],
-                         src: dict[str, np.ndarray], scale: float) -> None:  # fmt: skip
-    """Two-bone IK on each leg (in place on the world rotations (F, J, 4)) so that the ankle sits where the
-    source's does relative to the hips, scaled by leg length; the knee bends toward the source's knee."""
-    frames = len(root)
-    trans = np.repeat(target.offsets[None], frames, 0)
-    trans[:, 0] = root
-    local = np.zeros_like(world)
-    for i, p in enumerate(target.parents):
-        local[:, i] = world[:, i] if p < 0 else (R.from_quat(world[:, p]).inv() * R.from_quat(world[:, i])).as_quat()
-    _, pos = world_pose(target.parents, local, trans)
-    hips_t = pos[:, tj["Hips"]]
-    for side in ("Left", "Right"):
-        a, b, c = (tj[f"{side}{k}"] for k in ("UpLeg", "Leg", "Foot"))
+def two_bone_legs(parents: np.ndarray, offsets: np.ndarray, legs: list[tuple[int, int, int]], world: np.ndarray,
+                  pos: np.ndarray, goals: np.ndarray, poles: np.ndarray) -> np.ndarray:  # fmt: skip
+    """World rotations (F, J, 4) with each leg (hip, knee, ankle joint indices) bent by two-bone IK so that its
+    ankle reaches ``goals[:, k]`` (F, 2, 3), the knee toward ``poles[:, k]``; ``pos`` (F, J, 3) the pose before.
+    Thighs and shins turn; every other joint keeps its world rotation (the feet theirs)."""
+    world = world.copy()
+    for k, (a, b, c) in enumerate(legs):
         hip, knee, ankle = pos[:, a], pos[:, b], pos[:, c]
-        l1 = np.linalg.norm(target.offsets[b])
-        l2 = np.linalg.norm(target.offsets[c])
-        goal = hips_t + (src[f"{side}Foot"] - src["Hips"]) * scale
-        d = goal - hip
+        l1, l2 = np.linalg.norm(offsets[b]), np.linalg.norm(offsets[c])
+        d = goals[:, k] - hip
         dist = np.clip(np.linalg.norm(d, axis=1), 1e-4, (l1 + l2) * 0.9999)
         u = _unit(d)
-        pole = src[f"{side}Leg"] - src[f"{side}UpLeg"]
+        pole = poles[:, k]
         side_dir = _unit(pole - np.sum(pole * u, axis=1, keepdims=True) * u)
         along = (l1 * l1 - l2 * l2 + dist * dist) / (2 * dist)
         height = np.sqrt(np.maximum(l1 * l1 - along * along, 0.0))
@@ -182,6 +175,11 @@ def _legs_to_source_feet(world: np.ndarray, root: np.ndarray, target: Rig, tj: d
         new_ankle = hip + u * dist[:, None]
         turn_thigh = swing(knee - hip, new_knee - hip)
         world[:, a] = (turn_thigh * R.from_quat(world[:, a])).as_quat()
-        shin_now = turn_thigh.apply(ankle - knee)
-        turn_shin = swing(shin_now, new_ankle - new_knee) * turn_thigh
+        turn_shin = swing(turn_thigh.apply(ankle - knee), new_ankle - new_knee) * turn_thigh
         world[:, b] = (turn_shin * R.from_quat(world[:, b])).as_quat()
+    return world
+
+
+def leg_joints(joints: dict[str, int]) -> list[tuple[int, int, int]]:
+    """(hip, knee, ankle) joint indices of the left and the right leg."""
+    return [tuple(joints[f"{side}{j}"] for j in ("UpLeg", "Leg", "Foot")) for side in ("Left", "Right")]
