@@ -28,26 +28,29 @@ ALLOWED_FAILURES = 2  # a scan whose worker dies this many times more is failed,
 
 
 def _cluster(scheduler: str | None, workers: int | None):
-    """(client, cluster or None). Each worker offers one ``build`` resource: one build at a time per worker, with
-    the worker's threads for Open3D."""
+    """(client, cluster or None, the workers offering the ``build`` resource). Each offers one: one build at a
+    time per worker, with the worker's threads for Open3D."""
     import dask
     from distributed import Client, LocalCluster
 
     dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
                      "distributed.worker.daemon": False, "logging.distributed": "error"})  # fmt: skip
+    cluster = None
     if scheduler:
         client = Client(scheduler, timeout=30)
-        able = [w for w in client.scheduler_info()["workers"].values() if w.get("resources", {}).get("build")]
-        if not able:
-            client.close()
-            raise InputError(None, f"--scheduler {scheduler}: no worker offers the build resource (start them with "
-                                   "dask worker ADDRESS --nthreads N --resources build=1)")  # fmt: skip
-        return client, None
-    cores = os.cpu_count() or 1
-    n = workers or max(1, cores // 2)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=max(1, cores // n), processes=True, dashboard_address=None,
-                           memory_limit=0, silence_logs=40, resources={"build": 1})  # fmt: skip
-    return Client(cluster), cluster
+    else:
+        cores = os.cpu_count() or 1
+        n = workers or max(1, cores // 2)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=max(1, cores // n), processes=True,
+                               dashboard_address=None, memory_limit=0, silence_logs=40,
+                               resources={"build": 1})  # fmt: skip
+        client = Client(cluster)
+    able = [w for w in client.scheduler_info()["workers"].values() if w.get("resources", {}).get("build")]
+    if not able:
+        client.close()
+        raise InputError(None, f"--scheduler {scheduler}: no worker offers the build resource (start them with "
+                               "dask worker ADDRESS --nthreads N --resources build=1)")  # fmt: skip
+    return client, cluster, able
 
 
 def build_all(scans_root: str | Path, outs: str | Path, options: BuildOptions | None = None,
@@ -80,9 +83,8 @@ def build_all(scans_root: str | Path, outs: str | Path, options: BuildOptions | 
             todo.append((scan, h))
     info(f"build-all: {len(scans)} scans, {len(scans) - len(todo)} up to date, {len(todo)} to build")
     if todo:
-        client, cluster = _cluster(scheduler, workers)
+        client, cluster, able = _cluster(scheduler, workers)
         try:
-            able = [w for w in client.scheduler_info()["workers"].values() if w.get("resources", {}).get("build")]
             n_workers = len(able)
             threads = ", ".join(sorted({str(w["nthreads"]) for w in able}))
             info(f"build-all: {n_workers} workers ({'scheduler ' + scheduler if scheduler else 'local cluster'}), "

@@ -24,7 +24,6 @@ from .capture import Capture
 from .climb import climb_clip
 from .prepare import half_cycle, in_air_clip, in_place, loop_clip, root_motion_from_feet
 from .retarget import Rig, retarget
-from .rigmap import map_joints
 
 FORMAT = "usdanim.clip/1"
 
@@ -132,7 +131,6 @@ def make_clip(path: str | Path, motion: str, frames: tuple[int, int] | None = No
     cap = cap.trimmed(first, last)
     skel = skeleton()
     _, pos = cap.world()
-    map_joints(cap.names, cap.parents, str(path))
     root, local = retarget(cap.names, cap.parents, pos, avatar_rig(skel), str(path), cap.rest_world()[1])
     name = name or re.sub(r"[^A-Za-z0-9_-]+", "_", path.stem)
     common = dict(motion=motion, name=name, fps=cap.fps, source=path.name, frames_used=(first, last))
