@@ -1,7 +1,8 @@
 """Drop small spheres onto a built stage's collision proxies in a real physics engine (PyBullet: the proxies as
 static triangle meshes) and compare where they come to rest with the synth scan's true surfaces.
 
-    python tests/physics_drop.py OUT SCAN       (a build OUT of the synth scan SCAN)
+    python tests/physics_drop.py OUT SCAN [--convex]   (a build OUT of the synth scan SCAN; --convex: the
+                                                       objects' convex pieces of build --dynamic-objects)
 """
 
 from __future__ import annotations
@@ -81,19 +82,45 @@ def drop_points(scan: Path, to_stage: np.ndarray, per_side: int = 5) -> list[tup
     return out
 
 
-def settle(stage_path: Path, points: list[tuple[str, np.ndarray, float]], seconds: float = 3.0) -> np.ndarray:
+def convex_pieces(stage) -> dict[str, list[np.ndarray]]:
+    """Object name → the points of each piece of its ``<name>_convex`` mesh (``build --dynamic-objects``)."""
+    from pxr import UsdGeom
+
+    out = {}
+    for prim in stage.Traverse():
+        if prim.GetName().endswith("_convex") and prim.IsA(UsdGeom.Mesh):
+            mesh = UsdGeom.Mesh(prim)
+            points = np.array(mesh.GetPointsAttr().Get(), dtype=np.float64)
+            faces = np.array(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
+            subsets = UsdGeom.Subset.GetGeomSubsets(mesh, familyName="convexPiece")
+            out[prim.GetParent().GetName()] = [points[np.unique(faces[np.array(s.GetIndicesAttr().Get())])]
+                                               for s in subsets]  # fmt: skip
+    return out
+
+
+def settle(stage_path: Path, points: list[tuple[str, np.ndarray, float]], seconds: float = 3.0,
+           convex: bool = False) -> np.ndarray:  # fmt: skip
     """Where each sphere, dropped ``DROP`` above its point onto the stage's collision proxies (static triangle
-    meshes), comes to rest: (n, 3) centres, stage frame."""
+    meshes; with ``convex``, the objects' convex pieces instead, as convex hulls), comes to rest: (n, 3) centres,
+    stage frame."""
     import pybullet as pb
 
     from usdanim.usd.read import collision_meshes, open_stage
 
+    stage = open_stage(stage_path)
     client = pb.connect(pb.DIRECT)
     try:
         pb.setGravity(0, -9.81, 0, physicsClientId=client)  # the stage is Y-up
-        for _, mesh in collision_meshes(open_stage(stage_path)):
-            shape = pb.createCollisionShape(pb.GEOM_MESH, vertices=mesh.vertices.tolist(),
-                                            indices=mesh.faces.ravel().tolist(), physicsClientId=client)  # fmt: skip
+        shapes = []
+        for root, mesh in collision_meshes(stage):
+            if not (convex and root.endswith("Objects")):
+                indices = mesh.faces.ravel().tolist()
+                shapes.append(pb.createCollisionShape(pb.GEOM_MESH, vertices=mesh.vertices.tolist(), indices=indices,
+                                                      physicsClientId=client))  # fmt: skip
+        if convex:  # a mesh shape given no indices is its points' convex hull
+            shapes += [pb.createCollisionShape(pb.GEOM_MESH, vertices=piece.tolist(), physicsClientId=client)
+                       for pieces in convex_pieces(stage).values() for piece in pieces]  # fmt: skip
+        for shape in shapes:
             body = pb.createMultiBody(0, shape, physicsClientId=client)
             pb.changeDynamics(body, -1, lateralFriction=1.0, restitution=0.0, physicsClientId=client)
         sphere = pb.createCollisionShape(pb.GEOM_SPHERE, radius=RADIUS, physicsClientId=client)
@@ -110,12 +137,12 @@ def settle(stage_path: Path, points: list[tuple[str, np.ndarray, float]], second
         pb.disconnect(client)
 
 
-def main(out: Path, scan: Path) -> None:
+def main(out: Path, scan: Path, convex: bool = False) -> None:
     from usdanim.usd.read import open_stage, scan_to_stage
 
     stage_path = out / "scene.usda"
     points = drop_points(scan, scan_to_stage(open_stage(stage_path)))
-    rest = settle(stage_path, points)
+    rest = settle(stage_path, points, convex=convex)
     errors = rest[:, 1] - RADIUS - np.array([h for _, _, h in points])
     for label in sorted({lb for lb, _, _ in points}):
         e = errors[[lb == label for lb, _, _ in points]]
@@ -126,4 +153,4 @@ def main(out: Path, scan: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]), Path(sys.argv[2]))
+    main(Path(sys.argv[1]), Path(sys.argv[2]), "--convex" in sys.argv[3:])

@@ -49,6 +49,11 @@ _BUILD_OPTIONS = [
         show_default=True,
         help="Face budget of each object proxy.",
     ),  # fmt: skip
+    click.option(
+        "--dynamic-objects",
+        is_flag=True,
+        help="Also cut every object's proxy into convex pieces (CoACD): a rigid body for physics engines.",
+    ),
 ]
 
 
@@ -63,7 +68,7 @@ def _options(kw: dict):
     from .commands.build import BuildOptions
 
     names = ("voxel_size", "frame_step", "depth_scale", "depth_max", "device", "skip_corrupt", "proxy_voxel_size",
-             "proxy_faces")  # fmt: skip
+             "proxy_faces", "dynamic_objects")  # fmt: skip
     return BuildOptions(*(kw[n] for n in names))
 
 

@@ -38,7 +38,7 @@ def main(job_path: str) -> None:
         while p is not None:
             ancestors.append(p.name.split(".")[0])
             p = p.parent
-        if obj.type == "MESH" and (obj.name.endswith("_proxy") or "Room" in ancestors):
+        if obj.type == "MESH" and (obj.name.endswith(("_proxy", "_convex")) or "Room" in ancestors):
             obj.display_type = "WIRE"
             obj.hide_render = True
     cam_data = bpy.data.cameras.new("usdanim_view")

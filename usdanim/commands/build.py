@@ -18,6 +18,7 @@ from ..objects.instances import InstanceMap, InstanceOptions
 from ..objects.labels import AGAINST_WALL, BOARDS, SOLID, normalize
 from ..objects.scene_objects import SceneObject, assign_faces, make_objects
 from ..progress import info, status, track
+from ..proxies.convex import ConvexPieces, convex_pieces
 from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
 from ..proxies.repeats import completed_by_twin, proxy_surface
 from ..proxies.room_proxies import RoomPart, room_parts
@@ -41,6 +42,7 @@ class BuildOptions:
     skip_corrupt: bool = False
     proxy_voxel_size: float = 0.05
     proxy_faces: int = 500
+    dynamic_objects: bool = False  # also a convex decomposition of every object, as a rigid body
 
     def read_options(self) -> ReadOptions:
         return ReadOptions(self.frame_step, self.depth_scale, self.depth_max, skip_corrupt=self.skip_corrupt)
@@ -60,6 +62,7 @@ class SceneModel:
     objects: list[SceneObject] | None = None  # None: the scan has no detections
     proxies: dict[str, Proxy] = field(default_factory=dict)  # object name → proxy
     room: list[RoomPart] = field(default_factory=list)
+    convex: dict[str, ConvexPieces] = field(default_factory=dict)  # object name → convex pieces (--dynamic-objects)
     timings: dict[str, float] = field(default_factory=dict)
     skipped: str = ""
 
@@ -136,7 +139,22 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     model.proxies = object_proxies(model, options, free)
     model.room = room_parts(seg.planes, seg.face_plane, mesh)
     timings["proxies"] = time.perf_counter() - t
+    if options.dynamic_objects:
+        t = time.perf_counter()
+        model.convex = convex_bodies(model.proxies)
+        timings["convex"] = time.perf_counter() - t
     return model
+
+
+def convex_bodies(proxies: dict[str, Proxy]) -> dict[str, ConvexPieces]:
+    """Every proxy cut into convex pieces (``--dynamic-objects``), with one summary line."""
+    out = {name: convex_pieces(proxies[name].mesh) for name in track(sorted(proxies), "build: convex pieces")}
+    if out:
+        ious = [c.iou for c in out.values()]
+        info(f"build: {sum(len(c.pieces) for c in out.values())} convex pieces for {len(out)} objects, volume IoU "
+             f"against the proxies mean {np.mean(ious):.3f} (lowest {min(ious):.3f}), "
+             f"{sum(c.seconds for c in out.values()):.1f} s")  # fmt: skip
+    return out
 
 
 def proxy_blockers(planes: list) -> list[tuple[np.ndarray, float]]:
@@ -229,7 +247,7 @@ def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_
         if model.objects is not None:
             write_objects_layer(stage_dir / OBJECTS_LAYER, model.objects)
             present.append(OBJECTS_LAYER)
-        write_proxies_layer(stage_dir / PROXIES_LAYER, model.proxies, model.room)
+        write_proxies_layer(stage_dir / PROXIES_LAYER, model.proxies, model.room, model.convex)
         present.append(PROXIES_LAYER)
         recorded = {k: v for k, v in asdict(options).items()}
         recorded["scan"] = scan_name

@@ -33,5 +33,13 @@ def object_proxy_path(name: str) -> str:
     return f"{OBJECTS}/{name}/{name}_proxy"
 
 
+def object_convex_path(name: str) -> str:
+    """An object's convex decomposition (``build --dynamic-objects``): one mesh, a GeomSubset per piece."""
+    return f"{OBJECTS}/{name}/{name}_convex"
+
+
+CONVEX_FAMILY = "convexPiece"
+
+
 TIME_CODES_PER_SECOND = 30.0
 SCAN_TO_STAGE_KEY = "usdanim:scanToStage"

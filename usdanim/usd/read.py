@@ -144,11 +144,17 @@ def proxy_mesh(stage: Usd.Stage, name: str) -> TriMesh | None:
 
 
 def collision_meshes(stage: Usd.Stage) -> list[tuple[str, TriMesh]]:
-    """(root path, mesh) of every collision proxy under /World/Objects and /World/Room."""
+    """(root path, mesh) of every triangle-mesh collision proxy under /World/Objects and /World/Room (not the
+    convex decompositions of ``build --dynamic-objects``, which stand for the same surfaces)."""
     out = []
     for root in (OBJECTS, ROOM):
         prim = stage.GetPrimAtPath(root)
         if prim:
-            out += [(root, triangle_mesh(p)) for p in Usd.PrimRange(prim)
-                    if p.IsA(UsdGeom.Mesh) and p.HasAPI(UsdPhysics.CollisionAPI)]  # fmt: skip
+            out += [(root, triangle_mesh(p)) for p in Usd.PrimRange(prim) if p.IsA(UsdGeom.Mesh)
+                    and p.HasAPI(UsdPhysics.CollisionAPI) and not _convex(p)]  # fmt: skip
     return out
+
+
+def _convex(prim: Usd.Prim) -> bool:
+    approximation = UsdPhysics.MeshCollisionAPI(prim).GetApproximationAttr().Get()
+    return approximation not in (None, UsdPhysics.Tokens.none)
