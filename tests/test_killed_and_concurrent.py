@@ -43,7 +43,15 @@ def small(synth_scan, built_scene, demo_shot, tmp_path_factory):
     return scan, root / "out", root / "strokes.json"
 
 
-@pytest.mark.parametrize("point", ["fusion", "proxies", "write"])
+def _restore(out: Path, snapshot: dict[str, bytes]) -> None:
+    shutil.rmtree(out)
+    out.mkdir()
+    for rel, data in snapshot.items():
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        (out / rel).write_bytes(data)
+
+
+@pytest.mark.parametrize("point", ["fusion", "proxies", "write", "commit"])
 def test_build_killed_leaves_the_stage_and_the_next_run_succeeds(small, point):
     scan, out, _ = small
     before = _snapshot(out)
@@ -55,11 +63,63 @@ def test_build_killed_leaves_the_stage_and_the_next_run_succeeds(small, point):
     assert done.returncode == 0, done.stderr
     assert _beside(out) == []  # no staging folder, no lock file
     assert not list(out.rglob(".*tmp*")) and not list(out.rglob("*.partial"))
-    shutil.rmtree(out)
-    out.mkdir()
-    for rel, data in before.items():
-        (out / rel).parent.mkdir(parents=True, exist_ok=True)
-        (out / rel).write_bytes(data)
+    after = _snapshot(out)
+    assert after["scene.usda"] != before["scene.usda"]  # rebuilt from the 6 frames
+    assert {k: v for k, v in after.items() if k.startswith("shots")} == {
+        k: v for k, v in before.items() if k.startswith("shots")
+    }  # the shots a build does not write are kept
+    _restore(out, before)
+
+
+def test_build_killed_just_after_the_swap_leaves_the_new_stage(small):
+    """Killed once the new folder is in place (before the old one is removed): OUT is the new stage whole, and
+    the next run removes what the killed one left beside it."""
+    scan, out, _ = small
+    before = _snapshot(out)
+    killed = _usdanim("build", str(scan), "-o", str(out), env={"USDANIM_KILL_AT": "committed"})
+    assert killed.returncode == -signal.SIGKILL
+    new = _snapshot(out)
+    time.sleep(5.5)
+    done = _usdanim("build", str(scan), "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    assert _snapshot(out) == new != before  # the same inputs: the same bytes
+    assert _beside(out) == []
+    _restore(out, before)
+
+
+def test_a_build_started_inside_out_keeps_that_folder(small):
+    """A shell whose working folder is OUT keeps a live folder: the run started there moves files, not OUT."""
+    scan, out, _ = small
+    before, inode = _snapshot(out), out.stat().st_ino
+    command = [sys.executable, "-m", "usdanim", "build", str(scan.resolve()), "-o", "."]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=out, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert out.stat().st_ino == inode and (out / "shots").is_dir()
+    assert _snapshot(out)["scene.usda"] != before["scene.usda"] and _beside(out) == []
+    _restore(out, before)
+
+
+def test_the_swap_without_renameat2_gives_the_same_folder(tmp_path, monkeypatch):
+    """Where the file system cannot exchange two folders: two renames, the same result; a folder left aside by a
+    run killed between them is put back by the next run."""
+    from usdanim import atomic
+
+    for exchange in (True, False):
+        out = tmp_path / f"out_{exchange}"
+        (out / "keep").mkdir(parents=True)
+        (out / "keep" / "a.txt").write_text("kept")
+        (out / "b.txt").write_text("old")
+        monkeypatch.setattr(atomic, "_exchange", lambda a, b, real=atomic._exchange, e=exchange: e and real(a, b))
+        with atomic.staged_directory(out) as staged:
+            (staged / "b.txt").write_text("new")
+            (staged / "c.txt").write_text("added")
+        assert _snapshot(out) == {"b.txt": b"new", "c.txt": b"added", "keep/a.txt": b"kept"}
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"out_{e}" for e in (True, False)[: 2 - exchange])
+    out = tmp_path / "out_False"
+    os.rename(out, tmp_path / ".out_False.x1.old")  # killed between the two renames
+    with atomic.staged_directory(out) as staged:
+        (staged / "c.txt").write_text("again")
+    assert _snapshot(out) == {"b.txt": b"new", "c.txt": b"again", "keep/a.txt": b"kept"}
 
 
 def test_sketch_killed_while_writing_leaves_the_shot(small):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import fcntl
 import os
 import shutil
@@ -59,29 +61,110 @@ def temporary_path(path: str | Path) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def staged_directory(target: str | Path) -> Iterator[Path]:
-    """Build a whole output folder under a temporary sibling, then move it into ``target``.
+def staged_directory(target: str | Path, beside: str | Path | None = None) -> Iterator[Path]:
+    """Build a whole output folder under a temporary sibling, then put it in place of ``target`` in one step.
 
-    Files already in ``target`` that the build does not write are kept; files it writes replace the old ones
-    only once everything succeeded. On error nothing in ``target`` is touched and the staging folder is removed.
+    Files already in ``target`` that the build does not write are kept (hard-linked into the new folder); files it
+    writes replace the old ones. The new folder and the old one are exchanged by one ``renameat2(RENAME_EXCHANGE)``,
+    so a run killed at any moment leaves either the old folder or the new one, never a mix; where the file system
+    cannot exchange, two renames (and the next run puts the old folder back if it was killed between them). A run
+    started from inside ``target`` renames file by file instead, so that the shell it was started from is not
+    left in a removed folder. On error nothing in ``target`` is touched and the staging folder is removed. The
+    staging folder lies in ``beside`` (default: ``target``'s parent; the same file system).
     """
-    target = Path(target)
+    target = Path(target).resolve()
+    beside = target.parent if beside is None else Path(beside).resolve()
     target.parent.mkdir(parents=True, exist_ok=True)
-    for stale in target.parent.glob(f".{target.name}.*.partial"):  # a killed run's: the caller holds OUT's lock
-        if _partial_is_stale(stale):
-            shutil.rmtree(stale, ignore_errors=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
+    beside.mkdir(parents=True, exist_ok=True)
+    _recover(target, beside)
+    stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=beside))
     try:
         yield stage
-        target.mkdir(parents=True, exist_ok=True)
-        for src in sorted(stage.rglob("*")):
-            if src.is_dir():
-                continue
-            dst = target / src.relative_to(stage)
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(src, dst)
+        if target.exists():
+            _keep_the_rest(target, stage)
+            os.chmod(stage, target.stat().st_mode & 0o7777)
+        else:
+            os.chmod(stage, 0o777 & ~_umask())
+        checkpoint("commit")
+        if target == Path.cwd() or target in Path.cwd().parents:
+            _move_files(stage, target)
+        else:
+            _put_in_place(stage, target, beside)
+        checkpoint("committed")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _recover(target: Path, beside: Path) -> None:
+    """Under OUT's lock: remove killed runs' staging folders, and put back a folder that a killed two-rename swap
+    left aside."""
+    for stale in beside.glob(f".{target.name}.*.partial"):
+        if _partial_is_stale(stale):
+            shutil.rmtree(stale, ignore_errors=True)
+    for old in sorted(beside.glob(f".{target.name}.*.old")):
+        if target.exists():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(old, target)
+
+
+def _keep_the_rest(target: Path, stage: Path) -> None:
+    """Link every file of ``target`` that the run did not write into ``stage`` (a copy where links fail)."""
+    for src in sorted(target.rglob("*")):
+        dst = stage / src.relative_to(target)
+        if dst.exists() or dst.is_symlink():
+            continue
+        if src.is_symlink():
+            os.symlink(os.readlink(src), dst)
+        elif src.is_dir():
+            dst.mkdir()
+            os.chmod(dst, src.stat().st_mode & 0o7777)
+        else:
+            try:
+                os.link(src, dst)
+            except OSError:
+                shutil.copy2(src, dst)
+
+
+def _move_files(stage: Path, target: Path) -> None:
+    target.mkdir(parents=True, exist_ok=True)
+    for src in sorted(stage.rglob("*")):
+        dst = target / src.relative_to(stage)
+        if src.is_dir() and not src.is_symlink():
+            dst.mkdir(exist_ok=True)
+        elif not (dst.exists() and os.path.samefile(src, dst)):  # a kept file links to itself
+            os.replace(src, dst)
+
+
+def _put_in_place(stage: Path, target: Path, beside: Path) -> None:
+    """Rename ``stage`` to ``target``; an existing ``target`` ends up at ``stage``'s name (and is removed)."""
+    if not target.exists():
+        os.rename(stage, target)
+        return
+    if _exchange(stage, target):
+        return
+    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=beside))
+    os.rmdir(aside)
+    os.rename(target, aside)
+    os.rename(stage, target)
+    shutil.rmtree(aside, ignore_errors=True)
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux ``renameat2`` with ``RENAME_EXCHANGE``); False where it is not there."""
+    renameat2 = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if renameat2 is None:
+        return False
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
 
 
 STALE_PARTIAL_S = 5.0  # a staging folder untouched this long under a lock we hold is a killed run's

@@ -128,8 +128,7 @@ def sketch(stage_path: str | Path, strokes_path: str | Path, name: str = "shot",
     records = [StrokeRecord(tr.path, s.points, tr.motion, sc, anim.ranges[i])
                for i, (tr, s, sc) in enumerate(zip(trajectories, strokes.strokes, scores, strict=True))]  # fmt: skip
     out = stage_path.parent
-    with output_lock(out), staged_directory(out) as staged:
-        shots = staged / "shots"
+    with output_lock(out), staged_directory(out / "shots", beside=out.parent) as shots:
         write_strokes_layer(shots / name / "strokes.usda", records)
         extra = {"usdanim:strokes": Path(strokes_path).name, "usdanim:recognizer": method,
                  "usdanim:clips": clips_used(trajectories, motion_set)}  # fmt: skip
