@@ -10,6 +10,7 @@ from conftest import shared_data
 
 from usdanim.cli import main
 from usdanim.sketch.dollar import Recognizer
+from usdanim.sketch.dollar_eval import load_logs
 from usdanim.sketch.gesture_xml import read_folder, read_gesture, write_gesture
 from usdanim.sketch.recognize import MotionRecognizer, NoMatchError, straightness
 from usdanim.sketch.template_shapes import builtin_templates
@@ -118,8 +119,17 @@ def test_templates_cli_add_list_test(tmp_path, capsys):
     assert main(["templates", "list", "--dir", str(user)]) == 0
     out = capsys.readouterr().out
     assert "user" in out and "run 2" in out
-    assert main(["templates", "test", str(builtin_dir())]) == 0
-    assert "accuracy: 49/49" in capsys.readouterr().out
+    # `templates test` on a folder of someone's gestures (simulated, not the templates): the accuracy it prints
+    # is what the recogniser gives them one by one
+    drawn = tmp_path / "drawn"
+    drawn.mkdir()
+    rec, right = MotionRecognizer("dollar"), 0
+    for k, motion in enumerate(m for m in MOTIONS for _ in range(6)):
+        points = sketch_sim.stroke(rng, motion, k % 2 == 1)
+        write_gesture(drawn / f"{motion}-{k:02d}.xml", motion, points)
+        right += rec.classify(points).motion == motion
+    assert main(["templates", "test", str(drawn)]) == 0
+    assert f"accuracy: {right}/30 = " in capsys.readouterr().out and right >= 28
     assert main(["templates", "add", "dance", str(tmp_path / "s.json"), "--dir", str(user)]) == 2
 
 
@@ -134,10 +144,40 @@ def test_dollar_paper_accuracy_on_two_subjects():
 
 
 def test_recognizer_returns_label_score_and_full_ranking():
+    """A drawn jump (simulated hand, not a template): jump first, its score below a template's own 1.0, and the
+    ranking of all four in-air/run labels in falling order."""
     templates = [(name.split("-")[0], p) for name, p in builtin_templates()]
+    stroke = sketch_sim.stroke(np.random.default_rng(11), "jump", False)
     for method in ("dollar", "protractor"):
         rec = Recognizer(templates, method)
-        m = rec.recognize(dict(builtin_templates())["jump-03"] + 5)
-        assert m.label == "jump" and m.score > 0.95
+        itself = rec.recognize(dict(builtin_templates())["jump-03"])
+        m = rec.recognize(stroke)
+        assert m.label == "jump" and 0.5 < m.score < itself.score == pytest.approx(1.0, abs=0.01)
         assert [label for label, _ in m.ranking][0] == "jump" and len(m.ranking) == 4
+        assert sorted({label for label, _ in m.ranking}) == ["backflip", "frontflip", "jump", "run"]
         assert all(a[1] >= b[1] for a, b in zip(m.ranking, m.ranking[1:], strict=False))
+
+
+@pytest.mark.parametrize("method", ["dollar", "protractor"])
+def test_other_peoples_strokes_from_the_dollar_logs(method):
+    """Ten other people's strokes (the $1 paper's logs): a caret, drawn as an arc up and down, is a jump; closed
+    or crossing figures (circle, rectangle, triangle, star, x, v's retrace, delete mark) are not motions."""
+    logs = load_logs(shared_data("dollar1/xml_logs"))
+    rec = MotionRecognizer(method)
+
+    def motions(label: str) -> list[str | None]:
+        out = []
+        for by_label in logs.values():
+            for points in by_label.get(label, []):
+                try:
+                    out.append(rec.classify(points).motion)
+                except NoMatchError:
+                    out.append(None)
+        return out
+
+    carets = motions("caret")
+    assert len(carets) > 300 and carets.count("jump") / len(carets) >= 0.9
+    closed = [
+        m for label in ("circle", "rectangle", "triangle", "star", "x", "v", "delete_mark") for m in motions(label)
+    ]
+    assert len(closed) > 2000 and closed.count(None) / len(closed) >= 0.97
