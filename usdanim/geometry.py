@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,9 +111,15 @@ def smoothed_face_normals(mesh: TriMesh, iterations: int = 2) -> np.ndarray:
 def in_hull(points: np.ndarray, of: np.ndarray) -> np.ndarray:
     """(n,) bool: the points (n, d) inside the convex hull of the points ``of`` (m, d); all False where those span
     no d-dimensional hull (too few, or flat)."""
+    return hull_test(of)(points)
+
+
+def hull_test(of: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """``in_hull`` against one hull, built once: a function of (n, d) points giving (n,) bool."""
     from scipy.spatial import ConvexHull, Delaunay, QhullError
 
     try:
-        return Delaunay(of[ConvexHull(of).vertices]).find_simplex(points) >= 0
+        triangulation = Delaunay(of[ConvexHull(of).vertices])
     except (QhullError, ValueError):
-        return np.zeros(len(points), dtype=bool)
+        return lambda points: np.zeros(len(points), dtype=bool)
+    return lambda points: triangulation.find_simplex(points) >= 0

@@ -2,6 +2,6 @@
 
 In: each frame's masks and label scores (``usdanim.scan.detections``), its depth and pose. Out: instances with
 fused label distributions (mask NMS and IoU association with the instances projected into the frame,
-``association``, ``instances``; label vocabulary and fusion, ``labels``), merged duplicates and fragments, and the
-scan mesh's faces of each (``scene_objects``).
+``association``, ``instances``; one instance's voxels and scores, ``instance``; label vocabulary and fusion,
+``labels``), merged duplicates and fragments (``merging``), and the scan mesh's faces of each (``scene_objects``).
 """

@@ -12,15 +12,15 @@ Frames: the scan's pose frame, metres; masks at colour resolution are sampled at
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import in_hull
 from ..scan.detections import FrameDetections
 from .association import assign, iou_matrix
+from .instance import Instance, bounds, key_centres, key_ijk, voxel_keys
 from .labels import is_structure, normalize
+from .merging import merge
 
 MAX_SPLAT = 3  # cells: a voxel's footprint is splatted at most this far from its centre's cell
 
@@ -41,59 +41,6 @@ class InstanceOptions:
     min_frames: int = 3
     min_frame_fraction: float = 0.015  # and at least this share of the frames
     min_voxels: int = 30
-
-
-@dataclass
-class Instance:
-    """voxels: sorted unique int64 voxel keys; counts: in how many of its detections each voxel was seen."""
-
-    id: int
-    voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    counts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    scores: dict[str, float] = field(default_factory=dict)
-    frames: set[int] = field(default_factory=set)
-    detections: int = 0
-
-    def add_voxels(self, keys: np.ndarray) -> None:
-        keys = np.unique(keys)
-        counts = np.ones(len(keys), dtype=np.int64)
-        all_keys = np.concatenate([self.voxels, keys])
-        all_counts = np.concatenate([self.counts, counts])
-        self.voxels, inverse = np.unique(all_keys, return_inverse=True)
-        self.counts = np.bincount(inverse, weights=all_counts).astype(np.int64)
-
-    def core(self, fraction: float) -> np.ndarray:
-        """Voxel keys seen in at least ``fraction`` of its detections (and twice): without mask bleeding."""
-        return self.voxels[self.counts >= max(2.0, fraction * self.detections)]
-
-    def core_or_all(self, fraction: float, at_least: int = 1) -> np.ndarray:
-        """Its ``core``, or all its voxels where the core has fewer than ``at_least`` (an instance seen once has
-        none yet)."""
-        core = self.core(fraction)
-        return core if len(core) >= at_least else self.voxels
-
-    def distribution(self) -> dict[str, float]:
-        total = sum(self.scores.values())
-        return {k: v / total for k, v in sorted(self.scores.items(), key=lambda kv: (-kv[1], kv[0]))}
-
-    @property
-    def label(self) -> str:
-        return next(iter(self.distribution()))
-
-
-_OFFSET = 1 << 20
-
-
-def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
-    """(n,) int64 keys of the voxels containing (n, 3) points (±10 km range at 1 cm)."""
-    ijk = np.floor(points / voxel).astype(np.int64) + _OFFSET
-    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
-
-
-def key_centres(keys: np.ndarray, voxel: float) -> np.ndarray:
-    """(n, 3) voxel centres of int64 keys."""
-    ijk = np.stack([(keys >> 42) & 0x1FFFFF, (keys >> 21) & 0x1FFFFF, keys & 0x1FFFFF], 1) - _OFFSET
-    return (ijk + 0.5) * voxel
 
 
 @dataclass
@@ -181,8 +128,12 @@ class InstanceMap:
             return ids.reshape(gh, gw)
         pts, owner = [], []
         for index, inst in enumerate(self.instances):
-            pts.append(key_centres(inst.voxels, o.voxel_size))
+            if not self._may_be_in_view(inst, world_to_cam):
+                continue
+            pts.append(inst.cached(("centres",), lambda inst=inst: key_centres(inst.voxels, o.voxel_size)))
             owner.append(np.full(len(inst.voxels), index))
+        if not pts:
+            return ids.reshape(gh, gw)
         p = np.concatenate(pts) @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
         own = np.concatenate(owner)
         z = p[:, 2]
@@ -217,6 +168,17 @@ class InstanceMap:
         first = np.unique(cell, return_index=True)[1]
         ids[cell[first]] = own[first]
         return ids.reshape(gh, gw)
+
+    def _may_be_in_view(self, inst: Instance, world_to_cam: np.ndarray) -> bool:
+        """False only where the box around the instance's voxel centres lies wholly behind the camera's near plane
+        or wholly past one side of the image (then no voxel of it would be projected), with a pixel's margin."""
+        lo, hi = (inst.cached(("ijk bounds",), lambda: bounds(key_ijk(inst.voxels))) + 0.5) * self.options.voxel_size
+        corners = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), -1).reshape(-1, 3)
+        x, y, z = (corners @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]).T
+        (fx, _, cx), (_, fy, cy) = self.K[0], self.K[1]
+        outside = (z <= 0.1, fx * x + (cx + 1.5) * z < 0, fy * y + (cy + 1.5) * z < 0,
+                   fx * x + (cx - self.w - 1.5) * z > 0, fy * y + (cy - self.h - 1.5) * z > 0)  # fmt: skip
+        return not any(np.all(side) for side in outside)
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
                   K_color: np.ndarray) -> None:  # fmt: skip
@@ -264,37 +226,12 @@ class InstanceMap:
                     inst.scores[label] = inst.scores.get(label, 0.0) + score
 
     # ---- after the sequence ----------------------------------------------------------------------------------
-    def _overlapping(self, a: Instance, b: Instance) -> bool:
-        """Whether two instances share over ``merge_overlap`` of the smaller's voxels with compatible labels, or
-        over ``merge_any_label`` whatever their labels: two things cannot fill the same space."""
-        o = self.options
-        # an instance seen once has no core yet: all its voxels, against the other's core (a fragment of the monitor
-        # on a table, against the table's bleeding, took the table's label over)
-        ca, cb = a.core_or_all(o.core_fraction), b.core_or_all(o.core_fraction)
-        overlap = np.intersect1d(ca, cb, assume_unique=True).size / min(len(ca), len(cb))
-        if overlap < o.merge_overlap:
-            return False
-        return overlap >= o.merge_any_label or _compatible(a.distribution(), b.distribution())
-
-    def _fragment_of(self, a: Instance, b: Instance) -> bool:
-        """Whether the smaller instance ``b`` is a part of ``a`` that other detections took for a thing of its own:
-        compatible labels, and over ``merge_inside`` of its core voxels within the convex hull of ``a``'s (a chair's
-        seat and one leg seen in a few frames, beside the instance of its back and other legs, sharing no voxel
-        with it; two distinct objects of one label rarely put a fifth of one within the other's hull)."""
-        if not _compatible(a.distribution(), b.distribution()):
-            return False
-        o = self.options
-        hull = key_centres(a.core_or_all(o.core_fraction, 4), 1.0)  # a hull needs 4 points; flat: none inside
-        inside = in_hull(key_centres(b.core_or_all(o.core_fraction), 1.0), hull)
-        return float(np.mean(inside)) >= o.merge_inside
-
     def finish(self) -> list[Instance]:
         """Merge overlapping compatible instances, and fragments of an instance into it, drop rare or tiny ones;
         returns them in a stable order."""
         o = self.options
         items = [i for i in self.instances if i.scores and len(i.voxels)]
-        _merge_while(items, self._overlapping)
-        _merge_while(items, self._fragment_of)
+        merge(items, o)
         min_frames = max(o.min_frames, int(np.ceil(o.min_frame_fraction * self.frames)))
         kept = []
         for inst in items:
@@ -308,39 +245,6 @@ class InstanceMap:
             kept.append(inst)
         kept.sort(key=lambda i: (i.label, tuple(key_centres(i.voxels[:1], 1.0)[0]), len(i.voxels)))
         return kept
-
-
-def _merge_while(items: list[Instance], joins: Callable[[Instance, Instance], bool]) -> None:
-    """Merge, largest first, every pair of ``items`` (in place) that ``joins(larger, smaller)`` says are one, till
-    none is left."""
-    merged = True
-    while merged:
-        merged = False
-        items.sort(key=lambda i: -len(i.voxels))
-        for a_index, a in enumerate(items):
-            b_index = next((k for k in range(a_index + 1, len(items)) if joins(a, items[k])), None)
-            if b_index is not None:
-                _absorb(a, items.pop(b_index))
-                merged = True
-                break
-
-
-def _absorb(a: Instance, b: Instance) -> None:
-    """``b``'s voxels, label scores, frames and detections into ``a``."""
-    keys = np.concatenate([a.voxels, b.voxels])
-    counts = np.concatenate([a.counts, b.counts])
-    a.voxels, inverse = np.unique(keys, return_inverse=True)
-    a.counts = np.bincount(inverse, weights=counts).astype(np.int64)
-    for label, score in b.scores.items():
-        a.scores[label] = a.scores.get(label, 0.0) + score
-    a.frames |= b.frames
-    a.detections += b.detections
-
-
-def _compatible(a: dict[str, float], b: dict[str, float]) -> bool:
-    """Same top label, or each one's top label carries weight in the other's distribution."""
-    ta, tb = next(iter(a)), next(iter(b))
-    return ta == tb or (b.get(ta, 0.0) >= 0.25 and a.get(tb, 0.0) >= 0.25)
 
 
 def _largest_depth_cluster(z: np.ndarray, gap: float) -> np.ndarray:

@@ -1,0 +1,98 @@
+"""One 3D object instance as the instance map holds it: voxel keys with how often each was seen, label scores,
+the frames and detections that saw it; and the voxel keys themselves (int64, ±10 km at 1 cm)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_STATE = ("voxels", "counts", "detections")
+
+
+@dataclass
+class Instance:
+    """voxels: sorted unique int64 voxel keys; counts: in how many of its detections each voxel was seen.
+    version: bumped whenever its voxels, counts or detections are set (what ``cached`` results are keyed on)."""
+
+    id: int
+    voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    scores: dict[str, float] = field(default_factory=dict)
+    frames: set[int] = field(default_factory=set)
+    detections: int = 0
+    version: int = 0
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _STATE:
+            object.__setattr__(self, "version", getattr(self, "version", 0) + 1)
+        object.__setattr__(self, name, value)
+
+    def add_voxels(self, keys: np.ndarray) -> None:
+        keys = np.unique(keys)
+        counts = np.ones(len(keys), dtype=np.int64)
+        all_keys = np.concatenate([self.voxels, keys])
+        all_counts = np.concatenate([self.counts, counts])
+        self.voxels, inverse = np.unique(all_keys, return_inverse=True)
+        self.counts = np.bincount(inverse, weights=all_counts).astype(np.int64)
+
+    def cached(self, key: tuple, make: Callable[[], object]):
+        """``make()``, computed once per state of the instance (its voxels, counts and detections) and ``key``."""
+        state = (self.version, *key)
+        if state not in self._cache:
+            if len(self._cache) > 8:
+                self._cache.clear()
+            self._cache[state] = make()
+        return self._cache[state]
+
+    def core(self, fraction: float) -> np.ndarray:
+        """Voxel keys seen in at least ``fraction`` of its detections (and twice): without mask bleeding."""
+        return self.voxels[self.counts >= max(2.0, fraction * self.detections)]
+
+    def core_or_all(self, fraction: float, at_least: int = 1) -> np.ndarray:
+        """Its ``core``, or all its voxels where the core has fewer than ``at_least`` (an instance seen once has
+        none yet); sorted."""
+
+        def make() -> np.ndarray:
+            core = self.core(fraction)
+            return core if len(core) >= at_least else self.voxels
+
+        return self.cached(("core", fraction, at_least), make)
+
+    def bounds(self, fraction: float) -> np.ndarray:
+        """(2, 3) int64 lowest and highest voxel indices of ``core_or_all(fraction)``."""
+        return self.cached(("bounds", fraction), lambda: bounds(key_ijk(self.core_or_all(fraction))))
+
+    def distribution(self) -> dict[str, float]:
+        total = sum(self.scores.values())
+        return {k: v / total for k, v in sorted(self.scores.items(), key=lambda kv: (-kv[1], kv[0]))}
+
+    @property
+    def label(self) -> str:
+        return next(iter(self.distribution()))
+
+
+_OFFSET = 1 << 20
+
+
+def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    """(n,) int64 keys of the voxels containing (n, 3) points (±10 km range at 1 cm)."""
+    ijk = np.floor(points / voxel).astype(np.int64) + _OFFSET
+    return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+
+def key_ijk(keys: np.ndarray) -> np.ndarray:
+    """(n, 3) int64 voxel indices of int64 keys."""
+    return np.stack([(keys >> 42) & 0x1FFFFF, (keys >> 21) & 0x1FFFFF, keys & 0x1FFFFF], 1) - _OFFSET
+
+
+def key_centres(keys: np.ndarray, voxel: float) -> np.ndarray:
+    """(n, 3) voxel centres of int64 keys."""
+    return (key_ijk(keys) + 0.5) * voxel
+
+
+def bounds(ijk: np.ndarray) -> np.ndarray:
+    """(2, 3) lowest and highest of (n, 3) indices."""
+    return np.stack([ijk.min(axis=0), ijk.max(axis=0)])
