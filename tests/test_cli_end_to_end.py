@@ -1,11 +1,12 @@
 """Commands end to end through the CLI, as a user runs them: synth, eval (its JSON), sketch with Protractor,
-preview as a GIF of the proxies."""
+preview as a GIF of the proxies, and (slow) the whole demo with its mp4."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
+import pytest
 
 from usdanim.cli import main
 
@@ -46,3 +47,29 @@ def test_sketch_with_protractor_and_a_gif_of_the_proxies(built_scene, demo_shot,
 
     with Image.open(gif) as im:
         assert im.n_frames >= 2 and im.size == (960, 540)
+
+
+@pytest.mark.slow
+def test_demo_makes_a_checked_shot_and_its_previews(tmp_path, capsys):
+    """``usdanim demo OUT``: the whole pipeline on built-in data; the stage it names passes ``check``, its six
+    strokes are the six motions in order, and the mp4 holds every fifth frame of the shot."""
+    import imageio.v3 as iio
+    from PIL import Image
+
+    from usdanim.usd.read import open_stage
+
+    out = tmp_path / "demo"
+    assert main(["demo", str(out), "--frames", "60"]) == 0
+    printed = capsys.readouterr().out
+    shot = out / "shots" / "demo.usda"
+    assert f"stage:    {shot.resolve()}" in printed and f"usdview {shot.resolve()}" in printed
+    assert main(["check", str(shot)]) == 0
+    assert capsys.readouterr().out.strip() == f"{shot}: ok"
+    stage = open_stage(shot)
+    motions = [p.GetAttribute("usdanim:motion").Get() for p in stage.GetPrimAtPath("/World/Sketch").GetChildren()]
+    assert motions == ["walk", "run", "jump", "frontflip", "backflip", "climb"]
+    frames = int(stage.GetEndTimeCode()) + 1
+    video = iio.imread(out / "preview.mp4", index=None)
+    assert video.shape[0] == len(range(0, frames, 5)) and video.shape[1:] == (352, 640, 3)
+    with Image.open(out / "preview.png") as im:
+        assert im.size == (960, 540)

@@ -28,6 +28,24 @@ def _iou(proxy_mesh, truth: trimesh.Trimesh) -> float:
     return inter / (a.volume() + b.volume() - inter)
 
 
+def _floor_within(parts, d: float) -> float:
+    """The volume IoU that a proxy is sure of when every face of it lies within ``d`` m of the truth's surface
+    (the truth a union of boxes, ``parts``): the truth shrunk by d over the truth grown by d. An expectation
+    from the input and a tolerance, not from what the code happened to give."""
+
+    def solid(grow: float) -> m3.Manifold:
+        boxes = []
+        for part in parts:
+            obb = part.bounding_box_oriented
+            extents = np.asarray(obb.primitive.extents) + 2 * grow
+            if (extents > 0).all():
+                b = trimesh.creation.box(extents=extents, transform=obb.primitive.transform)
+                boxes.append(m3.Manifold(m3.Mesh(np.asarray(b.vertices, np.float32), np.asarray(b.faces, np.uint32))))
+        return m3.Manifold.batch_boolean(boxes, m3.OpType.Add) if boxes else m3.Manifold()
+
+    return solid(-d).volume() / solid(d).volume()
+
+
 def test_box_surface_becomes_a_tight_closed_proxy():
     # faces off the 5 cm grid, so that the voxels alone are up to a voxel too large on every side
     box = trimesh.creation.box(extents=(0.73, 0.37, 0.58))
@@ -39,9 +57,10 @@ def test_box_surface_becomes_a_tight_closed_proxy():
     lo, hi = proxy.mesh.vertices.min(axis=0), proxy.mesh.vertices.max(axis=0)
     # fitted onto the scanned faces (within 1 cm), floor respected; the hollow surface is filled inside
     assert np.allclose(lo, box.bounds[0], atol=0.01) and np.allclose(hi, box.bounds[1], atol=0.01)
-    assert _iou(proxy.mesh, box) > 0.97  # measured 0.996
+    # fitted: within a tenth of a voxel of every face; voxels alone are not (what the fit buys)
+    assert _iou(proxy.mesh, box) >= _floor_within([box], 0.005)
     voxels_only = make_proxy(pts, ProxyOptions(0.05, 500, fit_surface=False), floor, normals=normals)
-    assert _iou(voxels_only.mesh, box) < 0.8  # what the fit buys (measured 0.75)
+    assert _iou(voxels_only.mesh, box) < _floor_within([box], 0.005)
 
 
 def test_thin_parts_keep_their_thickness():
@@ -61,7 +80,10 @@ def test_thin_parts_keep_their_thickness():
     truth = trimesh.boolean.union(parts, engine="manifold")
     assert _is_closed(fitted.mesh) and len(fitted.mesh.faces) <= 500
     voxels_only = make_proxy(pts, ProxyOptions(0.05, 500, fit_surface=False), floor, normals=normals)
-    assert _iou(fitted.mesh, truth) > 0.8 and _iou(voxels_only.mesh, truth) < 0.3  # measured 0.84 and 0.24
+    # fitted: each part within 2.5 mm (a twentieth of a voxel); voxels alone (3-4 cm parts fattened to 5-10 cm)
+    # fall short of what that guarantees
+    within = _floor_within(parts, 0.0025)
+    assert _iou(fitted.mesh, truth) >= within and _iou(voxels_only.mesh, truth) < within
 
 
 def test_degenerate_objects_give_a_proxy_or_a_clear_skip():
@@ -102,8 +124,9 @@ def test_proxies_layer_contract_and_quality(built_scene, synth_scan):
         mesh = UsdGeom.Mesh(prim)
         assert mesh.GetPurposeAttr().Get() == UsdGeom.Tokens.guide
         assert prim.HasAPI(UsdPhysics.CollisionAPI) and prim.HasAPI(UsdPhysics.MeshCollisionAPI)
-        assert mesh.GetExtentAttr().Get() is not None
         pts = np.asarray(mesh.GetPointsAttr().Get())
+        extent = np.asarray(mesh.GetExtentAttr().Get())
+        assert np.array_equal(extent, [pts.min(axis=0), pts.max(axis=0)]), prim.GetPath()  # the points' own bounds
         faces = np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)
         ok, _ = UsdGeom.Mesh.ValidateTopology(mesh.GetFaceVertexIndicesAttr().Get(),
                                               mesh.GetFaceVertexCountsAttr().Get(), len(pts))  # fmt: skip
@@ -183,7 +206,7 @@ def test_grid_turns_with_the_sides_not_with_stray_normals():
     # a fused side oblique to the TSDF's grid is faceted: its facets' normals lie 7° either side of its own (the
     # window's peak alone is on one of them, 7° off)
     faceted = np.vstack([heading(54.6 + 90 * k + d, 150) for k in range(4) for d in (-7.0, 7.0)])
-    assert np.degrees(object_yaw(faceted)) % 90 == pytest.approx(54.6, abs=1.5)  # measured 53.2
+    assert np.degrees(object_yaw(faceted)) % 90 == pytest.approx(54.6, abs=1.5)  # the side's own heading
 
 
 def test_grid_squares_with_where_the_sides_lie_where_their_normals_lean():
@@ -203,7 +226,7 @@ def test_grid_squares_with_where_the_sides_lie_where_their_normals_lean():
     exact = object_yaw(normals, pts)  # headings: -25°
     heading = object_yaw(leaning, pts)
     assert np.degrees(exact) == pytest.approx(-25.0, abs=0.2) and np.degrees(heading) == pytest.approx(-26.5, abs=0.2)
-    assert np.degrees(flattest_yaw(pts, leaning, heading)) == pytest.approx(-25.0, abs=0.15)  # measured -25.0
+    assert np.degrees(flattest_yaw(pts, leaning, heading)) == pytest.approx(-25.0, abs=0.15)
     assert flattest_yaw(pts, normals, exact) == exact
     drum = trimesh.creation.cylinder(radius=0.3, height=0.8, sections=128)
     dp, dn = sample_faces(np.asarray(drum.vertices), np.asarray(drum.faces), 0.01)
@@ -288,9 +311,12 @@ def test_unseen_back_reaches_the_wall_only_for_furniture_that_stands_against_one
     against = make_proxy(pts[keep], ProxyOptions(solid_inside=True, against_wall=True), blockers, free, normals[keep])
     standing = make_proxy(pts[keep], ProxyOptions(solid_inside=True), blockers, free, normals[keep])
     truth = trimesh.boolean.union([seat, back], engine="manifold")
-    # a sofa's hidden back goes to the wall (measured IoU 0.97); a box's hidden gap to the wall stays empty (0.68)
-    assert 0.96 <= against.mesh.vertices[:, 2].max() <= 1.0 and _iou(against.mesh, truth) > 0.93
-    assert standing.mesh.vertices[:, 2].max() < 0.92 and _iou(standing.mesh, truth) < 0.75
+    # a sofa's hidden back goes to the wall (within 5 mm of the truth); a box's hidden gap to the wall stays empty
+    # (short of its back by more than the unscanned 12 cm top strip's share)
+    assert 0.96 <= against.mesh.vertices[:, 2].max() <= 1.0 and _iou(against.mesh, truth) >= _floor_within(
+        [seat, back], 0.005
+    )
+    assert standing.mesh.vertices[:, 2].max() < 0.92 and _iou(standing.mesh, truth) < _floor_within([seat, back], 0.005)
 
 
 def _table(quarter: bool) -> list[trimesh.Trimesh]:
@@ -320,7 +346,9 @@ def test_board_hidden_in_part_is_completed_to_its_rectangle(shape):
     corner = _occupancy(proxy.mesh, np.array([[0.2, 0.75, 0.15]]))[0]
     truth = trimesh.boolean.union(parts, engine="manifold")
     assert corner == (shape == "hidden quarter")
-    assert _iou(proxy.mesh, truth) > (0.8 if shape == "hidden quarter" else 0.92)  # measured 0.82, 0.94
+    # the L within 5 mm; the completed rectangle within 5 mm of the rectangle's table, so against the truth that
+    # lacks the hidden quarter's leg: at least that floor less the missing leg's share
+    assert _iou(proxy.mesh, truth) >= _floor_within(parts, 0.005 if shape == "L-shaped" else 0.01)
 
 
 def test_surfaces_on_grid_planes_are_fitted_and_the_floor_is_met():
@@ -485,8 +513,8 @@ def test_stack_on_a_table_is_solid_down_to_the_table():
 
     points, normals = _with_table_top(pts, normals, keep, views, foot)
     proxy = make_proxy(points, ProxyOptions(), [FLOOR], free_space(views), normals)
-    # measured 0.92; 0.84 when the table closed nothing off, its bottom layer empty
-    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, stack) > 0.88
+    # within 5 mm of the stack's faces (its bottom layer empty, when the table closed nothing off, was not)
+    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, stack) >= _floor_within([stack], 0.005)
     assert _occupancy(proxy.mesh, np.array([[0.0, 0.77, 0.05], [0.1, 0.77, 0.0]])).all()
 
 
@@ -507,7 +535,7 @@ def test_box_seen_on_two_sides_from_one_corner_gets_its_hidden_corner(monkeypatc
     free = free_space(views)
     proxy = make_proxy(pts[keep], ProxyOptions(solid_inside=True), [FLOOR], free, normals[keep])
     far_corner = box.vertices[np.argmax(box.vertices[:, 0] + box.vertices[:, 2])] * [0.7, 0.0, 0.7] + [0, 0.17, 0]
-    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, box) > 0.88
+    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, box) >= _floor_within([box], 0.01)
     assert _occupancy(proxy.mesh, far_corner[None]).all()
     monkeypatch.setattr(voxel_fill, "CORNER_FILL", 0.0)  # the hull alone: the hidden half stays empty
     hull_only = make_proxy(pts[keep], ProxyOptions(solid_inside=True), [FLOOR], free, normals[keep])
@@ -739,7 +767,7 @@ def test_bookcase_against_a_wall_keeps_its_back_and_its_boards_thickness():
     parts, proxy, wall_z = _bookcase_before_a_wall()
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
     assert proxy.mesh.vertices[:, 2].min() >= wall_z - 1e-6  # nothing in the wall
-    assert _volume_in(proxy.mesh, parts[2]) > 0.9  # the back (measured 0.95)
+    assert _volume_in(proxy.mesh, parts[2]) > 0.9  # the back
     assert all(_volume_in(proxy.mesh, board) > 0.9 for board in parts[3:])
     assert _iou(proxy.mesh, trimesh.boolean.union(parts, engine="manifold")) > 0.62
 
@@ -835,7 +863,7 @@ def test_legs_no_frame_saw_mirror_the_seen_ones_and_the_back_stays_single(turn_d
     for leg in parts[4:]:  # the +x legs
         assert _volume_in(proxy.mesh, leg) > 0.9
     truth = trimesh.boolean.union(parts, engine="manifold")
-    assert _iou(proxy.mesh, truth) > 0.92  # measured 0.94 (legs not fattened); 0.89-0.90 unmirrored
+    assert _iou(proxy.mesh, truth) >= _floor_within(parts, 0.0025)  # every part within 2.5 mm: legs not fattened
     front = _box([-0.15, 0.5, 0.12], [0.15, 0.85, 0.22])
     front.apply_transform(trimesh.transformations.rotation_matrix(np.radians(turn_deg), [0, 1, 0]))
     assert _volume_in(proxy.mesh, front) < 0.02
@@ -875,7 +903,11 @@ def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypat
     truth = trimesh.boolean.union(parts, engine="manifold")
     under = _box([-0.15, 0.33, -0.15], [0.15, 0.395, 0.15])
     proxy = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
-    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, truth) > 0.87 and _volume_in(proxy.mesh, under) < 0.25
+    assert (
+        _is_closed(proxy.mesh)
+        and _iou(proxy.mesh, truth) >= _floor_within(parts, 0.005)
+        and _volume_in(proxy.mesh, under) < 0.25
+    )
     monkeypatch.setattr(free_space_module, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
     filled = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
     assert _iou(filled.mesh, truth) < 0.84 and _volume_in(filled.mesh, under) > 0.3
@@ -901,11 +933,11 @@ def test_legs_cut_off_from_their_seat_are_kept_and_a_stray_piece_beside_it_is_no
     assert _is_closed(proxy.mesh) and len(proxy.mesh.faces) <= 500
     back = [leg for leg in parts[2:] if leg.bounds[0][2] < -0.15]
     seen = [_box(leg.bounds[0], [leg.bounds[1][0], 0.28, leg.bounds[1][2]]) for leg in back]  # their scanned part
-    assert len(back) == 2 and all(_volume_in(proxy.mesh, leg) > 0.98 for leg in seen)  # measured 1.0
-    assert _volume_in(proxy.mesh, stray) < 0.02  # measured 0
+    assert len(back) == 2 and all(_volume_in(proxy.mesh, leg) > 0.98 for leg in seen)
+    assert _volume_in(proxy.mesh, stray) < 0.02
     monkeypatch.setattr(voxel_fill, "HANGING_SHARE", 2.0)  # no cluster hangs: the legs' voxels are dropped
     without = make_proxy(pts[keep], ProxyOptions(), [FLOOR], fs, normals[keep])
-    assert all(_volume_in(without.mesh, leg) < 0.1 for leg in seen)  # measured 0
+    assert all(_volume_in(without.mesh, leg) < 0.1 for leg in seen)
 
 
 def _placed(parts: list[trimesh.Trimesh], turn_deg: float, at) -> list[trimesh.Trimesh]:
@@ -1003,11 +1035,11 @@ def test_chair_behind_a_table_is_completed_by_the_chair_seen_whole():
     made, fs, near, far = _chairs_at_a_table()
     truth = {k: trimesh.boolean.union(v, engine="manifold") for k, v in (("near", near), ("far", far))}
     alone = _iou(made["far"][2].mesh, truth["far"])
-    assert alone < 0.75  # measured 0.67: its back, legs glimpsed under the table top, a sliver of its seat
+    assert alone < 0.75  # its back, legs glimpsed under the table top, a sliver of its seat
     pts, normals, own = made["far"]
     done = completed_by_twin(own, pts, normals, [made["table"][2], made["near"][2]], fs, [FLOOR], 0.05, 500)
     assert done is not None and _is_closed(done.mesh) and len(done.mesh.faces) <= 500
-    assert _iou(done.mesh, truth["far"]) > 0.88  # measured 0.93
+    assert _iou(done.mesh, truth["far"]) >= _floor_within(far, 0.005)
     seat = _placed([_box([-0.18, 0.41, -0.1], [0.18, 0.44, 0.18])], -5.0, [-0.15, 0.0, -0.72])[0]
     assert _volume_in(done.mesh, seat) > 0.9
     behind = _placed([_box([-0.18, 0.3, -0.6], [0.18, 0.44, -0.3])], -5.0, [-0.15, 0.0, -0.72])[0]
@@ -1030,8 +1062,8 @@ def test_the_floor_reaches_the_wall_behind_what_stands_against_it():
     floor = np.column_stack([x[seen], z[seen]])
     wall = np.column_stack([np.full(200, 2.02), np.linspace(-2.0, 2.0, 200)])
     closed, open_ = outline(floor, wall), outline(floor)
-    assert 16.0 - 0.2 < closed.area() < 16.0 + 4.0 * 0.05 + 0.2  # measured 16.20 (out to the wall's cells)
-    assert abs(open_.area() - (16.0 - 0.8 * 1.5)) < 0.2  # measured 14.82
+    assert 16.0 - 0.2 < closed.area() < 16.0 + 4.0 * 0.05 + 0.2  # out to the wall's cells
+    assert abs(open_.area() - (16.0 - 0.8 * 1.5)) < 0.2  # the unseen 0.8 × 1.5 m left out
     inside = m3.CrossSection.square((0.2, 0.2)).translate((1.5, -0.1))
     assert (closed ^ inside).area() > 0.99 * 0.04 and (open_ ^ inside).area() < 0.01 * 0.04
     beyond = m3.CrossSection.square((0.5, 4.0)).translate((2.1, -2.0))
@@ -1064,5 +1096,5 @@ def test_a_vase_is_completed_all_round_not_by_a_vase_of_another_size():
                             segmentation=SimpleNamespace(planes=[]))  # fmt: skip
     proxies = object_proxies(model, BuildOptions(), free)
     assert proxies["vase_00"].revolved and proxies["vase_01"].revolved
-    assert _iou(proxies["vase_00"].mesh, small) > 0.85  # measured 0.97; the larger vase brought there: 0.62
+    assert _iou(proxies["vase_00"].mesh, small) > 0.85  # the larger vase brought there scores 0.62
     assert proxies["vase_00"].mesh.vertices[:, 1].max() < 0.26
