@@ -108,6 +108,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     with status("build: segmenting planes"):
         seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
     timings["planes"] = time.perf_counter() - t
+    t = time.perf_counter()
     poses_scan = np.stack(poses)
     alignment = align(mesh_scan, seg, poses_scan)
     if not alignment.floor_found:
@@ -117,6 +118,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     poses_stage = np.einsum("ij,njk->nik", m, poses_scan)
     seg.planes = [transform_plane(p, m) for p in seg.planes]
     classify_planes(seg.planes, seg.face_plane, mesh.vertices, mesh.faces, poses_stage[:, 1, 3])
+    timings["align"] = time.perf_counter() - t
     objects = None
     if instances is not None:
         t = time.perf_counter()

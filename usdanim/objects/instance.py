@@ -31,12 +31,15 @@ class Instance:
         object.__setattr__(self, name, value)
 
     def add_voxels(self, keys: np.ndarray) -> None:
+        """One detection's voxel keys: each voxel's count goes up by one, new voxels come in at count one."""
         keys = np.unique(keys)
-        counts = np.ones(len(keys), dtype=np.int64)
-        all_keys = np.concatenate([self.voxels, keys])
-        all_counts = np.concatenate([self.counts, counts])
-        self.voxels, inverse = np.unique(all_keys, return_inverse=True)
-        self.counts = np.bincount(inverse, weights=all_counts).astype(np.int64)
+        at = np.searchsorted(self.voxels, keys)
+        present = at < len(self.voxels)
+        present[present] = self.voxels[at[present]] == keys[present]
+        counts = self.counts.copy()
+        counts[at[present]] += 1
+        self.voxels = np.insert(self.voxels, at[~present], keys[~present])
+        self.counts = np.insert(counts, at[~present], 1)
 
     def cached(self, key: tuple, make: Callable[[], object]):
         """``make()``, computed once per state of the instance (its voxels, counts and detections) and ``key``."""

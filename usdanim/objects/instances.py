@@ -69,6 +69,7 @@ class InstanceMap:
         self._grid_uv = (u.astype(np.float64), v.astype(np.float64))
         vv, uu = np.mgrid[0 : self.h, 0 : self.w]
         self._rays = np.stack([(uu - self.K[0, 2]) / self.K[0, 0], (vv - self.K[1, 2]) / self.K[1, 1]], -1)
+        self._colour_map: tuple | None = None
 
     # ---- per frame -------------------------------------------------------------------------------------------
     def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[np.ndarray, list[int]]:
@@ -92,12 +93,9 @@ class InstanceMap:
                 self.stats.structure += 1
                 continue
             kept.append(k)
-        # depth pixel -> colour pixel (the cameras share the pose; only intrinsics differ)
-        uu = np.round(K_color[0, 0] * self._rays[..., 0] + K_color[0, 2]).astype(np.int64)
-        vv = np.round(K_color[1, 1] * self._rays[..., 1] + K_color[1, 2]).astype(np.int64)
-        inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
+        inside, colour_pixel = self._depth_to_colour(K_color, hc, wc)
         values = np.zeros((self.h, self.w), dtype=np.uint8)
-        values[inside] = mask[vv[inside], uu[inside]]
+        values[inside] = mask.ravel()[colour_pixel]
         lut = np.full(256, -1, dtype=np.int64)
         for k in kept:
             lut[dets.detections[k].value] = k
@@ -118,6 +116,17 @@ class InstanceMap:
             survivors.append(k)
         return ids, survivors
 
+    def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> tuple[np.ndarray, np.ndarray]:
+        """(h, w) bool: depth pixels that fall in the colour image, and the flat colour pixel of each of them (the
+        cameras share the pose; only intrinsics differ). Kept for the next frame with the same camera."""
+        key = (K_color.tobytes(), hc, wc)
+        if self._colour_map is None or self._colour_map[0] != key:
+            uu = np.round(K_color[0, 0] * self._rays[..., 0] + K_color[0, 2]).astype(np.int64)
+            vv = np.round(K_color[1, 1] * self._rays[..., 1] + K_color[1, 2]).astype(np.int64)
+            inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
+            self._colour_map = (key, inside, vv[inside] * wc + uu[inside])
+        return self._colour_map[1], self._colour_map[2]
+
     def _project_instances(self, depth: np.ndarray, world_to_cam: np.ndarray) -> np.ndarray:
         """(h/s, w/s) visible instance index per grid cell (-1 none), z-buffered and checked against depth."""
         o = self.options
@@ -127,9 +136,8 @@ class InstanceMap:
         if not self.instances:
             return ids.reshape(gh, gw)
         pts, owner = [], []
-        for index, inst in enumerate(self.instances):
-            if not self._may_be_in_view(inst, world_to_cam):
-                continue
+        for index in np.nonzero(self._may_be_in_view(world_to_cam))[0]:
+            inst = self.instances[index]
             pts.append(inst.cached(("centres",), lambda inst=inst: key_centres(inst.voxels, o.voxel_size)))
             owner.append(np.full(len(inst.voxels), index))
         if not pts:
@@ -152,10 +160,11 @@ class InstanceMap:
         reach = np.clip(np.round(0.5 * o.voxel_size * self.K[0, 0] / (z * s)), 0, MAX_SPLAT).astype(np.int64)
         cu, cv = u // s, v // s
         cells, zs, owners = [cv * gw + cu], [z], [own]
+        reaching = [np.nonzero(reach >= r)[0] for r in range(MAX_SPLAT + 1)]
         for dv in range(-MAX_SPLAT, MAX_SPLAT + 1):
             for du in range(-MAX_SPLAT, MAX_SPLAT + 1):
-                sel = (reach >= max(abs(du), abs(dv))) & ((du != 0) | (dv != 0))
-                if not sel.any():
+                sel = reaching[max(abs(du), abs(dv))]
+                if (du == 0 and dv == 0) or not len(sel):
                     continue
                 nu, nv = cu[sel] + du, cv[sel] + dv
                 ok = (nu >= 0) & (nu < gw) & (nv >= 0) & (nv < gh)
@@ -163,22 +172,29 @@ class InstanceMap:
                 zs.append(z[sel][ok])
                 owners.append(own[sel][ok])
         cell, z, own = np.concatenate(cells), np.concatenate(zs), np.concatenate(owners)
-        order = np.lexsort((own, z))  # nearest first, ties by instance index
-        cell, own = cell[order], own[order]
-        first = np.unique(cell, return_index=True)[1]
-        ids[cell[first]] = own[first]
+        # per cell the nearest voxel's instance, ties by instance index (a z-buffer: minima, no sort)
+        nearest = np.full(gh * gw, np.inf)
+        np.minimum.at(nearest, cell, z)
+        front = z == nearest[cell]
+        none = np.iinfo(np.int64).max
+        first = np.full(gh * gw, none, dtype=np.int64)
+        np.minimum.at(first, cell[front], own[front])
+        ids[first < none] = first[first < none]
         return ids.reshape(gh, gw)
 
-    def _may_be_in_view(self, inst: Instance, world_to_cam: np.ndarray) -> bool:
-        """False only where the box around the instance's voxel centres lies wholly behind the camera's near plane
-        or wholly past one side of the image (then no voxel of it would be projected), with a pixel's margin."""
-        lo, hi = (inst.cached(("ijk bounds",), lambda: bounds(key_ijk(inst.voxels))) + 0.5) * self.options.voxel_size
-        corners = np.stack(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij"), -1).reshape(-1, 3)
-        x, y, z = (corners @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]).T
+    def _may_be_in_view(self, world_to_cam: np.ndarray) -> np.ndarray:
+        """(instances,) bool: False only where the box around an instance's voxel centres lies wholly behind the
+        camera's near plane or wholly past one side of the image (then no voxel of it would be projected), with a
+        pixel's margin."""
+        box = np.stack([inst.cached(("ijk bounds",), lambda inst=inst: bounds(key_ijk(inst.voxels)))
+                        for inst in self.instances])  # fmt: skip
+        box = (box + 0.5) * self.options.voxel_size  # (n, 2, 3): lowest and highest centre
+        corners = np.stack([box[:, (k >> a) & 1, a] for k in range(8) for a in range(3)], -1).reshape(-1, 8, 3)
+        x, y, z = np.moveaxis(corners @ world_to_cam[:3, :3].T + world_to_cam[:3, 3], -1, 0)
         (fx, _, cx), (_, fy, cy) = self.K[0], self.K[1]
         outside = (z <= 0.1, fx * x + (cx + 1.5) * z < 0, fy * y + (cy + 1.5) * z < 0,
                    fx * x + (cx - self.w - 1.5) * z > 0, fy * y + (cy - self.h - 1.5) * z > 0)  # fmt: skip
-        return not any(np.all(side) for side in outside)
+        return ~np.any([side.all(axis=1) for side in outside], axis=0)
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
                   K_color: np.ndarray) -> None:  # fmt: skip
@@ -199,13 +215,18 @@ class InstanceMap:
         det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
         iou = iou_matrix(det_compact, inst_grid, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
+        flat_ids, flat_depth = det_ids.ravel(), depth.ravel()
+        measured = np.nonzero((flat_ids >= 0) & (flat_depth > 0))[0]  # row-major, as a boolean mask selects
+        measured = measured[np.argsort(flat_ids[measured], kind="stable")]
+        starts = np.searchsorted(flat_ids[measured], kept), np.searchsorted(flat_ids[measured], kept, side="right")
+        flat_rays = self._rays.reshape(-1, 2)
         for i, k in enumerate(kept):
-            pixels = (det_ids == k) & (depth > 0)
-            if pixels.sum() < 10:
+            pixels = measured[starts[0][i] : starts[1][i]]  # the detection's pixels with a depth, row-major
+            if len(pixels) < 10:
                 continue
-            z = depth[pixels].astype(np.float64)
+            z = flat_depth[pixels].astype(np.float64)
             keep = _largest_depth_cluster(z, o.depth_gap)
-            rays = self._rays[pixels][keep]
+            rays = flat_rays[pixels[keep]]
             zc = z[keep]
             cam = np.column_stack([rays * zc[:, None], zc])
             world = cam @ pose[:3, :3].T + pose[:3, 3]

@@ -123,18 +123,36 @@ def synthesize(out: str | Path, options: SynthOptions = SynthOptions()) -> dict:
         return hd.points[::4, ::4][depth[::4, ::4] > 0]
 
     renderer.cast(K_DEPTH, poses[0], 8, 8)  # builds the BVH before worker threads share the scene
+    observed = FirstPerVoxel(0.01)
     with ThreadPoolExecutor(max_workers=2) as pool:
-        observed = list(
-            track(pool.map(render_frame, range(options.frames)), "synth: rendering frames", total=options.frames)
-        )
+        for points in track(pool.map(render_frame, range(options.frames)), "synth: rendering frames",
+                            total=options.frames):  # fmt: skip
+            observed.add(points.astype(np.float64))
+    return _write_ground_truth(out, options, room, mesh, to_pose, observed.points(), sorted(invalid))
 
-    return _write_ground_truth(out, options, room, mesh, to_pose, np.vstack(observed), sorted(invalid))
 
+class FirstPerVoxel:
+    """The first point that fell in each ``size`` voxel, in the order they first came, over points added in
+    batches: bounded by the surface seen, not by the frames (a long scan's per-frame points are not all kept)."""
 
-def _voxel_unique(points: np.ndarray, size: float) -> np.ndarray:
-    keys = np.floor(points / size).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return points[np.sort(first)]
+    def __init__(self, size: float):
+        self.size = size
+        self._seen = np.zeros(0, dtype=np.int64)  # sorted voxel keys
+        self._chunks: list[np.ndarray] = []
+
+    def add(self, points: np.ndarray) -> None:
+        """(n, 3) float64 points, room frame, metres."""
+        ijk = np.floor(points / self.size).astype(np.int64) + (1 << 20)
+        keys = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+        unique, first = np.unique(keys, return_index=True)
+        at = np.minimum(np.searchsorted(self._seen, unique), max(len(self._seen) - 1, 0))
+        new = self._seen[at] != unique if len(self._seen) else np.ones(len(unique), dtype=bool)
+        if new.any():
+            self._chunks.append(points[np.sort(first[new])])
+            self._seen = np.union1d(self._seen, unique[new])
+
+    def points(self) -> np.ndarray:
+        return np.vstack(self._chunks) if self._chunks else np.zeros((0, 3))
 
 
 def _write_ground_truth(
@@ -149,7 +167,7 @@ def _write_ground_truth(
     colors[mesh.faces.ravel()] = np.repeat(vcol, 3, axis=0)
     instance_of_owner = mesh.instance_of_owner()
     write_mesh_ply(gt / "mesh.ply", vertices_pose, colors, mesh.faces, instance_of_owner[mesh.face_owner])
-    observed_pose = _voxel_unique(observed_room.astype(np.float64), 0.01) @ R.T + t
+    observed_pose = observed_room @ R.T + t
     write_points_ply(gt / "observed_points.ply", observed_pose)
 
     def r(v, nd=6):

@@ -1,0 +1,99 @@
+"""The whole build against the bare loop: each step's share (fusion with reading, instances, planes, alignment,
+proxies, write) of one ``usdanim build`` beside the plain decode + integrate + extract loop over the same
+frames, in one run; and the instance step against a per-pair loop in the report's manner.
+
+    python bench/bench_build.py [SCAN] [--frames 240] [--pairs 40]
+
+Without SCAN a ``usdanim synth`` scan (seed 5: twelve objects) of ``--frames`` frames is made in a temporary
+folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop, which
+is run on the first ``--pairs`` frames and scaled to the scan's length (it grows with the instances it meets,
+so that scaling flatters it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from _machine import describe
+from bench_fusion import PeakRss
+
+from usdanim.commands.build import BuildOptions, reconstruct, write_scene
+from usdanim.open3d_lib import open3d
+from usdanim.reconstruction.fusion import FusionOptions
+from usdanim.scan.images import read_image
+from usdanim.scan.reader import ReadOptions, ScanFolder
+
+
+def bare_loop(scan_dir: Path, options: FusionOptions) -> tuple[float, int]:
+    """Open3D's own example loop: decode each frame's depth and colour file, integrate, and extract the mesh at
+    the end; (seconds, frames)."""
+    o3d = open3d()
+    scan = ScanFolder(scan_dir, ReadOptions(detections=False))
+    start = time.perf_counter()
+    grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"), (o3d.core.float32,) * 3, ((1), (1), (3)),
+                                         options.voxel_size, options.block_resolution, options.block_count,
+                                         o3d.core.Device("CPU:0"))  # fmt: skip
+    K = o3d.core.Tensor(scan.K_depth)
+    k_color = o3d.core.Tensor(scan.K_color_file if scan.K_color_file is not None else scan.K_depth)
+    frames = 0
+    for _, depth_path, color_path, pose in scan.frames:  # the scan's valid frames, poses already read
+        depth = o3d.t.geometry.Image(np.ascontiguousarray(read_image(depth_path)[..., None]))
+        color = o3d.t.geometry.Image(np.ascontiguousarray(read_image(color_path)[..., :3]))
+        extrinsic = o3d.core.Tensor(np.linalg.inv(pose))
+        blocks = grid.compute_unique_block_coordinates(depth, K, extrinsic, 1000.0, options.depth_max,
+                                                       options.trunc_voxels)  # fmt: skip
+        grid.integrate(blocks, depth, color, K, k_color, extrinsic, 1000.0, options.depth_max, options.trunc_voxels)
+        frames += 1
+    grid.extract_triangle_mesh(weight_threshold=3.0)
+    return time.perf_counter() - start, frames
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scan", nargs="?", type=Path)
+    parser.add_argument("--frames", type=int, default=240)
+    parser.add_argument("--pairs", type=int, default=40, help="frames the per-pair loop runs on")
+    args = parser.parse_args()
+    from per_pair_loop import instances_per_pair
+
+    options = BuildOptions()
+    with tempfile.TemporaryDirectory() as tmp:
+        scan = args.scan
+        if scan is None:
+            from usdanim.synth.generate import SynthOptions, synthesize
+
+            scan = Path(tmp) / "scan"
+            print(f"making a {args.frames}-frame synthetic scan (seed 5) ...", flush=True)
+            synthesize(scan, SynthOptions(seed=5, frames=args.frames))
+        with PeakRss() as rss:
+            start = time.perf_counter()
+            model = reconstruct(scan, options)
+            t = time.perf_counter()
+            write_scene(Path(tmp) / "out", model, options, scan.name)
+            model.timings["write"] = time.perf_counter() - t
+            total = time.perf_counter() - start
+        bare, frames = bare_loop(scan, options.fusion_options())
+        pairs_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
+    timings = model.timings
+    print(f"machine: {describe()}")
+    objects = len(model.objects or [])
+    print(f"scan: {scan if args.scan else 'synth seed 5'}, {frames} frames, {objects} objects, "
+          f"{len(model.mesh.faces)} faces")  # fmt: skip
+    print(f"bare loop (decode + integrate + extract, Open3D's example): {bare:.1f} s "
+          f"({1000 * bare / frames:.0f} ms/frame)")  # fmt: skip
+    print(f"our build: {total:.1f} s = {total / bare:.2f}x the bare loop (goal <= 2); peak RSS {rss.peak:.0f} MiB")
+    other = total - sum(timings.values())
+    for step, seconds in [*timings.items(), ("the rest", other)]:
+        print(f"  {step:<10} {seconds:7.1f} s  {100 * seconds / total:5.1f} %  {seconds / bare:5.2f}x the bare loop")
+    scaled = pairs_s / pairs_frames * frames
+    print(f"instances: ours {timings['instances']:.1f} s ({1000 * timings['instances'] / frames:.0f} ms/frame); "
+          f"per-pair loop {pairs_s:.1f} s on {pairs_frames} frames -> {scaled:.1f} s for {frames}: "
+          f"{scaled / timings['instances']:.1f}x faster (goal >= 20)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
