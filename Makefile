@@ -19,7 +19,14 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test,video]"
 	touch $(STAMP)
 
+# make install CUDA=1: the same install (the PyPI open3d wheel for Linux x86_64 is built with CUDA), then a check
+# that Open3D sees the GPU, so that `usdanim build --device CUDA:0` can use it
 install: $(STAMP)
+ifeq ($(CUDA),1)
+	$(PY) -c "from usdanim.open3d_lib import open3d; o = open3d(); n = o.core.cuda.device_count(); \
+	print(f'open3d {o.__version__}: {n} CUDA device(s)'); raise SystemExit(0 if n else \
+	'open3d sees no CUDA device: an NVIDIA GPU and its driver (nvidia-smi) are needed; CPU:0 works without')"
+endif
 
 $(BLENDER_STAMP):
 	@($(PYTHON) -m venv $(BLENDER_VENV) && $(BLENDER_VENV)/bin/python -m pip install --quiet "bpy==5.0.1" "numpy<2" \

@@ -51,3 +51,43 @@ def test_a_small_part_apart_from_the_rest_survives_in_a_large_room():
     samples, _ = trimesh.sample.sample_surface_even(shade, 2000, seed=0)
     seen = samples[samples[:, 1] > 1.4 - 0.06 + 1e-3]
     assert np.mean(distances_to_mesh(seen, mesh) < 0.015) > 0.9
+
+
+def _cuda_devices() -> int:
+    from usdanim.open3d_lib import open3d
+
+    o3d = open3d()
+    return o3d.core.cuda.device_count() if o3d._build_config.get("BUILD_CUDA_MODULE") else 0
+
+
+def test_a_cuda_device_that_is_not_there_is_one_line(synth_scan, tmp_path, capsys):
+    """Where Open3D sees no CUDA device, ``--device CUDA:0`` is refused in one line, exit 1, nothing written."""
+    import pytest
+
+    from usdanim.cli import main
+
+    if _cuda_devices():
+        pytest.skip("a CUDA device is here: test_build_on_cuda_matches_the_cpu_build runs instead")
+    assert main(["build", str(synth_scan), "-o", str(tmp_path / "out"), "--device", "CUDA:0"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["usdanim: error: --device CUDA:0: Open3D finds no CUDA device here (an NVIDIA GPU and its driver "
+                   "are needed; --device CPU:0 works everywhere)"]  # fmt: skip
+    assert not (tmp_path / "out").exists()
+
+
+def test_build_on_cuda_matches_the_cpu_build(synth_scan, built_scene, tmp_path):
+    """``--device CUDA:0`` end to end where a GPU is: the same room as on the CPU (faces within 1 %, every vertex
+    within half a voxel of the CPU mesh) and the same objects."""
+    import pytest
+
+    if not _cuda_devices():
+        pytest.skip("no CUDA device: Open3D (the PyPI wheel is built with CUDA on Linux x86_64) sees no GPU here")
+    from usdanim.commands.build import BuildOptions, build
+    from usdanim.usd.read import objects, open_stage, scan_mesh
+
+    build(synth_scan, tmp_path / "gpu", BuildOptions(device="CUDA:0"))
+    gpu, cpu = open_stage(tmp_path / "gpu" / "scene.usda"), open_stage(built_scene / "scene.usda")
+    mesh_gpu, mesh_cpu = scan_mesh(gpu), scan_mesh(cpu)
+    assert len(mesh_gpu.faces) == pytest.approx(len(mesh_cpu.faces), rel=0.01)
+    assert distances_to_mesh(mesh_gpu.vertices, mesh_cpu).max() < 0.01
+    assert sorted(label for label, _ in objects(gpu).values()) == sorted(label for label, _ in objects(cpu).values())

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry import TriMesh, canonical_order
 from ..open3d_lib import open3d
 from ..scan.reader import Frame
@@ -39,11 +40,7 @@ class TsdfFusion:
         o3d = open3d()
         self.o3d = o3d
         self.options = options
-        try:
-            self.device = o3d.core.Device(options.device)
-            o3d.core.Tensor([0], device=self.device)
-        except RuntimeError as exc:
-            raise ValueError(f"--device {options.device}: not available ({exc})") from None
+        self.device = open3d_device(options.device)
         self.K = o3d.core.Tensor(np.asarray(K, dtype=np.float64))
         self.grid = o3d.t.geometry.VoxelBlockGrid(
             attr_names=("tsdf", "weight", "color"),
@@ -97,6 +94,27 @@ class TsdfFusion:
                 np.asarray(mesh.vertex_normals, dtype=np.float32),
             )
         )
+
+
+def open3d_device(name: str):
+    """Open3D's device ``name`` (``CPU:0``, ``CUDA:0``), or one line saying why it cannot be used."""
+    import re
+
+    o3d = open3d()
+    if name.upper().startswith("CUDA"):
+        if not o3d._build_config.get("BUILD_CUDA_MODULE"):
+            raise InputError(None, f"--device {name}: this Open3D is a CPU-only build (pip install open3d, not "
+                                   "open3d-cpu, on Linux x86_64)")  # fmt: skip
+        if o3d.core.cuda.device_count() == 0:
+            raise InputError(None, f"--device {name}: Open3D finds no CUDA device here (an NVIDIA GPU and its "
+                                   "driver are needed; --device CPU:0 works everywhere)")  # fmt: skip
+    try:
+        device = o3d.core.Device(name)
+        o3d.core.Tensor([0], device=device)
+    except RuntimeError as exc:
+        reason = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip().splitlines()[-1]
+        raise InputError(None, f"--device {name}: not available ({reason})") from None
+    return device
 
 
 def face_components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
