@@ -158,3 +158,18 @@ def test_two_builds_into_one_out_and_a_stale_lock(small):
     third = _usdanim("build", str(scan), "-o", str(out))
     assert third.returncode == 0, third.stderr
     assert not lock.exists()
+
+
+def test_staging_beside_out_is_named_for_that_out_only(tmp_path):
+    """Two stages in one folder: what a killed sketch into one left beside them (its staging folder, its old shots
+    set aside) is never taken for the other's."""
+    from usdanim import atomic
+
+    (tmp_path / "a").mkdir()
+    other_old = tmp_path / ".b.shots.k1.old"
+    (other_old / "demo").mkdir(parents=True)
+    (other_old / "demo.usda").write_text("b's")
+    with atomic.staged_directory(tmp_path / "a" / "shots", beside=tmp_path) as staged:
+        (staged / "mine.usda").write_text("a's")
+    assert _snapshot(tmp_path / "a") == {"shots/mine.usda": b"a's"}
+    assert (other_old / "demo.usda").read_text() == "b's"

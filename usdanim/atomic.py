@@ -70,14 +70,17 @@ def staged_directory(target: str | Path, beside: str | Path | None = None) -> It
     cannot exchange, two renames (and the next run puts the old folder back if it was killed between them). A run
     started from inside ``target`` renames file by file instead, so that the shell it was started from is not
     left in a removed folder. On error nothing in ``target`` is touched and the staging folder is removed. The
-    staging folder lies in ``beside`` (default: ``target``'s parent; the same file system).
+    staging folder lies in ``beside`` (default: ``target``'s parent; the same file system), named after
+    ``target``'s path from there (``.out.shots.*.partial`` for ``out/shots``), so runs into other folders beside it
+    never take it for theirs.
     """
     target = Path(target).resolve()
     beside = target.parent if beside is None else Path(beside).resolve()
     target.parent.mkdir(parents=True, exist_ok=True)
     beside.mkdir(parents=True, exist_ok=True)
-    _recover(target, beside)
-    stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=beside))
+    label = ".".join(target.relative_to(beside).parts)
+    _recover(target, beside, label)
+    stage = Path(tempfile.mkdtemp(prefix=f".{label}.", suffix=".partial", dir=beside))
     try:
         yield stage
         if target.exists():
@@ -89,19 +92,19 @@ def staged_directory(target: str | Path, beside: str | Path | None = None) -> It
         if target == Path.cwd() or target in Path.cwd().parents:
             _move_files(stage, target)
         else:
-            _put_in_place(stage, target, beside)
+            _put_in_place(stage, target, beside, label)
         checkpoint("committed")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _recover(target: Path, beside: Path) -> None:
+def _recover(target: Path, beside: Path, label: str) -> None:
     """Under OUT's lock: remove killed runs' staging folders, and put back a folder that a killed two-rename swap
     left aside."""
-    for stale in beside.glob(f".{target.name}.*.partial"):
+    for stale in beside.glob(f".{label}.*.partial"):
         if _partial_is_stale(stale):
             shutil.rmtree(stale, ignore_errors=True)
-    for old in sorted(beside.glob(f".{target.name}.*.old")):
+    for old in sorted(beside.glob(f".{label}.*.old")):
         if target.exists():
             shutil.rmtree(old, ignore_errors=True)
         else:
@@ -136,14 +139,14 @@ def _move_files(stage: Path, target: Path) -> None:
             os.replace(src, dst)
 
 
-def _put_in_place(stage: Path, target: Path, beside: Path) -> None:
+def _put_in_place(stage: Path, target: Path, beside: Path, label: str) -> None:
     """Rename ``stage`` to ``target``; an existing ``target`` ends up at ``stage``'s name (and is removed)."""
     if not target.exists():
         os.rename(stage, target)
         return
     if _exchange(stage, target):
         return
-    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=beside))
+    aside = Path(tempfile.mkdtemp(prefix=f".{label}.", suffix=".old", dir=beside))
     os.rmdir(aside)
     os.rename(target, aside)
     os.rename(stage, target)
