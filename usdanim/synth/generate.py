@@ -149,7 +149,8 @@ class FirstPerVoxel:
         new = self._seen[at] != unique if len(self._seen) else np.ones(len(unique), dtype=bool)
         if new.any():
             self._chunks.append(points[np.sort(first[new])])
-            self._seen = np.union1d(self._seen, unique[new])
+            fresh = unique[new]  # sorted: merged into the sorted keys without sorting them again
+            self._seen = np.insert(self._seen, np.searchsorted(self._seen, fresh), fresh)
 
     def points(self) -> np.ndarray:
         return np.vstack(self._chunks) if self._chunks else np.zeros((0, 3))
