@@ -61,7 +61,7 @@ def test_demo_makes_a_checked_shot_and_its_previews(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", str(out), "--frames", "60"]) == 0
     printed = capsys.readouterr().out
-    shot = out / "shots" / "demo.usda"
+    shot = out / "stage" / "shots" / "demo.usda"
     assert f"stage:    {shot.resolve()}" in printed and f"usdview {shot.resolve()}" in printed
     assert main(["check", str(shot)]) == 0
     assert capsys.readouterr().out.strip() == f"{shot}: ok"
