@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 from _machine import describe
-from bench_fusion import PeakRss
+from bench_fusion import PeakRss, bare_grid
 
 from usdanim.commands.build import BuildOptions, reconstruct, write_scene
 from usdanim.open3d_lib import open3d
@@ -34,9 +34,7 @@ def bare_loop(scan_dir: Path, options: FusionOptions) -> tuple[float, int]:
     o3d = open3d()
     scan = ScanFolder(scan_dir, ReadOptions(detections=False))
     start = time.perf_counter()
-    grid = o3d.t.geometry.VoxelBlockGrid(("tsdf", "weight", "color"), (o3d.core.float32,) * 3, ((1), (1), (3)),
-                                         options.voxel_size, options.block_resolution, options.block_count,
-                                         o3d.core.Device("CPU:0"))  # fmt: skip
+    grid = bare_grid(options, o3d.core.Device("CPU:0"))
     K = o3d.core.Tensor(scan.K_depth)
     k_color = o3d.core.Tensor(scan.K_color_file if scan.K_color_file is not None else scan.K_depth)
     frames = 0

@@ -79,7 +79,18 @@ def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tup
         k_color = [o3d.core.Tensor(f.K_color) for f in frames]
     extrinsics = [o3d.core.Tensor(np.linalg.inv(f.pose)) for f in frames]
     start, cpu = time.perf_counter(), time.process_time()
-    grid = o3d.t.geometry.VoxelBlockGrid(
+    grid = bare_grid(options, device)
+    for d, c, kc, e in zip(depth, color, k_color, extrinsics, strict=True):
+        blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max, options.trunc_voxels)
+        grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max, options.trunc_voxels)
+    mesh = grid.extract_triangle_mesh(weight_threshold=3.0)
+    return time.perf_counter() - start, len(mesh.triangle.indices), time.process_time() - cpu
+
+
+def bare_grid(options: FusionOptions, device):
+    """The VoxelBlockGrid of Open3D's own examples, with our fusion's parameters."""
+    o3d = open3d()
+    return o3d.t.geometry.VoxelBlockGrid(
         attr_names=("tsdf", "weight", "color"),
         attr_dtypes=(o3d.core.float32, o3d.core.float32, o3d.core.float32),
         attr_channels=((1), (1), (3)),
@@ -88,11 +99,6 @@ def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tup
         block_count=options.block_count,
         device=device,
     )
-    for d, c, kc, e in zip(depth, color, k_color, extrinsics, strict=True):
-        blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max, options.trunc_voxels)
-        grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max, options.trunc_voxels)
-    mesh = grid.extract_triangle_mesh(weight_threshold=3.0)
-    return time.perf_counter() - start, len(mesh.triangle.indices), time.process_time() - cpu
 
 
 def decode_cpu(scan_dir: Path, frames: int = 40) -> float:

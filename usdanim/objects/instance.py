@@ -64,9 +64,14 @@ class Instance:
 
         return self.cached(("core", fraction, at_least), make)
 
-    def bounds(self, fraction: float) -> np.ndarray:
-        """(2, 3) int64 lowest and highest voxel indices of ``core_or_all(fraction)``."""
-        return self.cached(("bounds", fraction), lambda: bounds(key_ijk(self.core_or_all(fraction))))
+    def bounds(self, fraction: float, at_least: int = 1) -> np.ndarray:
+        """(2, 3) int64 lowest and highest voxel indices of ``core_or_all(fraction, at_least)``."""
+        return self.cached(("bounds", fraction, at_least),
+                           lambda: bounds(key_ijk(self.core_or_all(fraction, at_least))))  # fmt: skip
+
+    def voxel_bounds(self) -> np.ndarray:
+        """(2, 3) int64 lowest and highest indices of all its voxels."""
+        return self.cached(("voxel bounds",), lambda: bounds(key_ijk(self.voxels)))
 
     def distribution(self) -> dict[str, float]:
         total = sum(self.scores.values())

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..scan.detections import FrameDetections
 from .association import assign, iou_matrix
-from .instance import Instance, bounds, key_centres, key_ijk, voxel_keys
+from .instance import Instance, key_centres, voxel_keys
 from .labels import is_structure, normalize
 from .merging import merge
 
@@ -186,8 +186,7 @@ class InstanceMap:
         """(instances,) bool: False only where the box around an instance's voxel centres lies wholly behind the
         camera's near plane or wholly past one side of the image (then no voxel of it would be projected), with a
         pixel's margin."""
-        box = np.stack([inst.cached(("ijk bounds",), lambda inst=inst: bounds(key_ijk(inst.voxels)))
-                        for inst in self.instances])  # fmt: skip
+        box = np.stack([inst.voxel_bounds() for inst in self.instances])
         box = (box + 0.5) * self.options.voxel_size  # (n, 2, 3): lowest and highest centre
         corners = np.stack([box[:, (k >> a) & 1, a] for k in range(8) for a in range(3)], -1).reshape(-1, 8, 3)
         x, y, z = np.moveaxis(corners @ world_to_cam[:3, :3].T + world_to_cam[:3, 3], -1, 0)

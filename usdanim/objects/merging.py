@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..geometry import hull_test
-from .instance import Instance, bounds, key_centres, key_ijk
+from .instance import Instance, key_centres
 
 if TYPE_CHECKING:
     from .instances import InstanceOptions
@@ -46,7 +46,7 @@ def fragment_of(o: InstanceOptions, a: Instance, b: Instance) -> bool:
     if not compatible(a.distribution(), b.distribution()):
         return False
     hull = a.core_or_all(o.core_fraction, 4)  # a hull needs 4 points; flat: none inside
-    if apart(bounds(key_ijk(hull)), b.bounds(o.core_fraction)):
+    if apart(a.bounds(o.core_fraction, 4), b.bounds(o.core_fraction)):
         return False  # none of it within the hull's box
     inside = a.cached(("hull", o.core_fraction), lambda: hull_test(key_centres(hull, 1.0)))
     return float(np.mean(inside(key_centres(b.core_or_all(o.core_fraction), 1.0)))) >= o.merge_inside

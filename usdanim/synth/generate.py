@@ -16,6 +16,7 @@ import numpy as np
 
 from .. import __version__
 from ..atomic import write_text
+from ..objects.instance import voxel_keys
 from ..progress import track
 from ..scan.images import write_image
 from .camera_path import camera_walk
@@ -142,9 +143,7 @@ class FirstPerVoxel:
 
     def add(self, points: np.ndarray) -> None:
         """(n, 3) float64 points, room frame, metres."""
-        ijk = np.floor(points / self.size).astype(np.int64) + (1 << 20)
-        keys = (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
-        unique, first = np.unique(keys, return_index=True)
+        unique, first = np.unique(voxel_keys(points, self.size), return_index=True)
         at = np.minimum(np.searchsorted(self._seen, unique), max(len(self._seen) - 1, 0))
         new = self._seen[at] != unique if len(self._seen) else np.ones(len(unique), dtype=bool)
         if new.any():
