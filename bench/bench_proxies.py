@@ -22,7 +22,7 @@ import numpy as np
 from _machine import describe
 
 import usdanim.commands.build as build_module
-from usdanim import evaluation
+from usdanim.commands import evaluation
 from usdanim.geometry import TriMesh
 from usdanim.proxies.object_proxy import make_proxy, sample_faces
 
