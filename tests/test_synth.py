@@ -326,3 +326,50 @@ def test_furniture_stands_inside_the_room_facing_it_and_small_things_stand_on_th
         top = support[0].parts[0].vertices
         hull = Delaunay(top[np.isclose(top[:, 1], top[:, 1].max())][:, [0, 2]])
         assert np.all(hull.find_simplex(v[:, [0, 2]]) >= 0), obj.label
+
+
+@pytest.mark.parametrize("seed", range(0, 12))
+def test_a_bedroom_has_a_bed_between_two_nightstands_a_wardrobe_and_pictures_flat_on_the_walls(seed):
+    """The bedroom (``--room bedroom``): a bed, a nightstand (cabinet) either side of its head, both alike; a
+    wardrobe, also a cabinet, 1.9-2.1 m tall; a picture 2-3 cm deep over the bed's head and another on a wall, each
+    with its back on the wall's face; nothing through a wall, no two pieces of furniture overlapping."""
+    from usdanim.synth.bedroom import make_bedroom
+
+    room = make_bedroom(seed)
+    W, _, D = room.size
+    labels = [o.label for o in room.objects]
+    assert labels.count("bed") == 1 and labels.count("cabinet") == 3 and labels.count("picture") == 2
+    boxes = {id(o): (np.vstack([p.vertices for p in o.parts]).min(0), np.vstack([p.vertices for p in o.parts]).max(0))
+             for o in room.objects}  # fmt: skip
+    cabinets = sorted((o for o in room.objects if o.label == "cabinet"), key=lambda o: boxes[id(o)][1][1])
+    heights = [boxes[id(o)][1][1] for o in cabinets]
+    assert abs(heights[0] - heights[1]) < 1e-9 and heights[1] < 0.7 and 1.9 <= heights[2] <= 2.1
+    sizes = [np.sort(np.ptp(np.vstack([p.vertices for p in o.parts]), axis=0)) for o in cabinets[:2]]
+    assert np.allclose(sizes[0], sizes[1])  # the two nightstands are twins
+    for obj in room.objects:
+        lo, hi = boxes[id(obj)]
+        assert lo[0] >= -1e-9 and lo[2] >= -1e-9 and hi[0] <= W + 1e-9 and hi[2] <= D + 1e-9, obj.label
+        if obj.label == "picture":
+            depth = min(hi[0] - lo[0], hi[2] - lo[2])
+            assert 0.02 - 1e-6 <= depth <= 0.03 + 1e-6
+            assert min(lo[0], lo[2], W - hi[0], D - hi[2]) < 1e-6  # its back on a wall's face
+            assert 1.0 < lo[1] and hi[1] < 2.1
+    furniture = [boxes[id(o)] for o in room.objects if o.label in ("bed", "cabinet")]
+    for i, (alo, ahi) in enumerate(furniture):
+        for blo, bhi in furniture[i + 1 :]:
+            gap = np.maximum(blo - ahi, alo - bhi)[[0, 2]]
+            assert gap.max() > 0.0  # footprints apart (boxes of turned things: conservative)
+
+
+def test_the_room_type_is_chosen_and_recorded(tmp_path):
+    """``synth --room bedroom`` renders the bedroom and says so in the ground truth; an unknown type is one line."""
+    from click.testing import CliRunner
+
+    from usdanim.cli import cli
+
+    result = CliRunner().invoke(cli, ["synth", str(tmp_path / "b"), "--room", "bedroom", "--frames", "2", "--seed", "4"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "b" / "ground_truth" / "scene.json").read_text())
+    assert summary["room"] == "bedroom" and [o["label"] for o in summary["objects"]].count("cabinet") == 3
+    result = CliRunner().invoke(cli, ["synth", str(tmp_path / "c"), "--room", "kitchen", "--frames", "2"])
+    assert result.exit_code != 0 and "kitchen" in result.output

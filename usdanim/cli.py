@@ -23,14 +23,17 @@ def cli() -> None:
 @click.argument("out", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--seed", type=int, default=0, show_default=True, help="Layout, colours and noise of the room.")
 @click.option("--frames", type=click.IntRange(min=1), default=300, show_default=True, help="Frames to render.")
-def synth(out: Path, seed: int, frames: int) -> None:
+@click.option("--room", type=click.Choice(["living", "bedroom"]), default="living", show_default=True,
+              help="Room type: a living room (sofa or bed, table and chairs, shelf or cabinet, a box), or a bedroom "
+                   "(bed between two nightstands, a wardrobe, pictures on the walls).")  # fmt: skip
+def synth(out: Path, seed: int, frames: int, room: str) -> None:
     """Render a procedural furnished room into a ScanNet-layout scan folder OUT, with ground truth."""
     from .synth.generate import SynthOptions, synthesize
 
     start = time.perf_counter()
-    summary = synthesize(out, SynthOptions(seed=seed, frames=frames))
+    summary = synthesize(out, SynthOptions(seed=seed, frames=frames, room=room))
     labels = ", ".join(o["label"] for o in summary["objects"])
-    info(f"synth: {frames} frames of room seed {seed} in {time.perf_counter() - start:.1f} s -> {out}")
+    info(f"synth: {frames} frames of {room} seed {seed} in {time.perf_counter() - start:.1f} s -> {out}")
     info(f"synth: objects: {labels}; invalid poses: {len(summary['invalid_frames'])} frames")
 
 

@@ -28,6 +28,7 @@ CONFUSIONS: dict[str, list[str]] = {
     "trash can": ["bin", "basket", "bucket"],
     "lamp": ["lamp shade", "light", "floor lamp"],
     "backpack": ["bag", "handbag", "pillow"],
+    "picture": ["painting", "poster", "frame"],
 }
 FALSE_POSITIVE_PHRASES = ["picture", "window", "poster", "rug", "curtain", "door"]
 STRUCTURE_PHRASES = {"floor": ["floor", "wood floor", "carpet"], "wall": ["wall"], "ceiling": ["ceiling"]}

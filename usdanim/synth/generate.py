@@ -19,6 +19,7 @@ from ..atomic import write_text
 from ..objects.instance import voxel_keys
 from ..progress import track
 from ..scan.images import write_image
+from .bedroom import make_bedroom
 from .camera_path import camera_walk
 from .detections import DetectorNoise, detect
 from .layout import make_room
@@ -47,6 +48,11 @@ class SynthOptions:
     seed: int = 0
     frames: int = 300
     invalid_every: int = 60  # about one frame in this many gets an all -inf pose, as raw ScanNet has
+    room: str = "living"  # a key of ROOMS
+
+
+# Room types: seed -> Room. The living room is the one the proxy rules were first tuned on; the others keep them honest.
+ROOMS = {"living": make_room, "bedroom": make_bedroom}
 
 
 def room_to_pose(seed: int) -> np.ndarray:
@@ -82,7 +88,9 @@ def synthesize(out: str | Path, options: SynthOptions = SynthOptions()) -> dict:
     out = Path(out)
     if options.frames < 1:
         raise ValueError("--frames must be at least 1")
-    room = make_room(options.seed)
+    if options.room not in ROOMS:
+        raise ValueError(f"--room must be one of {', '.join(ROOMS)}, not {options.room!r}")
+    room = ROOMS[options.room](options.seed)
     mesh = room_mesh(room)
     renderer = RoomRenderer(mesh, room.materials, room.size)
     sensor = DepthSensor()
@@ -191,6 +199,7 @@ def _write_ground_truth(
         "version": 1,
         "generator": f"usdanim {__version__}",
         "seed": options.seed,
+        "room": options.room,
         "frames": options.frames,
         "invalid_frames": invalid,
         "room_size": r(room.size),
