@@ -194,3 +194,47 @@ def test_objects_meet_the_goals_on_a_second_seed(tmp_path):
     objects = metrics["objects"]
     assert objects["precision"] >= 0.9 and objects["recall"] >= 0.9 and objects["label_accuracy"] >= 0.9, objects
     assert metrics["mesh"]["fscore"] >= 0.9 and metrics["floor"]["floor_normal_error_deg"] < 1.0
+
+
+def test_a_face_both_instances_reach_goes_to_the_one_whose_detections_saw_it_most():
+    """A nightstand's masks spill onto the edge of the bed beside it in a few frames: the bed's voxels there were
+    seen in 40 of its detections, the nightstand's in 3. The faces on the bed's edge go to the bed even where the
+    nightstand's voxel centre is the nearer one; faces only the nightstand reaches stay its own; structure none's."""
+    from usdanim.objects.instance import Instance, voxel_keys
+    from usdanim.objects.scene_objects import assign_faces
+
+    voxel = 0.02
+    cells = lambda pts: np.unique(voxel_keys(np.asarray(pts) + voxel / 2, voxel))  # noqa: E731
+    bed_pts = [[x, 0.5, z] for x in np.arange(0.0, 0.4, voxel) for z in np.arange(0.0, 0.2, voxel)]
+    stand_pts = [[x, 0.5, z] for x in np.arange(0.3, 0.6, voxel) for z in np.arange(0.0, 0.2, voxel)]
+    bed, stand = Instance(0, voxels=cells(bed_pts)), Instance(1, voxels=cells(stand_pts))
+    bed.counts = np.full(len(bed.voxels), 40)
+    stand.counts = np.full(len(stand.voxels), 3)
+    # on the bed's edge: one in a voxel only the nightstand's masks reached, nearer its centre than the bed's
+    edge = np.array([[0.405, 0.51, 0.05], [0.395, 0.51, 0.11]])
+    own = np.array([[0.52, 0.51, 0.05], [0.57, 0.51, 0.15]])  # only the nightstand's voxels reach these
+    faces = np.vstack([edge, own, [[0.1, 0.5, 0.1]]])
+    excluded = np.array([False, False, False, False, True])
+    got = assign_faces(faces, [bed, stand], voxel, excluded)
+    assert got.tolist() == [0, 0, 1, 1, -1]
+    stand.counts = np.full(len(stand.voxels), 50)  # seen more by the nightstand's detections: its own
+    assert assign_faces(faces, [bed, stand], voxel, excluded).tolist()[:2] == [1, 1]
+
+
+def test_a_face_proud_of_its_wall_plane_is_not_room_structure():
+    """A wall's plane takes in faces within its merge distance (3 cm): a picture's face 2.5 cm proud of the wall is
+    no longer excluded from the objects, the wall's own faces (0-8 mm off, either side) and the floor's still are;
+    faces of a plane of another class (a table top) never are."""
+    from usdanim.reconstruction.plane_classes import structure_faces
+    from usdanim.reconstruction.planes import Plane
+
+    wall = Plane(np.array([0.0, 0.0, 1.0]), -1.0, np.array([0.0, 1.0, -1.0]), 6.0)
+    wall.label = "wall"
+    top = Plane(np.array([0.0, 1.0, 0.0]), 0.75, np.array([0.0, 0.75, 0.0]), 1.0)
+    top.label = "horizontal"
+    centroids = np.array([[0.0, 1.5, -1.0], [0.1, 1.5, -0.992], [0.2, 1.5, -1.006], [0.3, 1.5, -0.975],
+                          [0.4, 1.5, -0.972], [0.0, 0.76, 0.0], [0.0, 0.0, 0.0]])  # fmt: skip
+    face_plane = np.array([0, 0, 0, 0, 0, 1, -1])
+    got = structure_faces([wall, top], face_plane, centroids, 0.015)
+    assert got.tolist() == [True, True, True, False, False, False, False]
+    assert not structure_faces([], face_plane, centroids, 0.015).any()

@@ -10,6 +10,8 @@ from scipy.spatial import cKDTree
 from .instances import Instance, key_centres
 from .labels import prim_name
 
+NEAREST = 8  # voxel centres looked at per face: every instance's within reach, where two or three overlap
+
 
 @dataclass
 class SceneObject:
@@ -27,7 +29,9 @@ class SceneObject:
 
 
 def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float, excluded: np.ndarray) -> np.ndarray:
-    """(m,) instance index per face (-1 none): the instance of the nearest voxel centre within 1.5 voxels.
+    """(m,) instance index per face (-1 none): of the instances with a voxel centre within 1.5 voxels, the one whose
+    voxel there the most of its detections saw (the nearest of those): a nightstand's masks spill onto the edge of
+    the bed beside it in some frames, the bed's cover it in most.
 
     centroids: (m, 3) face centroids in the scan frame. excluded: (m,) bool, faces that are room structure.
     """
@@ -36,9 +40,14 @@ def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float,
         return face_instance
     centres = np.concatenate([key_centres(i.voxels, voxel) for i in instances])
     owner = np.concatenate([np.full(len(i.voxels), k) for k, i in enumerate(instances)])
-    dist, idx = cKDTree(centres).query(centroids, distance_upper_bound=1.5 * voxel)
-    hit = np.isfinite(dist) & ~excluded
-    face_instance[hit] = owner[idx[hit]]
+    seen = np.concatenate([i.counts for i in instances])
+    dist, idx = cKDTree(centres).query(centroids, k=NEAREST, distance_upper_bound=1.5 * voxel)
+    found = np.isfinite(dist)
+    votes = np.where(found, seen[np.minimum(idx, len(seen) - 1)], -1)
+    best = np.argmax(votes, axis=1)  # the first of the most seen: the nearest of them
+    rows = np.arange(len(centroids))
+    hit = found[rows, best] & ~excluded
+    face_instance[hit] = owner[idx[rows, best][hit]]
     return face_instance
 
 
