@@ -17,7 +17,7 @@ from ..geometry import TriMesh
 from ..objects.instances import InstanceMap, InstanceOptions
 from ..objects.labels import AGAINST_WALL, BOARDS, SOLID, normalize
 from ..objects.scene_objects import SceneObject, assign_faces, make_objects
-from ..progress import info, status, track
+from ..progress import info, status, track, track_map
 from ..proxies.convex import ConvexPieces, convex_pieces
 from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
 from ..proxies.repeats import completed_by_twin, proxy_surface
@@ -25,7 +25,7 @@ from ..proxies.room_proxies import RoomPart, room_parts
 from ..proxies.stacking import foot, standing_on_it
 from ..reconstruction.fusion import FusionOptions, TsdfFusion
 from ..reconstruction.gravity import Alignment, align
-from ..reconstruction.plane_classes import classify_planes, transform_plane
+from ..reconstruction.plane_classes import STRUCTURE, classify_planes, structure_faces, transform_plane
 from ..reconstruction.planes import PlaneOptions, PlaneSegmentation, segment_planes
 from ..scan.reader import ReadOptions, ScanFolder
 
@@ -123,10 +123,13 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     if instances is not None:
         t = time.perf_counter()
         fused = instances.finish()
-        structure = np.array([p.label in ("floor", "wall", "ceiling") for p in seg.planes] + [False])
-        excluded = structure[seg.face_plane]  # face_plane -1 indexes the trailing False
+        proud = 0.5 * PlaneOptions(voxel_size=options.voxel_size).distances()[1]  # half the planes' merge distance
+        excluded = structure_faces(seg.planes, seg.face_plane, mesh.face_centroids(), proud)
         face_instance = assign_faces(mesh_scan.face_centroids(), fused, options.voxel_size, excluded)
         objects = make_objects(fused, face_instance, options.voxel_size, m)
+        taken = np.concatenate([np.zeros(0, dtype=np.int64)] + [o.faces for o in objects])
+        structure = np.array([p.label in STRUCTURE for p in seg.planes] + [False])  # -1 indexes the last
+        seg.face_plane[taken[structure[seg.face_plane[taken]]]] = -1  # a picture's face is no longer the wall's
         st = instances.stats
         info(
             f"build: {len(objects)} objects from {st.detections} detections ({st.small} tiny masks, "
@@ -150,7 +153,9 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
 
 def convex_bodies(proxies: dict[str, Proxy]) -> dict[str, ConvexPieces]:
     """Every proxy cut into convex pieces (``--dynamic-objects``), with one summary line."""
-    out = {name: convex_pieces(proxies[name].mesh) for name in track(sorted(proxies), "build: convex pieces")}
+    names = sorted(proxies)
+    out = dict(zip(names, track_map(lambda name: convex_pieces(proxies[name].mesh), names, "build: convex pieces"),
+                   strict=True))  # fmt: skip
     if out:
         ious = [c.iou for c in out.values()]
         info(f"build: {sum(len(c.pieces) for c in out.values())} convex pieces for {len(out)} objects, volume IoU "
@@ -184,11 +189,20 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     samples = [sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
                for obj in model.objects]  # fmt: skip
     samples = _without_what_stands_on_them(samples)
-    for obj, (points, normals) in track(list(zip(model.objects, samples, strict=True)), "build: collision proxies"):
+
+    def one(item: tuple[SceneObject, tuple[np.ndarray, np.ndarray]]) -> Proxy | str:
+        obj, (points, normals) = item
         try:
-            out[obj.name] = make_proxy(points, proxy_options(options, obj.label), blockers, free, normals)
+            return make_proxy(points, proxy_options(options, obj.label), blockers, free, normals)
         except ProxyError as exc:
-            skipped.append(f"{obj.name} ({exc})")
+            return f"{obj.name} ({exc})"
+
+    made = track_map(one, list(zip(model.objects, samples, strict=True)), "build: collision proxies")
+    for obj, proxy in zip(model.objects, made, strict=True):
+        if isinstance(proxy, str):
+            skipped.append(proxy)
+        else:
+            out[obj.name] = proxy
     if skipped:
         info(f"build: no proxy for {len(skipped)} objects: {', '.join(skipped)}")
     return _with_twins(model, options, free, blockers, samples, out)
@@ -216,17 +230,23 @@ def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, block
     repeated = {obj.name for k, obj in enumerate(model.objects) if obj.name in proxies and labels.count(labels[k]) > 1}
     # each sampled once, not once per object it is a twin of (at the build's voxel size, as before)
     surfaces = {name: proxy_surface(proxies[name], options.voxel_size) for name in repeated}
+
+    def one(k: int) -> Proxy | None:
+        obj = model.objects[k]
+        twins = [o.name for j, o in enumerate(model.objects) if j != k and labels[j] == labels[k] and o.name in proxies]
+        if obj.name not in proxies or not twins or proxies[obj.name].revolved:  # a vase: not by a vase of another size
+            return None
+        return completed_by_twin(proxies[obj.name], *samples[k], [proxies[t] for t in twins], free, blockers,
+                                 options.proxy_voxel_size, options.proxy_faces,
+                                 [surfaces[t] for t in twins])  # fmt: skip
+
     out = dict(proxies)
     completed = []
-    for k, obj in track(list(enumerate(model.objects)), "build: completing repeated objects"):
-        twins = [o.name for j, o in enumerate(model.objects) if j != k and labels[j] == labels[k] and o.name in proxies]
-        if obj.name in proxies and twins and not proxies[obj.name].revolved:  # a vase: not by a vase of another size
-            done = completed_by_twin(proxies[obj.name], *samples[k], [proxies[t] for t in twins], free, blockers,
-                                     options.proxy_voxel_size, options.proxy_faces,
-                                     [surfaces[t] for t in twins])  # fmt: skip
-            if done is not None:
-                out[obj.name] = done
-                completed.append(obj.name)
+    done = track_map(one, list(range(len(model.objects))), "build: completing repeated objects")
+    for obj, proxy in zip(model.objects, done, strict=True):
+        if proxy is not None:
+            out[obj.name] = proxy
+            completed.append(obj.name)
     if completed:
         info(f"build: {len(completed)} proxies completed by another object of their label: {', '.join(completed)}")
     return out

@@ -42,6 +42,11 @@ MIN_SHARE = 0.65
 MAX_SEEN_THROUGH = 0.3  # share of the whole one's surface, brought over, that the partial one's frames saw through
 SCORE_MARGIN = 0.1  # twins whose placement scores this much under the best one's are not chosen (``twin_placement``)
 ON_FLOOR = 0.05  # m: an instance whose lowest point is this near the floor stands on it, and so does its twin
+# what the frames saw of the object itself: the space PROBES m out from its seen surface, where they saw it empty,
+# a twin brought over may fill only this share of (a wardrobe, also a cabinet, brought onto a nightstand fills the
+# space over its top)
+PROBES = (0.025, 0.075)
+MAX_PROBES_FILLED = 0.1
 
 
 @dataclass(frozen=True)
@@ -233,25 +238,31 @@ def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarr
 def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface], free_space: FreeSpace,
                    voxel: float) -> tuple[int, Placement] | None:  # fmt: skip
     """Which of the other instances of an object's label (``others``: each one's proxy's surface, ``proxy_surface``)
-    completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one. On each,
-    of the placements (``coarse_placements``, then ``refine``; the best then ``unstuck``) that lay ``MIN_SHARE`` of
-    them on it, the one whose share less the share of the other's surface, brought back onto the object and more
-    than a ``voxel`` from its points, that the object's frames (``free_space``) saw through, is highest, that last
-    share at most ``MAX_SEEN_THROUGH`` (a chair's back registers on another's facing either way; the normals tell
-    which, and where the frames saw into the space round it, what they saw). Of the twins with such a placement
-    scoring within ``SCORE_MARGIN`` of the best, the one with the most surface: two chairs behind the table register
-    best on each other, and complete each other least; but a twin whose only placement scores far below another's is
-    placed wrong (a chair turned 180° on the larger twin). None where no twin has one."""
+    completes it, and where its points (n, 3; normals (n, 3): its main part, ``main_part``) go on that one. On each, of
+    the placements (``coarse_placements``, then ``refine``; the best then ``unstuck``) that lay ``MIN_SHARE`` of them on
+    it, the one whose share less the share of the other's surface, brought back onto the object and more than a
+    ``voxel`` from its points, that the object's frames (``free_space``) saw through, is highest, that last share at
+    most ``MAX_SEEN_THROUGH`` (a chair's back registers on another's facing either way; the normals tell which, and
+    where the frames saw into the space round it, what they saw), and the twin there filling at most
+    ``MAX_PROBES_FILLED`` of the space ``PROBES`` out from the object's points that the frames saw empty (``filled``: a
+    wardrobe is no nightstand's twin, though both are cabinets and the nightstand's front lies on its front). Of the
+    twins with such a placement scoring within ``SCORE_MARGIN`` of the best, the one with the most surface: two chairs
+    behind the table register best on each other, and complete each other least; but a twin whose only placement scores
+    far below another's is placed wrong (a chair turned 180° on the larger twin). None where no twin has one."""
     if len(points) == 0:
         return None
     tree = cKDTree(points)
     thin = thin_index(points, CELL)
     source, source_normals = points[thin], normals[thin]
+    probes = np.vstack([p[free_space.seen_free(p, 0.4 * out)]  # seen empty, just off its surface
+                        for out in PROBES for p in [source + out * source_normals]])  # fmt: skip
     found: list[tuple[float, int, int, Placement]] = []  # per twin with a placement: (score, size, which, where)
 
-    def score(placed: Placement, target: np.ndarray) -> float | None:
-        """Its share less what the frames saw through of the twin brought over; None where it is no placement."""
-        if placed.share < MIN_SHARE:
+    def score(placed: Placement, other: Surface) -> float | None:
+        """Its share less what the frames saw through of the twin brought over; None where it is no placement or
+        the twin fills space the frames saw empty round the object (``filled``)."""
+        target = other.points
+        if placed.share < MIN_SHARE or filled(probes, placed, other) > MAX_PROBES_FILLED:
             return None
         images = (target - placed.shift) @ turn_matrix(placed.turn)  # the other's surface on the object
         distance, _ = tree.query(images, distance_upper_bound=voxel)
@@ -269,12 +280,12 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
         chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
         for turn, shift in coarse_placements(source, target, level):
             placed = refine(source, source_normals, target, target_normals, target_tree, turn, shift, level)
-            scored = score(placed, target)
+            scored = score(placed, other)
             if scored is not None and (chosen is None or scored > chosen[0] + 1e-9):
                 chosen = (scored, placed)
         if chosen is not None:  # slid along a flat side and stuck there: tried again either way
             moved = unstuck(source, source_normals, target, target_normals, target_tree, chosen[1], level)
-            scored = score(moved, target) if moved is not chosen[1] else None
+            scored = score(moved, other) if moved is not chosen[1] else None
             if scored is not None and scored > chosen[0] + 1e-9:
                 chosen = (scored, moved)
             found.append((chosen[0], len(target), index, chosen[1]))  # its surface's area, in CELL squares
@@ -285,6 +296,17 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
     other = others[index]
     level = bool(other.lowest < ON_FLOOR)
     return index, onto_planes(source, source_normals, other.points, other.normals, other.tree, placed, level)
+
+
+def filled(probes: np.ndarray, placed: Placement, other: Surface) -> float:
+    """The share of the ``probes`` (k, 3; points the object's frames saw empty) that the twin ``other``, its surface
+    where ``placed`` puts the object's points, holds inside: behind the nearest point of its surface, as that
+    point's normal says. 0 without probes."""
+    if len(probes) == 0 or len(other.points) == 0:
+        return 0.0
+    moved = probes @ turn_matrix(placed.turn).T + placed.shift
+    _, j = other.tree.query(moved)
+    return float(np.mean(np.einsum("nc,nc->n", moved - other.points[j], other.normals[j]) < 0))
 
 
 def proxy_surface(proxy: Proxy, spacing: float = CELL) -> Surface:
@@ -313,7 +335,9 @@ def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twi
         return None
     twin, placed = twins[found[0]], found[1]
     brought = TriMesh((twin.mesh.vertices - placed.shift) @ turn_matrix(placed.turn), twin.mesh.faces)
-    united = with_twin(proxy.mesh, brought, blockers, budget)
+    support = resting_on(points, normals)  # a stack of books on a table: a taller twin is not pushed into it
+    below = [(np.array([0.0, 1.0, 0.0]), float(np.median(points[support, 1])))] if support.any() else []
+    united = with_twin(proxy.mesh, brought, blockers + below, budget)
     if united is None:
         return None
     seconds = proxy.seconds + time.perf_counter() - start
