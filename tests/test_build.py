@@ -78,7 +78,13 @@ def test_scan_to_stage_is_a_typed_matrix_that_maps_cameras_above_the_floor(built
     assert 1.3 < camera[1, 3] < 1.9  # the synthetic camera walks at eye height
 
 
-def test_rebuild_gives_byte_identical_usda_layers(built_scene, synth_scan, tmp_path):
+def test_rebuild_gives_byte_identical_usda_layers(built_scene, synth_scan, tmp_path, monkeypatch):
+    """The same layers byte for byte, also on one core: the per-object steps run on every core the build may use
+    (``progress.track_map``), in any order, and keep the objects' order."""
+    from usdanim.progress import cores
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert cores() == 1
     again = build(synth_scan, tmp_path / "again").parent
     for name in ("scene.usda", "layers/planes.usda", "layers/objects.usda", "layers/proxies.usda"):
         assert (again / name).read_bytes() == (built_scene / name).read_bytes(), name

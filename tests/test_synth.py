@@ -367,7 +367,8 @@ def test_the_room_type_is_chosen_and_recorded(tmp_path):
 
     from usdanim.cli import cli
 
-    result = CliRunner().invoke(cli, ["synth", str(tmp_path / "b"), "--room", "bedroom", "--frames", "2", "--seed", "4"])
+    args = ["synth", str(tmp_path / "b"), "--room", "bedroom", "--frames", "2", "--seed", "4"]
+    result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "b" / "ground_truth" / "scene.json").read_text())
     assert summary["room"] == "bedroom" and [o["label"] for o in summary["objects"]].count("cabinet") == 3

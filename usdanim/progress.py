@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 T = TypeVar("T")
+R = TypeVar("R")
 
 console = Console(stderr=True, highlight=False)
 
@@ -31,6 +34,23 @@ def track(items: Iterable[T], description: str, total: int | None = None) -> Ite
         for item in items:
             yield item
             progress.advance(task)
+
+
+def cores() -> int:
+    """The cores this process may use: its CPU affinity, or fewer where ``OMP_NUM_THREADS`` says so (a dataset
+    worker sets it from the cores it was given)."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    asked = os.environ.get("OMP_NUM_THREADS", "")
+    return max(1, min(n, int(asked))) if asked.isdigit() else max(1, n)
+
+
+def track_map(fn: Callable[[T], R], items: list[T], description: str) -> list[R]:
+    """``[fn(item) for item in items]`` on ``cores()`` threads, in order, with a progress bar: for per-object work
+    that spends its time in compiled code (mesh booleans, decimation, ray casting, k-d trees)."""
+    if cores() == 1 or len(items) < 2:
+        return [fn(item) for item in track(items, description)]
+    with ThreadPoolExecutor(max_workers=min(cores(), len(items))) as pool:
+        return list(track(pool.map(fn, items), description, total=len(items)))
 
 
 def info(message: str) -> None:
