@@ -28,7 +28,6 @@ from bench_proxies import _reconstruct, _true_objects
 
 import usdanim.commands.build as build_module
 import usdanim.proxies.object_proxy as object_proxy
-import usdanim.proxies.voxel_fill as voxel_fill
 from usdanim.commands import evaluation
 
 TUNING = [("living", s) for s in (3, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 59)]
@@ -65,15 +64,11 @@ def _no_points(points, *args, **kwargs):
 # rule (docs/proxies.md's numbering) -> the switch that turns it off
 RULES = {
     "1 walls' faces left out": _off(object_proxy, "_on_walls", _no_points),
-    "1 what stands on it left out": _off(build_module, "_without_what_stands_on_them", lambda samples: samples),
     "2 grid turned flattest": _off(object_proxy, "flattest_yaw", lambda points, normals, yaw: yaw),
     "2 grid shifted": _off(object_proxy, "grid_offset", lambda points, normals, voxel: np.zeros(3)),
     "3 round completion": _options_off(complete_round=False),
     "4 symmetry": _options_off(complete_mirror=False),
     "5 seen-through points left out": _off(object_proxy, "seen_through", _no_points),
-    "6 hidden corner box": _off(object_proxy, "hidden_corner_box", lambda *args, **kwargs: None),
-    "6 edge-on boards": _off(voxel_fill, "edge_on_boards", lambda unseen, *args: np.zeros_like(unseen)),
-    "6 slab rectangles": _off(voxel_fill, "slab_rectangles", lambda tops, *args: np.zeros_like(tops)),
     "9 facet fit": _options_off(fit_surface=False),
     "9 trim to hull": _off(object_proxy, "trim_to_hull", lambda manifold, *args: manifold),
     "11 boards": _options_off(boards=False),

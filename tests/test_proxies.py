@@ -518,30 +518,6 @@ def test_stack_on_a_table_is_solid_down_to_the_table():
     assert _occupancy(proxy.mesh, np.array([[0.0, 0.77, 0.05], [0.1, 0.77, 0.0]])).all()
 
 
-def test_box_seen_on_two_sides_from_one_corner_gets_its_hidden_corner(monkeypatch):
-    """A box turned 30° on the floor, seen only from low down off one corner (a stack of books on a table by a wall
-    seen on two sides): the hull of what was seen is the triangle half of its footprint; the two seen sides say
-    where the hidden two are, and the unseen space up to them is filled (measured 0.92; 0.50 by the hull alone)."""
-    import usdanim.proxies.voxel_fill as voxel_fill
-
-    box = _box([-0.3, 0.0, -0.2], [0.3, 0.35, 0.2])
-    box.apply_transform(trimesh.transformations.rotation_matrix(np.radians(30), [0, 1, 0]))
-    floor = _box([-3, -0.1, -3], [3, 0.0, 3])
-    views = [depth_view([box, floor], eye, [0.0, 0.17, 0.0]) for eye in
-             ([-1.6, 0.3, -1.2], [-1.2, 0.3, -1.6], [-1.45, 0.3, -1.45])]  # fmt: skip
-    pts, normals = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.01)
-    keep = visible(pts, views)
-    assert keep[normals[:, 1] > 0.9].mean() < 0.05  # the top hardly seen: nothing else tells the far sides
-    free = free_space(views)
-    proxy = make_proxy(pts[keep], ProxyOptions(solid_inside=True), [FLOOR], free, normals[keep])
-    far_corner = box.vertices[np.argmax(box.vertices[:, 0] + box.vertices[:, 2])] * [0.7, 0.0, 0.7] + [0, 0.17, 0]
-    assert _is_closed(proxy.mesh) and _iou(proxy.mesh, box) >= _floor_within([box], 0.01)
-    assert _occupancy(proxy.mesh, far_corner[None]).all()
-    monkeypatch.setattr(voxel_fill, "CORNER_FILL", 0.0)  # the hull alone: the hidden half stays empty
-    hull_only = make_proxy(pts[keep], ProxyOptions(solid_inside=True), [FLOOR], free, normals[keep])
-    assert _iou(hull_only.mesh, box) < 0.6 and not _occupancy(hull_only.mesh, far_corner[None]).any()
-
-
 def test_only_round_things_get_an_axis():
     from usdanim.proxies.revolve import vertical_axis
 
@@ -552,35 +528,6 @@ def test_only_round_things_get_an_axis():
     box = _box([0.0, 0.0, 0.0], [0.4, 0.4, 0.3])
     bp, bn = sample_faces(np.asarray(box.vertices), np.asarray(box.faces), 0.01)
     assert vertical_axis(bp, bn) is None and vertical_axis(bp[bp[:, 2] < 0.05], bn[bp[:, 2] < 0.05]) is None
-
-
-def test_only_boards_are_completed_as_slabs():
-    """The top edge of a chair back (a strip 2 voxels wide, or 3 where the fusion rounded it backwards, but only 8 cm
-    of points) is no board; a seat (6 × 6 voxels) is, down as deep as its seen part and at most two layers more (a
-    chair back's full height under its top edge was filled as a slab: 14 cm thick on synth seed 3; the rounded
-    edge gave the back of another chair 5 cm too much behind its top 15 cm)."""
-    from usdanim.proxies.voxel_fill import slab_rectangles
-
-    tops = np.zeros((12, 20, 12), dtype=bool)
-    occupied = np.zeros_like(tops)
-    tops[1:10, 18, 1:3] = True  # the back's top edge, 9 × 2
-    occupied[1:10, 8:19, 1:3] = True  # the back under it, 11 layers
-    tops[2:8, 8, 4:10] = True  # a seat in an L: its corner (5..7, 7..9) hidden
-    tops[5:8, 8, 7:10] = False
-    occupied[2:8, 7:9, 4:10] = True
-    occupied[5:8, 7:9, 7:10] = False
-    out = slab_rectangles(tops, occupied)
-    assert not out[:, 9:, :].any()  # nothing from the back's edge
-    assert out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2  # the seat's rectangle, its two layers
-    # the fusion rounds the back's top edge backwards: 3 voxels of tops on this grid, 1.6 voxels (8 cm) of points
-    tops[1:10, 18, 0] = True
-    rng = np.random.default_rng(0)
-    edge = np.column_stack([rng.uniform(1, 10, 400), np.full(400, 18.5), rng.uniform(0.6, 2.2, 400)])
-    seat = np.column_stack([rng.uniform(2, 8, 400), np.full(400, 8.5), rng.uniform(4, 10, 400)])
-    seat = seat[~((seat[:, 0] >= 5) & (seat[:, 2] >= 7))]
-    assert slab_rectangles(tops, occupied)[:, 9:, :].any()  # by voxels alone, the edge is a board
-    out = slab_rectangles(tops, occupied, np.vstack([edge, seat]))
-    assert not out[:, 9:, :].any() and out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2
 
 
 def test_furniture_stands_against_its_nearest_wall_not_every_wall_in_reach():
@@ -722,26 +669,6 @@ def _volume_in(mesh, box: trimesh.Trimesh) -> float:
     return (a ^ b).volume() / b.volume()
 
 
-def test_board_seen_edge_on_is_solid_and_the_shelf_stays_open():
-    """A shelf board at the cameras' height shows them its front edge only, and the fused mesh has neither its top
-    nor its underside (here: no points there at all); the side panels, the back and that edge shut it in within its
-    layer, so it is solid, while the compartments over and under it, seen through to the back, stay empty."""
-    parts = _shelf()
-    mesh = trimesh.util.concatenate(parts)
-    around = np.radians(np.linspace(-60, 60, 7))
-    eyes = [[1.6 * np.sin(a), 0.6, 1.6 * np.cos(a)] for a in around]  # in front, at the middle board's height
-    views = [depth_view([mesh, _box([-3, -0.1, -3], [3, 0.0, 3])], eye, [0.0, 0.6, 0.0]) for eye in eyes]
-    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
-    edge_on = (np.abs(normals[:, 1]) > 0.9) & (np.abs(pts[:, 1] - 0.5875) < 0.02)
-    keep = visible(pts, views) & ~edge_on
-    proxy = make_proxy(pts[keep], ProxyOptions(), [FLOOR], free_space(views), normals[keep])
-    assert _is_closed(proxy.mesh)
-    board = _box([-0.375, 0.575, -0.14], [0.375, 0.6, 0.165])
-    assert _volume_in(proxy.mesh, board) > 0.9
-    for lo, hi in ((0.12, 0.53), (0.65, 1.13)):  # the compartments, clear of the boards' proxies by 2 cm
-        assert _volume_in(proxy.mesh, _box([-0.35, lo, -0.1], [0.35, hi, 0.15])) < 0.02
-
-
 def _bookcase_before_a_wall(t: float = 0.025):
     """A bookcase of ``t`` m boards whose back stands 1.6 cm off the wall, seen by seven cameras at 1.6 m, in front
     and above: (its parts, its proxy, the wall's z)."""
@@ -876,41 +803,6 @@ def _room_walls() -> trimesh.Trimesh:
     walls = [_box([-3, -0.1, -3], [3, 0.0, 3]), _box([-3, 0, -3], [-2.9, 2.5, 3]), _box([2.9, 0, -3], [3, 2.5, 3])]
     walls += [_box([-3, 0, -3], [3, 2.5, -2.9]), _box([-3, 0, 2.9], [3, 2.5, 3])]
     return trimesh.util.concatenate(walls)
-
-
-def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypatch):
-    """A chair whose fused mesh has a sheet 3 cm under its seat, facing down (TSDF fusion leaves one where no frame
-    faced the seat's underside), seen from above and from cameras low down that see under the seat: the sheet's
-    points are left out of the voxels, and the layer under the seat stays empty (measured IoU 0.90, the space under
-    the seat 0.17 filled; 0.81 and 0.39 with the sheet's voxels)."""
-    import usdanim.proxies.free_space as free_space_module
-
-    parts = _chair()
-    mesh = trimesh.util.concatenate(parts)
-    room = _room_walls()
-    views = ring_of_views([mesh, room], [0.0, 0.4, 0.0], 1.8, 1.5, 8)
-    views += ring_of_views([mesh, room], [0.0, 0.3, 0.0], 1.8, 0.25, 8)  # low down: under the seat
-    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
-    keep = visible(pts, views)
-    xs = np.arange(-0.2, 0.2001, 0.01)
-    sheet = np.stack(np.meshgrid(xs, [0.37], xs), -1).reshape(-1, 3)
-    sheet = sheet[np.min(np.abs(np.abs(sheet[:, [0, 2]]) - 0.19), axis=1) > 0.03]  # not in the legs
-    points = np.vstack([pts[keep], sheet])
-    normals = np.vstack([normals[keep], np.tile([0.0, -1.0, 0.0], (len(sheet), 1))])
-    fs = free_space(views)
-    assert free_space_module.seen_through(points, fs)[-len(sheet) :].mean() > 0.7
-    assert free_space_module.seen_through(points, fs)[: -len(sheet)].mean() < 0.1
-    truth = trimesh.boolean.union(parts, engine="manifold")
-    under = _box([-0.15, 0.33, -0.15], [0.15, 0.395, 0.15])
-    proxy = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
-    assert (
-        _is_closed(proxy.mesh)
-        and _iou(proxy.mesh, truth) >= _floor_within(parts, 0.005)
-        and _volume_in(proxy.mesh, under) < 0.25
-    )
-    monkeypatch.setattr(free_space_module, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
-    filled = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
-    assert _iou(filled.mesh, truth) < 0.84 and _volume_in(filled.mesh, under) > 0.3
 
 
 def test_legs_cut_off_from_their_seat_are_kept_and_a_stray_piece_beside_it_is_not(monkeypatch):
@@ -1098,3 +990,38 @@ def test_a_vase_is_completed_all_round_not_by_a_vase_of_another_size():
     assert proxies["vase_00"].revolved and proxies["vase_01"].revolved
     assert _iou(proxies["vase_00"].mesh, small) > 0.85  # the larger vase brought there scores 0.62
     assert proxies["vase_00"].mesh.vertices[:, 1].max() < 0.26
+
+
+def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypatch):
+    """A chair whose fused mesh has a sheet 3 cm under its seat, facing down (TSDF fusion leaves one where no frame
+    faced the seat's underside), seen from above and from cameras low down that see under the seat: the sheet's
+    points are left out of the voxels, and the layer under the seat stays empty (measured IoU 0.90, the space under
+    the seat 0.17 filled; 0.81 and 0.39 with the sheet's voxels)."""
+    import usdanim.proxies.free_space as free_space_module
+
+    parts = _chair()
+    mesh = trimesh.util.concatenate(parts)
+    room = _room_walls()
+    views = ring_of_views([mesh, room], [0.0, 0.4, 0.0], 1.8, 1.5, 8)
+    views += ring_of_views([mesh, room], [0.0, 0.3, 0.0], 1.8, 0.25, 8)  # low down: under the seat
+    pts, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.01)
+    keep = visible(pts, views)
+    xs = np.arange(-0.2, 0.2001, 0.01)
+    sheet = np.stack(np.meshgrid(xs, [0.37], xs), -1).reshape(-1, 3)
+    sheet = sheet[np.min(np.abs(np.abs(sheet[:, [0, 2]]) - 0.19), axis=1) > 0.03]  # not in the legs
+    points = np.vstack([pts[keep], sheet])
+    normals = np.vstack([normals[keep], np.tile([0.0, -1.0, 0.0], (len(sheet), 1))])
+    fs = free_space(views)
+    assert free_space_module.seen_through(points, fs)[-len(sheet) :].mean() > 0.7
+    assert free_space_module.seen_through(points, fs)[: -len(sheet)].mean() < 0.1
+    truth = trimesh.boolean.union(parts, engine="manifold")
+    under = _box([-0.15, 0.33, -0.15], [0.15, 0.395, 0.15])
+    proxy = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
+    assert (
+        _is_closed(proxy.mesh)
+        and _iou(proxy.mesh, truth) >= _floor_within(parts, 0.005)
+        and _volume_in(proxy.mesh, under) < 0.25
+    )
+    monkeypatch.setattr(free_space_module, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
+    filled = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
+    assert _iou(filled.mesh, truth) < 0.84 and _volume_in(filled.mesh, under) > 0.3

@@ -257,19 +257,13 @@ def trim_to_hull(
     thickness: float | np.ndarray,
     cast_on: list[tuple[np.ndarray, float]],
     voxel: float,
-    box: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> m3.Manifold:
     """The proxy cut to the convex hull of what is known to be the object: its points, the material a part's
-    thickness behind them, (boxy furniture) their shadows on the planes ``cast_on`` (floor, walls it stands
-    against; none for other objects), and the corners of its ``box`` ((3,) low, (3,) high) where two of its sides
-    seen from one corner give it (``voxel_fill.hidden_corner_box``). Voxel corners that stick out past a round
+    thickness behind them and (boxy furniture) their shadows on the planes ``cast_on`` (floor, walls it stands
+    against; none for other objects). Voxel corners that stick out past a round
     object's sides go; nothing scanned is lost. The proxy itself when the cut loses too much."""
     known = [points, points - np.reshape(thickness, (-1, 1)) * normals, shadows(points, cast_on, voxel)]
     known = thin_out(np.vstack(known), 0.01)
-    if box is not None:  # a box seen on two sides: its hidden corner is known too
-        lo, hi = box
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-        known = np.vstack([known, corners])
     hull = m3.Manifold.hull_points(np.ascontiguousarray(known, dtype=np.float64))
     cut = manifold ^ hull
     if cut.status() != m3.Error.NoError or cut.is_empty() or cut.volume() < 0.3 * manifold.volume():

@@ -8,10 +8,9 @@
    hidden legs); and the grid shifts so that few flat surfaces lie near a voxel boundary (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), but those that most depth frames saw past
    (``seen_through``: the sheet TSDF fusion leaves under a chair's seat), and the material a part's thickness behind
-   them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
-   (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall
-   it stands against), or of its box where two sides seen from one corner say where the hidden two are
-   (``hidden_corner_box``), that no depth frame saw through (space carving); nothing behind the floor or a wall.
+   them; fill the inside: unseen space that the object shuts in (``enclosed``), or for boxy furniture every voxel of
+   its hull and its shadows (on the floor; on a wall it stands against) that no depth frame saw through (space
+   carving); nothing behind the floor or a wall.
 2. One box per run of voxels along x, exactly on the voxel grid (no half-voxel shift from the scan).
 3. Union of all boxes with manifold3d (boxes overlap by 10 µm so that no two only touch), vertices snapped back to
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).
@@ -65,7 +64,7 @@ from .solid import (
     union_of_boxes,
 )
 from .symmetry import mirrored_unseen
-from .voxel_fill import STRUCTURE_MARGIN, hidden_corner_box, is_wall, main_cluster, on_planes, resting_on, solid_voxels
+from .voxel_fill import STRUCTURE_MARGIN, is_wall, main_cluster, on_planes, resting_on, solid_voxels
 
 __all__ = ["FreeSpace", "Proxy", "ProxyError", "ProxyOptions", "make_proxy", "manifold_to_mesh", "sample_faces"]
 
@@ -314,9 +313,6 @@ def _make_proxy(
     if options.solid_inside:
         cast_on = floors + _backing_walls(points, blockers) if options.against_wall else floors
     on_floor = stands_on is None or any(abs(stands_on - d) <= STRUCTURE_MARGIN for _, d in floors)
-    box = None  # a box seen on two sides from one corner: its hidden corner (not a round thing's)
-    if options.solid_inside and options.fit_surface and (inside is None or len(inside) == 0):
-        box = hidden_corner_box(points, blockers, v, cast_on)
     occupied = points, normals, behind  # the voxels' points: not those the frames saw through (the facets' all)
     if free_space is not None and normals is not None:
         through = seen_through(points, free_space)
@@ -324,7 +320,7 @@ def _make_proxy(
             occupied = points[~through], normals[~through], behind[~through] if np.ndim(behind) else behind
     solid, origin = solid_voxels(occupied[0], v, blockers, free_space,
                                  occupied[1] if options.fit_surface else None, options.solid_inside, occupied[2],
-                                 cast_on, inside, None if on_floor else stands_on, box)  # fmt: skip
+                                 cast_on, inside, None if on_floor else stands_on)  # fmt: skip
     if not solid.any():
         raise ProxyError("nothing solid left (all of it behind the floor or a wall)")
     boxes = _boxes(solid, origin, v)
@@ -337,7 +333,7 @@ def _make_proxy(
         if options.solid_inside:
             ground = stands_on if not on_floor else (floors[0][1] if floors else None)
         manifold = fit_to_scan(manifold, solid, origin, v, points, normals, thickness, free_space, ground)
-        manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v, box)
+        manifold = trim_to_hull(manifold, points, normals, behind, cast_on, v)
         manifold = onto_floor(manifold, floors, v)
         manifold = _cut_at_walls(manifold, blockers)
         if not on_floor:

@@ -18,14 +18,6 @@ FLOOR_CLEARANCE = 0.25  # voxel: voxels whose centre lies under this above the f
 # (``solid._cut_at_walls``): a bookcase's back 1.6 cm off the wall lies in the voxel the wall runs through
 WALL_CLEARANCE = -0.1
 SUPPORT_MARGIN = 0.01  # m: upward faces this close to an object's bottom are what it stands on (``resting_on``)
-# boards seen edge-on (``edge_on_boards``)
-EDGE_ON_SHARE = 0.7  # of a layer region's outline shut in by the object, at least
-EDGE_ON_COVER = 0.5  # of a layer region under or over the object's occupied voxels, less than this
-EDGE_ON_LAYERS = 2  # voxels: thickest edge-on board
-# share of its box that a boxy object's footprint fills, under which two of its sides seen from one corner say where
-# its hidden two are (``hidden_corner_box``): the hull of an L of two sides fills about half its box, a box seen on
-# three sides or more nearly all of it
-CORNER_FILL = 0.75
 HANGING_SHARE = 0.8  # of a small cluster's cells under the object's main part: it hangs from it (``main_cluster``)
 
 
@@ -114,13 +106,11 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
                  free_space: FreeSpace | None = None, normals: np.ndarray | None = None,
                  solid_inside: bool = False, depth_behind: float | np.ndarray = 0.0,
                  cast_on: list[tuple[np.ndarray, float]] | None = None,
-                 filled: np.ndarray | None = None, support: float | None = None,
-                 box: tuple[np.ndarray, np.ndarray] | None = None) -> tuple:  # fmt: skip
+                 filled: np.ndarray | None = None, support: float | None = None) -> tuple:  # fmt: skip
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
     ``depth_behind`` (m; one for all or (n,) one each) behind them (every seen surface has material under it: a
     table top seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen
-    space shut in by the object (``enclosed``) and the unseen rest of its seen horizontal boards
-    (``slab_rectangles``: a seat half under a table) or, with ``solid_inside``, every voxel within the hull of the
+    space shut in by the object (``enclosed``) or, with ``solid_inside``, every voxel within the hull of the
     points and their shadows on the planes ``cast_on`` (default: the blockers; the floor, and the walls for
     furniture that stands against one) that no camera saw through (space carving), and the voxels of points known to
     be inside it (``filled`` (k, 3)); never what lies behind the floor or a wall (``FLOOR_CLEARANCE``,
@@ -176,84 +166,14 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
         unseen = inbox & ~occ & ~blocked & ~free.reshape(shape)
         if solid_inside:  # the hull of the points and their shadows (on the floor; near walls it stands against)
             inside = unseen & within_hull(centres, np.vstack([points[keep], cast]), 0.5 * voxel)
-            if box is not None:  # a box seen on two sides: its hidden corner (``hidden_corner_box``)
-                inside |= unseen & np.all((centres >= box[0]) & (centres <= box[1]), axis=-1)
         else:
             inside = unseen & enclosed(unseen, occ | blocked)
-            inside |= edge_on_boards(unseen, occ, blocked)
-            if normals is not None:  # a seat half under a table top: its hidden part completes its rectangle
-                tops = np.zeros(shape, dtype=np.int64)
-                up = points[keep][normals[keep, 1] > 0.8] / voxel - lo  # voxel units from the grid's origin
-                np.add.at(tops, tuple(np.floor(up).astype(np.int64).T), 1)
-                inside |= unseen & slab_rectangles(tops >= 3, occ, up)
         return (occ | inside) & ~blocked, origin
     # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
     labels, _ = ndimage.label(~(occ | blocked))
     edge = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
     cavity = (labels > 0) & ~np.isin(labels, np.unique(edge))
     return (occ | (cavity & inbox)) & ~blocked, origin
-
-
-def hidden_corner_box(
-    points: np.ndarray, blockers: list[tuple[np.ndarray, float]], voxel: float, cast_on: list[tuple[np.ndarray, float]]
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """((3,), (3,)): the low and high corners of the axis-aligned box round a boxy object's points (n, 3) in a grid
-    turned square with its sides: those of its main part (``main_cluster`` on ``voxel`` cells) off the floor and
-    walls (``blockers``) and their shadows on the planes ``cast_on``, where their footprint's convex hull fills under
-    ``CORNER_FILL`` of the box's: two sides seen from one corner (a stack of books on a table by a wall, seen on two
-    sides: its footprint's hull is the triangle half of the rectangle they span) say where the hidden two are. None
-    where the footprint fills the box: the hull round the points holds all that the box would add."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    off = ~on_planes(points, blockers)
-    points = points[off] if off.any() else points
-    keep = main_cluster(np.floor(points / voxel).astype(np.int64), hanging=True)
-    known = np.vstack([points[keep], shadows(points[keep], cast_on, voxel)])
-    lo, hi = known.min(axis=0), known.max(axis=0)
-    area = (hi[0] - lo[0]) * (hi[2] - lo[2])
-    try:
-        footprint = ConvexHull(thin_out(known, 0.01)[:, [0, 2]]).volume
-    except (QhullError, ValueError):
-        return None
-    return (lo, hi) if footprint < CORNER_FILL * area else None
-
-
-def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, top_points: np.ndarray | None = None,
-                    min_voxels: int = 6, min_side: int = 3, min_extent: float = 2.0,
-                    max_layers: int = 2) -> np.ndarray:  # fmt: skip
-    """(X, Y, Z) bool: per horizontal layer (Y), the bounding rectangle in X-Z of each 8-connected group of at
-    least ``min_voxels`` voxels holding an upward-facing surface (``tops``), at least ``min_side`` voxels across
-    both ways: a seat, a table top, a shelf board is a rectangle in the object's own (grid-squared) frame, so its
-    unseen part lies within the rectangle of its seen part. Given the upward-facing points themselves
-    (``top_points`` (m, 3), in voxel units from the grid's origin), their 5-95 % spread must also reach
-    ``min_extent`` voxels both ways: the fused top edge of a 4 cm chair back, rounded 4 cm backwards by the fusion,
-    spans 3 voxels on some grids but 5-9 cm of points, a book's top 19 cm. The rectangle goes as deep as the seen
-    part (the layers under it that ``occupied`` fills under most of its tops), at most ``max_layers`` more: a board,
-    not the chair back under its top edge. Callers keep only unseen voxels of it: a round top's corners, seen
-    through from above, stay empty."""
-    out = np.zeros(tops.shape, dtype=bool)
-    cell = None if top_points is None else np.floor(top_points).astype(np.int64)
-    for j in np.nonzero(tops.any(axis=(0, 2)))[0]:
-        labels, n = ndimage.label(tops[:, j, :], structure=np.ones((3, 3)))
-        if cell is not None:
-            here = (cell[:, 1] == j) & np.all((cell[:, [0, 2]] >= 0) & (cell[:, [0, 2]] < labels.shape), axis=1)
-            owner = labels[cell[here, 0], cell[here, 2]]
-            spots = top_points[here][:, [0, 2]]
-        for region, box in enumerate(ndimage.find_objects(labels), start=1):
-            if box is None or min(sl.stop - sl.start for sl in box) < min_side:
-                continue
-            seen = labels[box] == region
-            if np.count_nonzero(seen) < min_voxels:
-                continue
-            if cell is not None:
-                mine = spots[owner == region]
-                if len(mine) == 0 or np.min(np.diff(np.quantile(mine, [0.05, 0.95], axis=0), axis=0)) < min_extent:
-                    continue
-            depth = j
-            while depth > max(0, j - max_layers) and occupied[box[0], depth - 1, box[1]][seen].mean() > 0.5:
-                depth -= 1
-            out[box[0], depth : j + 1, box[1]] = True
-    return out
 
 
 def thin_out(points: np.ndarray, spacing: float) -> np.ndarray:
@@ -284,32 +204,6 @@ def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.n
     for normal_offset in np.array_split(hull.equations, max(1, len(hull.equations) // 64)):  # facets: n · p + d <= 0
         inside &= np.all(flat @ normal_offset[:, :3].T + normal_offset[:, 3] <= 1e-9, axis=1)
     return inside.reshape(centres.shape[:3])
-
-
-def edge_on_boards(unseen: np.ndarray, occupied: np.ndarray, blocked: np.ndarray) -> np.ndarray:
-    """(X, Y, Z) bool: the unseen voxels (X, Y, Z bool) of boards seen edge-on. A shelf board at the cameras'
-    height shows the depth frames its front edge and no more, and the fused mesh has neither its top nor its
-    underside, yet the shelf's side panels, its back and that edge shut it in all round within its layer. Per
-    horizontal layer (Y), each 4-connected unseen region whose outline in the layer the ``occupied`` or
-    ``blocked`` (floor, walls) voxels shut in over ``EDGE_ON_SHARE`` of it (``enclosed`` within the layer), with
-    ``occupied`` voxels over or under less than ``EDGE_ON_COVER`` of it, in vertical runs of at most
-    ``EDGE_ON_LAYERS`` voxels. Not the unseen layer under a seat, whose fused rim shuts it in as well: the seat lies
-    over it; nor the space of a shelf's compartments, which the frames see through."""
-    labels, share = _shut_in(unseen, occupied | blocked, axes=(0, 2))
-    size = np.maximum(np.bincount(labels.ravel(), minlength=len(share)), 1)
-    over = np.zeros_like(occupied)
-    over[:, :-1] = occupied[:, 1:]
-    under = np.zeros_like(occupied)
-    under[:, 1:] = occupied[:, :-1]
-    covered_over = np.bincount(labels[over & unseen], minlength=len(share)) / size
-    covered_under = np.bincount(labels[under & unseen], minlength=len(share)) / size
-    keep = (share >= EDGE_ON_SHARE) & (covered_over < EDGE_ON_COVER) & (covered_under < EDGE_ON_COVER)
-    keep[0] = False
-    boards = keep[labels]
-    runs, n = ndimage.label(boards, structure=_along((1,)))
-    thin = np.bincount(runs.ravel(), minlength=n + 1) <= EDGE_ON_LAYERS
-    thin[0] = False
-    return thin[runs]
 
 
 def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) -> np.ndarray:
