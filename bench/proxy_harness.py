@@ -64,6 +64,7 @@ def _no_points(points, *args, **kwargs):
 # rule (docs/proxies.md's numbering) -> the switch that turns it off
 RULES = {
     "1 walls' faces left out": _off(object_proxy, "_on_walls", _no_points),
+    "1 what stands on it left out": _off(build_module, "_without_what_stands_on_them", lambda samples: samples),
     "2 grid turned flattest": _off(object_proxy, "flattest_yaw", lambda points, normals, yaw: yaw),
     "2 grid shifted": _off(object_proxy, "grid_offset", lambda points, normals, voxel: np.zeros(3)),
     "3 round completion": _options_off(complete_round=False),

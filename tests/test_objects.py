@@ -198,8 +198,10 @@ def test_objects_meet_the_goals_on_a_second_seed(tmp_path):
 
 def test_a_face_both_instances_reach_goes_to_the_one_whose_detections_saw_it_most():
     """A nightstand's masks spill onto the edge of the bed beside it in a few frames: the bed's voxels there were
-    seen in 40 of its detections, the nightstand's in 3. The faces on the bed's edge go to the bed even where the
-    nightstand's voxel centre is the nearer one; faces only the nightstand reaches stay its own; structure none's."""
+    seen in 40 of its 50 detections, the nightstand's in 3 of its 30. The faces on the bed's edge go to the bed even
+    where the nightstand's voxel centre is the nearer one; faces only the nightstand reaches stay its own;
+    structure none's. It is the share of each one's own detections that counts: a table seen 200 times spills onto
+    a vase's foot in 20 of them, the vase's 20 detections saw it in 18, and the foot is the vase's."""
     from usdanim.objects.instance import Instance, voxel_keys
     from usdanim.objects.scene_objects import assign_faces
 
@@ -208,23 +210,26 @@ def test_a_face_both_instances_reach_goes_to_the_one_whose_detections_saw_it_mos
     bed_pts = [[x, 0.5, z] for x in np.arange(0.0, 0.4, voxel) for z in np.arange(0.0, 0.2, voxel)]
     stand_pts = [[x, 0.5, z] for x in np.arange(0.3, 0.6, voxel) for z in np.arange(0.0, 0.2, voxel)]
     bed, stand = Instance(0, voxels=cells(bed_pts)), Instance(1, voxels=cells(stand_pts))
-    bed.counts = np.full(len(bed.voxels), 40)
-    stand.counts = np.full(len(stand.voxels), 3)
+    bed.counts, bed.detections = np.full(len(bed.voxels), 40), 50
+    stand.counts, stand.detections = np.full(len(stand.voxels), 3), 30
     # on the bed's edge: one in a voxel only the nightstand's masks reached, nearer its centre than the bed's
     edge = np.array([[0.405, 0.51, 0.05], [0.395, 0.51, 0.11]])
     own = np.array([[0.52, 0.51, 0.05], [0.57, 0.51, 0.15]])  # only the nightstand's voxels reach these
     faces = np.vstack([edge, own, [[0.1, 0.5, 0.1]]])
     excluded = np.array([False, False, False, False, True])
-    got = assign_faces(faces, [bed, stand], voxel, excluded)
-    assert got.tolist() == [0, 0, 1, 1, -1]
-    stand.counts = np.full(len(stand.voxels), 50)  # seen more by the nightstand's detections: its own
+    assert assign_faces(faces, [bed, stand], voxel, excluded).tolist() == [0, 0, 1, 1, -1]
+    stand.counts = np.full(len(stand.voxels), 28)  # seen in nearly all the nightstand's detections: its own
     assert assign_faces(faces, [bed, stand], voxel, excluded).tolist()[:2] == [1, 1]
+    table, vase = Instance(0, voxels=bed.voxels), Instance(1, voxels=stand.voxels)
+    table.counts, table.detections = np.full(len(table.voxels), 20), 200
+    vase.counts, vase.detections = np.full(len(vase.voxels), 18), 20
+    assert assign_faces(faces, [table, vase], voxel, excluded).tolist()[:4] == [1, 1, 1, 1]
 
 
 def test_a_face_proud_of_its_wall_plane_is_not_room_structure():
     """A wall's plane takes in faces within its merge distance (3 cm): a picture's face 2.5 cm proud of the wall is
-    no longer excluded from the objects, the wall's own faces (0-8 mm off, either side) and the floor's still are;
-    faces of a plane of another class (a table top) never are."""
+    no longer excluded from the objects, the wall's own faces (0-8 mm off, either side) still are, and so are the
+    floor's, however proud (its proxy is made of them); faces of a plane of another class (a table top) never are."""
     from usdanim.reconstruction.plane_classes import structure_faces
     from usdanim.reconstruction.planes import Plane
 
@@ -232,9 +237,11 @@ def test_a_face_proud_of_its_wall_plane_is_not_room_structure():
     wall.label = "wall"
     top = Plane(np.array([0.0, 1.0, 0.0]), 0.75, np.array([0.0, 0.75, 0.0]), 1.0)
     top.label = "horizontal"
+    floor = Plane(np.array([0.0, 1.0, 0.0]), 0.0, np.array([0.0, 0.0, 0.0]), 12.0)
+    floor.label = "floor"
     centroids = np.array([[0.0, 1.5, -1.0], [0.1, 1.5, -0.992], [0.2, 1.5, -1.006], [0.3, 1.5, -0.975],
-                          [0.4, 1.5, -0.972], [0.0, 0.76, 0.0], [0.0, 0.0, 0.0]])  # fmt: skip
-    face_plane = np.array([0, 0, 0, 0, 0, 1, -1])
-    got = structure_faces([wall, top], face_plane, centroids, 0.015)
-    assert got.tolist() == [True, True, True, False, False, False, False]
+                          [0.4, 1.5, -0.972], [0.0, 0.76, 0.0], [0.0, 0.0, 0.0], [0.5, 0.025, 0.5]])  # fmt: skip
+    face_plane = np.array([0, 0, 0, 0, 0, 1, -1, 2])
+    got = structure_faces([wall, top, floor], face_plane, centroids, 0.015)
+    assert got.tolist() == [True, True, True, False, False, False, False, True]
     assert not structure_faces([], face_plane, centroids, 0.015).any()

@@ -33,7 +33,7 @@ def synth(out: Path, seed: int, frames: int, room: str) -> None:
     start = time.perf_counter()
     summary = synthesize(out, SynthOptions(seed=seed, frames=frames, room=room))
     labels = ", ".join(o["label"] for o in summary["objects"])
-    info(f"synth: {frames} frames of {room} seed {seed} in {time.perf_counter() - start:.1f} s -> {out}")
+    info(f"synth: {frames} frames of room seed {seed} ({room}) in {time.perf_counter() - start:.1f} s -> {out}")
     info(f"synth: objects: {labels}; invalid poses: {len(summary['invalid_frames'])} frames")
 
 

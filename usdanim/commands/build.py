@@ -22,6 +22,7 @@ from ..proxies.convex import ConvexPieces, convex_pieces
 from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
 from ..proxies.repeats import completed_by_twin, proxy_surface
 from ..proxies.room_proxies import RoomPart, room_parts
+from ..proxies.stacking import foot, standing_on_it
 from ..reconstruction.fusion import FusionOptions, TsdfFusion
 from ..reconstruction.gravity import Alignment, align
 from ..reconstruction.plane_classes import STRUCTURE, classify_planes, structure_faces, transform_plane
@@ -178,7 +179,8 @@ def proxy_options(options: BuildOptions, label: str) -> ProxyOptions:
 
 
 def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) -> dict[str, Proxy]:
-    """A proxy per object, of its faces; objects too small or degenerate for one are logged and skipped."""
+    """A proxy per object, of its faces less those of another object standing on it; objects too small or
+    degenerate for one are logged and skipped."""
     if not model.objects:
         return {}
     blockers = proxy_blockers(model.segmentation.planes)
@@ -186,6 +188,7 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     skipped = []
     samples = [sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
                for obj in model.objects]  # fmt: skip
+    samples = _without_what_stands_on_them(samples)
 
     def one(item: tuple[SceneObject, tuple[np.ndarray, np.ndarray]]) -> Proxy | str:
         obj, (points, normals) = item
@@ -203,6 +206,17 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
     if skipped:
         info(f"build: no proxy for {len(skipped)} objects: {', '.join(skipped)}")
     return _with_twins(model, options, free, blockers, samples, out)
+
+
+def _without_what_stands_on_them(samples: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each object's surface samples (points (n, 3), normals (n, 3)) without those of another object standing on it
+    (``stacking.standing_on_it``: a table's faces round a vase's foot)."""
+    feet = [foot(points, normals) for points, normals in samples]
+    out = []
+    for k, (points, normals) in enumerate(samples):
+        drop = standing_on_it(points, [f for j, f in enumerate(feet) if j != k and f is not None])
+        out.append((points[~drop], normals[~drop]))
+    return out
 
 
 def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, blockers: list[tuple[np.ndarray, float]],

@@ -30,8 +30,9 @@ class SceneObject:
 
 def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float, excluded: np.ndarray) -> np.ndarray:
     """(m,) instance index per face (-1 none): of the instances with a voxel centre within 1.5 voxels, the one whose
-    voxel there the most of its detections saw (the nearest of those): a nightstand's masks spill onto the edge of
-    the bed beside it in some frames, the bed's cover it in most.
+    voxel there the largest share of its own detections saw (the nearest of those): a nightstand's masks spill onto
+    the edge of the bed beside it in a few of its frames, the bed's cover it in most of theirs; a table's spill
+    round a vase's foot, in a few of the table's many, loses to the vase's own.
 
     centroids: (m, 3) face centroids in the scan frame. excluded: (m,) bool, faces that are room structure.
     """
@@ -40,10 +41,10 @@ def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float,
         return face_instance
     centres = np.concatenate([key_centres(i.voxels, voxel) for i in instances])
     owner = np.concatenate([np.full(len(i.voxels), k) for k, i in enumerate(instances)])
-    seen = np.concatenate([i.counts for i in instances])
+    seen = np.concatenate([i.counts / max(i.detections, 1) for i in instances])
     dist, idx = cKDTree(centres).query(centroids, k=NEAREST, distance_upper_bound=1.5 * voxel)
     found = np.isfinite(dist)
-    votes = np.where(found, seen[np.minimum(idx, len(seen) - 1)], -1)
+    votes = np.where(found, seen[np.minimum(idx, len(seen) - 1)], -1.0)
     best = np.argmax(votes, axis=1)  # the first of the most seen: the nearest of them
     rows = np.arange(len(centroids))
     hit = found[rows, best] & ~excluded

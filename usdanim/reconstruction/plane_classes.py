@@ -85,13 +85,15 @@ STRUCTURE = ("floor", "wall", "ceiling")
 
 def structure_faces(planes: list[Plane], face_plane: np.ndarray, centroids: np.ndarray, proud: float) -> np.ndarray:
     """(m,) bool: the faces that are room structure (of a plane classed floor, wall or ceiling; ``face_plane`` (m,)
-    indexes ``planes``, -1 for none), but for those whose centroid (``centroids`` (m, 3), the planes' frame) stands
-    over ``proud`` (m) in front of their plane: a plane takes in what lies within its merge distance (3 cm), and the
-    face of a picture 2-3 cm deep on a wall is the picture's, not the wall's."""
+    indexes ``planes``, -1 for none), but for a wall's faces whose centroid (``centroids`` (m, 3), the planes' frame)
+    stands over ``proud`` (m) in front of its plane: a plane takes in what lies within its merge distance (3 cm), and
+    the face of a picture 2-3 cm deep on a wall is the picture's, not the wall's. The floor keeps all of its faces
+    (what lies on it that flat is walked on, and its proxy is made of them)."""
     if not planes:
         return np.zeros(len(face_plane), dtype=bool)
     structure = np.array([p.label in STRUCTURE for p in planes] + [False])
+    wall = np.array([p.label == "wall" for p in planes] + [False])
     normals = np.array([p.normal for p in planes] + [[0.0, 0.0, 0.0]])
     offsets = np.array([p.offset for p in planes] + [0.0])
     in_front = np.einsum("ij,ij->i", centroids, normals[face_plane]) - offsets[face_plane]
-    return structure[face_plane] & (in_front <= proud)
+    return structure[face_plane] & ~(wall[face_plane] & (in_front > proud))
