@@ -201,7 +201,8 @@ def test_a_face_both_instances_reach_goes_to_the_one_whose_detections_saw_it_mos
     seen in 40 of its 50 detections, the nightstand's in 3 of its 30. The faces on the bed's edge go to the bed even
     where the nightstand's voxel centre is the nearer one; faces only the nightstand reaches stay its own;
     structure none's. It is the share of each one's own detections that counts: a table seen 200 times spills onto
-    a vase's foot in 20 of them, the vase's 20 detections saw it in 18, and the foot is the vase's."""
+    a vase's foot in 20 of them, the vase's 20 detections saw it in 18, and the foot is the vase's; seen about as
+    often by both, a face stays with the nearer voxel's."""
     from usdanim.objects.instance import Instance, voxel_keys
     from usdanim.objects.scene_objects import assign_faces
 
@@ -224,6 +225,9 @@ def test_a_face_both_instances_reach_goes_to_the_one_whose_detections_saw_it_mos
     table.counts, table.detections = np.full(len(table.voxels), 20), 200
     vase.counts, vase.detections = np.full(len(vase.voxels), 18), 20
     assert assign_faces(faces, [table, vase], voxel, excluded).tolist()[:4] == [1, 1, 1, 1]
+    vase.counts = np.full(len(vase.voxels), 3)  # 0.15 of the vase's, 0.1 of the table's: the nearer keeps it
+    near_each = np.array([[0.295, 0.51, 0.05], [0.405, 0.51, 0.05]])  # nearer a voxel only the table, the vase has
+    assert assign_faces(near_each, [table, vase], voxel, np.zeros(2, dtype=bool)).tolist() == [0, 1]
 
 
 def test_a_face_proud_of_its_wall_plane_is_not_room_structure():

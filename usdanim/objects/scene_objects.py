@@ -11,6 +11,9 @@ from .instances import Instance, key_centres
 from .labels import prim_name
 
 NEAREST = 8  # voxel centres looked at per face: every instance's within reach, where two or three overlap
+# a face goes to the instance of its nearest voxel centre unless another's voxel within reach was seen by this much
+# larger a share of that one's own detections
+OUTVOTED = 0.25
 
 
 @dataclass
@@ -29,10 +32,11 @@ class SceneObject:
 
 
 def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float, excluded: np.ndarray) -> np.ndarray:
-    """(m,) instance index per face (-1 none): of the instances with a voxel centre within 1.5 voxels, the one whose
-    voxel there the largest share of its own detections saw (the nearest of those): a nightstand's masks spill onto
-    the edge of the bed beside it in a few of its frames, the bed's cover it in most of theirs; a table's spill
-    round a vase's foot, in a few of the table's many, loses to the vase's own.
+    """(m,) instance index per face (-1 none): the instance of the nearest voxel centre within 1.5 voxels, unless
+    another instance's voxel there was seen by ``OUTVOTED`` more of a share of its own detections (then the one with
+    the largest share, the nearest of those): a nightstand's masks spill onto the edge of the bed beside it in a few
+    of its frames, the bed's cover it in most of theirs. Between a vase and the table under it, seen about as often
+    round the vase's foot, the nearest keeps it.
 
     centroids: (m, 3) face centroids in the scan frame. excluded: (m,) bool, faces that are room structure.
     """
@@ -45,8 +49,9 @@ def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float,
     dist, idx = cKDTree(centres).query(centroids, k=NEAREST, distance_upper_bound=1.5 * voxel)
     found = np.isfinite(dist)
     votes = np.where(found, seen[np.minimum(idx, len(seen) - 1)], -1.0)
-    best = np.argmax(votes, axis=1)  # the first of the most seen: the nearest of them
     rows = np.arange(len(centroids))
+    best = np.argmax(votes, axis=1)  # the first of the most seen: the nearest of them
+    best = np.where(votes[rows, best] >= votes[:, 0] + OUTVOTED, best, 0)  # else the nearest voxel's
     hit = found[rows, best] & ~excluded
     face_instance[hit] = owner[idx[rows, best][hit]]
     return face_instance
