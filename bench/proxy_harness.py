@@ -28,6 +28,7 @@ from bench_proxies import _reconstruct, _true_objects
 
 import usdanim.commands.build as build_module
 import usdanim.proxies.object_proxy as object_proxy
+import usdanim.proxies.voxel_fill as voxel_fill
 from usdanim.commands import evaluation
 
 TUNING = [("living", s) for s in (3, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 59)]
@@ -70,6 +71,7 @@ RULES = {
     "3 round completion": _options_off(complete_round=False),
     "4 symmetry": _options_off(complete_mirror=False),
     "5 seen-through points left out": _off(object_proxy, "seen_through", _no_points),
+    "6 slab rectangles": _off(voxel_fill, "slab_rectangles", lambda tops, *args: np.zeros_like(tops)),
     "9 facet fit": _options_off(fit_surface=False),
     "9 trim to hull": _off(object_proxy, "trim_to_hull", lambda manifold, *args: manifold),
     "11 boards": _options_off(boards=False),

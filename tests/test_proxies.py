@@ -1025,3 +1025,32 @@ def test_a_surface_the_frames_saw_through_under_a_seat_fills_no_voxels(monkeypat
     monkeypatch.setattr(free_space_module, "THROUGH_SHARE", 1.1)  # nothing seen through: the sheet fills its voxels
     filled = make_proxy(points, ProxyOptions(), [FLOOR], fs, normals)
     assert _iou(filled.mesh, truth) < 0.84 and _volume_in(filled.mesh, under) > 0.3
+
+
+def test_only_boards_are_completed_as_slabs():
+    """The top edge of a chair back (a strip 2 voxels wide, or 3 where the fusion rounded it backwards, but only 8 cm
+    of points) is no board; a seat (6 × 6 voxels) is, down as deep as its seen part and at most two layers more (a
+    chair back's full height under its top edge was filled as a slab: 14 cm thick on synth seed 3; the rounded
+    edge gave the back of another chair 5 cm too much behind its top 15 cm)."""
+    from usdanim.proxies.voxel_fill import slab_rectangles
+
+    tops = np.zeros((12, 20, 12), dtype=bool)
+    occupied = np.zeros_like(tops)
+    tops[1:10, 18, 1:3] = True  # the back's top edge, 9 × 2
+    occupied[1:10, 8:19, 1:3] = True  # the back under it, 11 layers
+    tops[2:8, 8, 4:10] = True  # a seat in an L: its corner (5..7, 7..9) hidden
+    tops[5:8, 8, 7:10] = False
+    occupied[2:8, 7:9, 4:10] = True
+    occupied[5:8, 7:9, 7:10] = False
+    out = slab_rectangles(tops, occupied)
+    assert not out[:, 9:, :].any()  # nothing from the back's edge
+    assert out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2  # the seat's rectangle, its two layers
+    # the fusion rounds the back's top edge backwards: 3 voxels of tops on this grid, 1.6 voxels (8 cm) of points
+    tops[1:10, 18, 0] = True
+    rng = np.random.default_rng(0)
+    edge = np.column_stack([rng.uniform(1, 10, 400), np.full(400, 18.5), rng.uniform(0.6, 2.2, 400)])
+    seat = np.column_stack([rng.uniform(2, 8, 400), np.full(400, 8.5), rng.uniform(4, 10, 400)])
+    seat = seat[~((seat[:, 0] >= 5) & (seat[:, 2] >= 7))]
+    assert slab_rectangles(tops, occupied)[:, 9:, :].any()  # by voxels alone, the edge is a board
+    out = slab_rectangles(tops, occupied, np.vstack([edge, seat]))
+    assert not out[:, 9:, :].any() and out[2:8, 7:9, 4:10].all() and out.sum() == 6 * 6 * 2

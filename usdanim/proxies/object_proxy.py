@@ -8,9 +8,9 @@
    hidden legs); and the grid shifts so that few flat surfaces lie near a voxel boundary (``grid_offset``).
 1. Voxelize the object's surface points at ``voxel`` (default 5 cm), but those that most depth frames saw past
    (``seen_through``: the sheet TSDF fusion leaves under a chair's seat), and the material a part's thickness behind
-   them; fill the inside: unseen space that the object shuts in (``enclosed``), or for boxy furniture every voxel of
-   its hull and its shadows (on the floor; on a wall it stands against) that no depth frame saw through (space
-   carving); nothing behind the floor or a wall.
+   them; fill the inside: unseen space that the object shuts in (``enclosed``) and the unseen rest of a seen board
+   (``slab_rectangles``), or for boxy furniture every voxel of its hull and its shadows (on the floor; on a wall it
+   stands against) that no depth frame saw through (space carving); nothing behind the floor or a wall.
 2. One box per run of voxels along x, exactly on the voxel grid (no half-voxel shift from the scan).
 3. Union of all boxes with manifold3d (boxes overlap by 10 µm so that no two only touch), vertices snapped back to
    the voxel grid, rebuilt as a manifold (which drops the 10 µm slivers).

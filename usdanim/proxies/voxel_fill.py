@@ -110,7 +110,8 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     """Occupancy of the voxels holding ``points`` (n, 3) and, given their ``normals``, of the voxels
     ``depth_behind`` (m; one for all or (n,) one each) behind them (every seen surface has material under it: a
     table top seen only from above keeps its thickness when its top lies near a voxel's lower face), plus the unseen
-    space shut in by the object (``enclosed``) or, with ``solid_inside``, every voxel within the hull of the
+    space shut in by the object (``enclosed``) and the unseen rest of its seen horizontal boards
+    (``slab_rectangles``: a seat half under a table) or, with ``solid_inside``, every voxel within the hull of the
     points and their shadows on the planes ``cast_on`` (default: the blockers; the floor, and the walls for
     furniture that stands against one) that no camera saw through (space carving), and the voxels of points known to
     be inside it (``filled`` (k, 3)); never what lies behind the floor or a wall (``FLOOR_CLEARANCE``,
@@ -168,6 +169,11 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
             inside = unseen & within_hull(centres, np.vstack([points[keep], cast]), 0.5 * voxel)
         else:
             inside = unseen & enclosed(unseen, occ | blocked)
+            if normals is not None:  # a seat half under a table top: its hidden part completes its rectangle
+                tops = np.zeros(shape, dtype=np.int64)
+                up = points[keep][normals[keep, 1] > 0.8] / voxel - lo  # voxel units from the grid's origin
+                np.add.at(tops, tuple(np.floor(up).astype(np.int64).T), 1)
+                inside |= unseen & slab_rectangles(tops >= 3, occ, up)
         return (occ | inside) & ~blocked, origin
     # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
     labels, _ = ndimage.label(~(occ | blocked))
@@ -204,6 +210,44 @@ def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.n
     for normal_offset in np.array_split(hull.equations, max(1, len(hull.equations) // 64)):  # facets: n · p + d <= 0
         inside &= np.all(flat @ normal_offset[:, :3].T + normal_offset[:, 3] <= 1e-9, axis=1)
     return inside.reshape(centres.shape[:3])
+
+
+def slab_rectangles(tops: np.ndarray, occupied: np.ndarray, top_points: np.ndarray | None = None,
+                    min_voxels: int = 6, min_side: int = 3, min_extent: float = 2.0,
+                    max_layers: int = 2) -> np.ndarray:  # fmt: skip
+    """(X, Y, Z) bool: per horizontal layer (Y), the bounding rectangle in X-Z of each 8-connected group of at
+    least ``min_voxels`` voxels holding an upward-facing surface (``tops``), at least ``min_side`` voxels across
+    both ways: a seat, a table top, a shelf board is a rectangle in the object's own (grid-squared) frame, so its
+    unseen part lies within the rectangle of its seen part. Given the upward-facing points themselves
+    (``top_points`` (m, 3), in voxel units from the grid's origin), their 5-95 % spread must also reach
+    ``min_extent`` voxels both ways: the fused top edge of a 4 cm chair back, rounded 4 cm backwards by the fusion,
+    spans 3 voxels on some grids but 5-9 cm of points, a book's top 19 cm. The rectangle goes as deep as the seen
+    part (the layers under it that ``occupied`` fills under most of its tops), at most ``max_layers`` more: a board,
+    not the chair back under its top edge. Callers keep only unseen voxels of it: a round top's corners, seen
+    through from above, stay empty."""
+    out = np.zeros(tops.shape, dtype=bool)
+    cell = None if top_points is None else np.floor(top_points).astype(np.int64)
+    for j in np.nonzero(tops.any(axis=(0, 2)))[0]:
+        labels, n = ndimage.label(tops[:, j, :], structure=np.ones((3, 3)))
+        if cell is not None:
+            here = (cell[:, 1] == j) & np.all((cell[:, [0, 2]] >= 0) & (cell[:, [0, 2]] < labels.shape), axis=1)
+            owner = labels[cell[here, 0], cell[here, 2]]
+            spots = top_points[here][:, [0, 2]]
+        for region, box in enumerate(ndimage.find_objects(labels), start=1):
+            if box is None or min(sl.stop - sl.start for sl in box) < min_side:
+                continue
+            seen = labels[box] == region
+            if np.count_nonzero(seen) < min_voxels:
+                continue
+            if cell is not None:
+                mine = spots[owner == region]
+                if len(mine) == 0 or np.min(np.diff(np.quantile(mine, [0.05, 0.95], axis=0), axis=0)) < min_extent:
+                    continue
+            depth = j
+            while depth > max(0, j - max_layers) and occupied[box[0], depth - 1, box[1]][seen].mean() > 0.5:
+                depth -= 1
+            out[box[0], depth : j + 1, box[1]] = True
+    return out
 
 
 def enclosed(unseen: np.ndarray, surface: np.ndarray, min_share: float = 0.6) -> np.ndarray:
