@@ -153,9 +153,8 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
 
 def convex_bodies(proxies: dict[str, Proxy]) -> dict[str, ConvexPieces]:
     """Every proxy cut into convex pieces (``--dynamic-objects``), with one summary line."""
-    names = sorted(proxies)
-    out = dict(zip(names, track_map(lambda name: convex_pieces(proxies[name].mesh), names, "build: convex pieces"),
-                   strict=True))  # fmt: skip
+    # one at a time: CoACD is not thread-safe (two at once aborted the process)
+    out = {name: convex_pieces(proxies[name].mesh) for name in track(sorted(proxies), "build: convex pieces")}
     if out:
         ious = [c.iou for c in out.values()]
         info(f"build: {sum(len(c.pieces) for c in out.values())} convex pieces for {len(out)} objects, volume IoU "
