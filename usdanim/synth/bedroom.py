@@ -16,13 +16,11 @@ from .layout import (
     _against_wall,
     _bed,
     _cabinet,
-    _Floorplan,
     _free_spot,
     _jitter_rgb,
     _place_on,
     _small,
-    _structure,
-    camera_region,
+    empty_room,
 )
 from .shapes import SceneObject, box, footprint, rectangles_overlap
 
@@ -73,11 +71,7 @@ def make_bedroom(seed: int) -> Room:
     """A furnished bedroom whose layout, sizes and colours depend only on ``seed``."""
     rng = np.random.default_rng(seed + 7919)
     W, H, D = float(rng.uniform(3.8, 5.2)), float(rng.uniform(2.5, 2.8)), float(rng.uniform(4.0, 5.4))
-    room = Room((W, H, D))
-    _structure(rng, room)
-    centre, axes = camera_region(room.size)
-    keep = footprint(centre, (2 * axes[0] + 0.2, 2 * axes[1] + 0.2), 0.0)
-    plan = _Floorplan(room.size, keep)
+    room, plan = empty_room(rng, (W, H, D))
     tops: list[tuple[np.ndarray, float, float, float]] = []
 
     # The wardrobe first: tall, it must keep clear of the camera's walk, which leaves fewer walls to it.

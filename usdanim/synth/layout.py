@@ -312,16 +312,21 @@ def camera_region(size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndar
     return np.array([W / 2, D / 2]), np.array([0.22 * W, 0.22 * D])
 
 
+def empty_room(rng: np.random.Generator, size: tuple[float, float, float]) -> tuple[Room, _Floorplan]:
+    """A room of ``size`` (W, H, D) with its floor, walls and ceiling, and the floor plan furniture is placed on,
+    which keeps the camera's walk clear of anything that reaches up to the camera (shelves, lamps, a wardrobe)."""
+    room = Room(size)
+    _structure(rng, room)
+    centre, axes = camera_region(room.size)
+    keep = footprint(centre, (2 * axes[0] + 0.2, 2 * axes[1] + 0.2), 0.0)
+    return room, _Floorplan(room.size, keep)
+
+
 def make_room(seed: int) -> Room:
     """A furnished room whose layout, sizes and colours depend only on ``seed``."""
     rng = np.random.default_rng(seed)
     W, H, D = float(rng.uniform(4.2, 6.0)), float(rng.uniform(2.5, 2.85)), float(rng.uniform(4.2, 6.2))
-    room = Room((W, H, D))
-    _structure(rng, room)
-    centre, axes = camera_region(room.size)
-    # Keep the camera's walk clear of anything that reaches up to the camera (shelves, lamps).
-    keep = footprint(centre, (2 * axes[0] + 0.2, 2 * axes[1] + 0.2), 0.0)
-    plan = _Floorplan(room.size, keep)
+    room, plan = empty_room(rng, (W, H, D))
 
     # Wall furniture first (large), then free-standing pieces.
     if rng.random() < 0.5:
