@@ -25,7 +25,7 @@ from ..proxies.room_proxies import RoomPart, room_parts
 from ..proxies.stacking import foot, standing_on_it
 from ..reconstruction.fusion import FusionOptions, TsdfFusion
 from ..reconstruction.gravity import Alignment, align
-from ..reconstruction.plane_classes import STRUCTURE, classify_planes, structure_faces, transform_plane
+from ..reconstruction.plane_classes import classify_planes, structure_faces, structure_planes, transform_plane
 from ..reconstruction.planes import PlaneOptions, PlaneSegmentation, segment_planes
 from ..scan.reader import ReadOptions, ScanFolder
 
@@ -128,7 +128,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
         face_instance = assign_faces(mesh_scan.face_centroids(), fused, options.voxel_size, excluded)
         objects = make_objects(fused, face_instance, options.voxel_size, m)
         taken = np.concatenate([np.zeros(0, dtype=np.int64)] + [o.faces for o in objects])
-        structure = np.array([p.label in STRUCTURE for p in seg.planes] + [False])  # -1 indexes the last
+        structure = structure_planes(seg.planes)
         seg.face_plane[taken[structure[seg.face_plane[taken]]]] = -1  # a picture's face is no longer the wall's
         st = instances.stats
         info(

@@ -83,6 +83,12 @@ def _against_walls(planes: list[Plane]) -> list[Plane]:
 STRUCTURE = ("floor", "wall", "ceiling")
 
 
+def structure_planes(planes: list[Plane]) -> np.ndarray:
+    """(k + 1,) bool: which of the ``planes`` are the floor, a wall or the ceiling, and False last (for a face's
+    plane index -1: none)."""
+    return np.array([p.label in STRUCTURE for p in planes] + [False])
+
+
 def structure_faces(planes: list[Plane], face_plane: np.ndarray, centroids: np.ndarray, proud: float) -> np.ndarray:
     """(m,) bool: the faces that are room structure (of a plane classed floor, wall or ceiling; ``face_plane`` (m,)
     indexes ``planes``, -1 for none), but for a wall's faces whose centroid (``centroids`` (m, 3), the planes' frame)
@@ -91,7 +97,7 @@ def structure_faces(planes: list[Plane], face_plane: np.ndarray, centroids: np.n
     (what lies on it that flat is walked on, and its proxy is made of them)."""
     if not planes:
         return np.zeros(len(face_plane), dtype=bool)
-    structure = np.array([p.label in STRUCTURE for p in planes] + [False])
+    structure = structure_planes(planes)
     wall = np.array([p.label == "wall" for p in planes] + [False])
     normals = np.array([p.normal for p in planes] + [[0.0, 0.0, 0.0]])
     offsets = np.array([p.offset for p in planes] + [0.0])
