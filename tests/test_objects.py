@@ -45,26 +45,50 @@ def test_iou_matrix_matches_the_per_pair_loop_and_assignment_is_one_to_one():
 
 
 @pytest.mark.parametrize("distance", [0.8, 1.5, 4.0])
-def test_a_near_instance_projects_over_its_whole_footprint(distance):
-    """An instance's 2 cm voxels projected into the next frame cover the board they came from, near or far: at
-    0.8 m a voxel is 14 pixels wide, and its centre's cell alone covered a ninth of a table beside the camera walk,
-    so the table's every detection started a new instance (seed 29: 1-frame tables merged at the end with the
-    monitor on them, labelled monitor)."""
+def test_an_instance_is_seen_over_its_whole_footprint_and_not_behind_what_hides_it(distance):
+    """An instance's 2 cm voxels, looked up from the next frame's depth, cover the board they came from, near or
+    far (centres projected alone covered a ninth of a table beside the camera walk at 0.8 m, so its every
+    detection started a new instance); where a nearer thing hides part of the board, that part is not the board's
+    (the sensor's depth is the z-buffer)."""
     from usdanim.objects.instances import Instance, InstanceMap, voxel_keys
 
     K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
     imap = InstanceMap(K, (480, 640))
     g = np.arange(-0.2, 0.2, 0.005)
     board = np.stack([*np.meshgrid(g, g), np.full((len(g), len(g)), distance)], -1).reshape(-1, 3)
-    imap.instances = [Instance(0, np.unique(voxel_keys(board, 0.02)))]
-    depth = np.zeros((480, 640), dtype=np.float32)
-    u = np.round(K[0, 0] * board[:, 0] / board[:, 2] + K[0, 2]).astype(int)
-    v = np.round(K[1, 1] * board[:, 1] / board[:, 2] + K[1, 2]).astype(int)
-    depth[v, u] = distance
-    seen = np.zeros((120, 160), dtype=bool)
-    seen[v // 4, u // 4] = True  # the board's cells in the 1/4 grid
-    projected = imap._project_instances(depth, np.eye(4)) == 0
-    assert (projected & seen).sum() / (projected | seen).sum() > 0.75  # the rest: half a voxel at the edges
+    keys = np.unique(voxel_keys(board, 0.02))
+    imap.instances = [Instance(0, keys)]
+    imap.owners.add(keys, 0)
+    v, u = np.mgrid[0:480, 0:640]
+    x, y = (u - 320) / 577.0 * distance, (v - 240) / 577.0 * distance
+    on_board = (np.abs(x) < 0.2) & (np.abs(y) < 0.2)
+    hidden = on_board & (x < 0)  # the board's left half behind a box 30 cm nearer
+    depth = np.where(on_board, distance, 0.0).astype(np.float32)
+    depth[hidden] = distance - 0.3
+    seen = imap._visible_instances(depth, np.eye(4)) == 0
+    truth = (on_board & ~hidden)[::4, ::4]
+    assert (seen & truth).sum() / (seen | truth).sum() > 0.9  # the rest: a voxel's width at the board's edges
+    assert not (seen & hidden[::4, ::4]).any()
+
+
+def test_voxel_owners_answer_the_lowest_instance_holding_each_voxel_as_a_dictionary_would():
+    """The instance map's hash table against a plain dict, over 200 batches that make it grow 16x: every key held
+    answers its lowest owner, every other key -1."""
+    from usdanim.objects.voxel_owners import VoxelOwners
+
+    rng = np.random.default_rng(3)
+    owners, reference = VoxelOwners(bits=10), {}
+    pool = rng.integers(0, 1 << 62, 30_000)
+    for _ in range(200):
+        owner = int(rng.integers(0, 50))
+        keys = np.unique(rng.choice(pool, int(rng.integers(1, 400))))
+        owners.add(keys, owner)
+        for k in keys.tolist():
+            reference[k] = min(reference.get(k, owner), owner)
+    queries = np.concatenate([pool, rng.integers(0, 1 << 62, 5_000)])
+    expected = np.array([reference.get(k, -1) for k in queries.tolist()])
+    assert len(owners) == len(reference) > 16 * 512
+    assert np.array_equal(owners.lowest(queries), expected)
 
 
 def test_a_fragment_seen_once_merges_with_what_it_is_not_with_what_bled_onto_it():

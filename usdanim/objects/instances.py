@@ -1,11 +1,11 @@
 """3D object instances fused from per-frame 2D detections (the report's InstanceMap, after FM-Fusion).
 
-Per frame: drop tiny masks and boxes over 90 % of the image; NMS with smaller masks first; project the current
-instances into the frame, z-buffered against the depth image; associate detections to instances by mask IoU (one
-detection per instance, highest IoU wins); integrate each detection's depth points, voxelised, into its instance;
-fuse label scores into a probability vector over the normalised vocabulary. After the sequence: merge instances
-that overlap in 3D with compatible labels, and those within the hull of a larger one of their label (a fragment of
-it), drop instances seen in too few frames.
+Per frame: drop tiny masks and boxes over 90 % of the image; NMS with smaller masks first; look up which instance
+holds the voxel of each cell's depth (the frame's view of the instances, z-buffered by the sensor itself);
+associate detections to instances by mask IoU (one detection per instance, highest IoU wins); integrate each
+detection's depth points, voxelised, into its instance; fuse label scores into a probability vector over the
+normalised vocabulary. After the sequence: merge instances that overlap in 3D with compatible labels, and those
+within the hull of a larger one of their label (a fragment of it), drop instances seen in too few frames.
 
 Frames: the scan's pose frame, metres; masks at colour resolution are sampled at the depth camera's pixels.
 """
@@ -21,8 +21,7 @@ from .association import assign, iou_matrix
 from .instance import Instance, key_centres, voxel_keys
 from .labels import is_structure, normalize
 from .merging import merge
-
-MAX_SPLAT = 3  # cells: a voxel's footprint is splatted at most this far from its centre's cell
+from .voxel_owners import VoxelOwners
 
 
 @dataclass(frozen=True)
@@ -33,6 +32,8 @@ class InstanceOptions:
     nms_iou: float = 0.5
     match_iou: float = 0.25
     grid_step: int = 4  # association at 1/step of the depth resolution
+    pixel_step: int = 2  # a detection's voxels from every step-th depth pixel (a 2 cm voxel is 2 pixels at 5 m)
+    min_depth_pixels: int = 10  # a detection with fewer pixels with a depth (at depth resolution) adds nothing
     depth_gap: float = 0.15  # metres: a mask's depths split at gaps wider than this; the largest part is kept
     merge_overlap: float = 0.3  # shared voxels / the smaller instance's voxels, with compatible labels
     merge_any_label: float = 0.6  # ... with any labels
@@ -62,18 +63,23 @@ class InstanceMap:
         self.h, self.w = depth_shape
         self.options = options
         self.instances: list[Instance] = []
+        self.owners = VoxelOwners()  # voxel key -> instances holding it, for ``_visible_instances``
         self.frames = 0
         self.stats = FrameStats()
-        s = options.grid_step
-        v, u = np.mgrid[0 : self.h : s, 0 : self.w : s]
-        self._grid_uv = (u.astype(np.float64), v.astype(np.float64))
-        vv, uu = np.mgrid[0 : self.h, 0 : self.w]
+        if options.grid_step % options.pixel_step:
+            raise ValueError("grid_step must be a multiple of pixel_step")
+        vv, uu = np.mgrid[0 : self.h : options.pixel_step, 0 : self.w : options.pixel_step]
         self._rays = np.stack([(uu - self.K[0, 2]) / self.K[0, 0], (vv - self.K[1, 2]) / self.K[1, 1]], -1)
         self._colour_map: tuple | None = None
+        q = options.grid_step // options.pixel_step
+        grid = self._rays[::q, ::q].reshape(-1, 2)
+        grid_rays = np.column_stack([grid, np.ones(len(grid))])  # camera frame, z = 1
+        self._grid_rays = grid_rays, 1.0 / np.linalg.norm(grid_rays, axis=1)  # and 1 / their length
 
     # ---- per frame -------------------------------------------------------------------------------------------
     def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[np.ndarray, list[int]]:
-        """(h, w) detection index per depth pixel (-1 none) after filtering and NMS, and the kept detections."""
+        """(h/p, w/p) detection index per depth pixel of the ``pixel_step`` grid (-1 none) after filtering and NMS,
+        and the kept detections."""
         o = self.options
         mask = dets.mask
         hc, wc = mask.shape
@@ -94,7 +100,7 @@ class InstanceMap:
                 continue
             kept.append(k)
         inside, colour_pixel = self._depth_to_colour(K_color, hc, wc)
-        values = np.zeros((self.h, self.w), dtype=np.uint8)
+        values = np.zeros(self._rays.shape[:2], dtype=np.uint8)
         values[inside] = mask.ravel()[colour_pixel]
         lut = np.full(256, -1, dtype=np.int64)
         for k in kept:
@@ -117,8 +123,9 @@ class InstanceMap:
         return ids, survivors
 
     def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> tuple[np.ndarray, np.ndarray]:
-        """(h, w) bool: depth pixels that fall in the colour image, and the flat colour pixel of each of them (the
-        cameras share the pose; only intrinsics differ). Kept for the next frame with the same camera."""
+        """(h/p, w/p) bool: depth pixels (of the ``pixel_step`` grid) that fall in the colour image, and the flat
+        colour pixel of each of them (the cameras share the pose; only intrinsics differ). Kept for the next frame
+        with the same camera."""
         key = (K_color.tobytes(), hc, wc)
         if self._colour_map is None or self._colour_map[0] != key:
             uu = np.round(K_color[0, 0] * self._rays[..., 0] + K_color[0, 2]).astype(np.int64)
@@ -127,73 +134,27 @@ class InstanceMap:
             self._colour_map = (key, inside, vv[inside] * wc + uu[inside])
         return self._colour_map[1], self._colour_map[2]
 
-    def _project_instances(self, depth: np.ndarray, world_to_cam: np.ndarray) -> np.ndarray:
-        """(h/s, w/s) visible instance index per grid cell (-1 none), z-buffered and checked against depth."""
+    def _visible_instances(self, depth: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """(h/s, w/s) instance seen at each grid cell (-1 none or no depth): the instance holding the voxel of the
+        surface the depth image saw there; failing that the voxel one in front of it, then one behind (sensor
+        noise; the voxel another view put the same surface into). What the instances look like from this camera,
+        z-buffered by the sensor itself, at a few lookups per cell whatever the instances hold."""
         o = self.options
         s = o.grid_step
-        gh, gw = (self.h + s - 1) // s, (self.w + s - 1) // s
-        ids = np.full(gh * gw, -1, dtype=np.int64)
-        if not self.instances:
-            return ids.reshape(gh, gw)
-        pts, owner = [], []
-        for index in np.nonzero(self._may_be_in_view(world_to_cam))[0]:
-            inst = self.instances[index]
-            pts.append(inst.cached(("centres",), lambda inst=inst: key_centres(inst.voxels, o.voxel_size)))
-            owner.append(np.full(len(inst.voxels), index))
-        if not pts:
-            return ids.reshape(gh, gw)
-        p = np.concatenate(pts) @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
-        own = np.concatenate(owner)
-        z = p[:, 2]
-        front = z > 0.1
-        p, own, z = p[front], own[front], z[front]
-        u = np.round(self.K[0, 0] * p[:, 0] / z + self.K[0, 2]).astype(np.int64)
-        v = np.round(self.K[1, 1] * p[:, 1] / z + self.K[1, 2]).astype(np.int64)
-        inside = (u >= 0) & (u < self.w) & (v >= 0) & (v < self.h)
-        u, v, z, own = u[inside], v[inside], z[inside], own[inside]
-        measured = depth[v, u]
-        # hidden behind what the sensor saw: not visible (no depth: keep, nothing to contradict it)
-        visible = (measured == 0) | (z < measured + max(2.5 * o.voxel_size, 0.03))
-        u, v, z, own = u[visible], v[visible], z[visible], own[visible]
-        # a voxel covers the cells of its footprint, not only its centre's: at 1 m a 2 cm voxel is 11 pixels wide,
-        # three cells, and centres alone covered a ninth of a near table (IoU 0.15 between consecutive frames)
-        reach = np.clip(np.round(0.5 * o.voxel_size * self.K[0, 0] / (z * s)), 0, MAX_SPLAT).astype(np.int64)
-        cu, cv = u // s, v // s
-        cells, zs, owners = [cv * gw + cu], [z], [own]
-        reaching = [np.nonzero(reach >= r)[0] for r in range(MAX_SPLAT + 1)]
-        for dv in range(-MAX_SPLAT, MAX_SPLAT + 1):
-            for du in range(-MAX_SPLAT, MAX_SPLAT + 1):
-                sel = reaching[max(abs(du), abs(dv))]
-                if (du == 0 and dv == 0) or not len(sel):
-                    continue
-                nu, nv = cu[sel] + du, cv[sel] + dv
-                ok = (nu >= 0) & (nu < gw) & (nv >= 0) & (nv < gh)
-                cells.append((nv * gw + nu)[ok])
-                zs.append(z[sel][ok])
-                owners.append(own[sel][ok])
-        cell, z, own = np.concatenate(cells), np.concatenate(zs), np.concatenate(owners)
-        # per cell the nearest voxel's instance, ties by instance index (a z-buffer: minima, no sort)
-        nearest = np.full(gh * gw, np.inf)
-        np.minimum.at(nearest, cell, z)
-        front = z == nearest[cell]
-        none = np.iinfo(np.int64).max
-        first = np.full(gh * gw, none, dtype=np.int64)
-        np.minimum.at(first, cell[front], own[front])
-        ids[first < none] = first[first < none]
-        return ids.reshape(gh, gw)
-
-    def _may_be_in_view(self, world_to_cam: np.ndarray) -> np.ndarray:
-        """(instances,) bool: False only where the box around an instance's voxel centres lies wholly behind the
-        camera's near plane or wholly past one side of the image (then no voxel of it would be projected), with a
-        pixel's margin."""
-        box = np.stack([inst.voxel_bounds() for inst in self.instances])
-        box = (box + 0.5) * self.options.voxel_size  # (n, 2, 3): lowest and highest centre
-        corners = np.stack([box[:, (k >> a) & 1, a] for k in range(8) for a in range(3)], -1).reshape(-1, 8, 3)
-        x, y, z = np.moveaxis(corners @ world_to_cam[:3, :3].T + world_to_cam[:3, 3], -1, 0)
-        (fx, _, cx), (_, fy, cy) = self.K[0], self.K[1]
-        outside = (z <= 0.1, fx * x + (cx + 1.5) * z < 0, fy * y + (cy + 1.5) * z < 0,
-                   fx * x + (cx - self.w - 1.5) * z > 0, fy * y + (cy - self.h - 1.5) * z > 0)  # fmt: skip
-        return ~np.any([side.all(axis=1) for side in outside], axis=0)
+        z = depth[::s, ::s].astype(np.float64)
+        ids = np.full(z.shape, -1, dtype=np.int64)
+        seen = z > 0
+        if not len(self.owners) or not seen.any():
+            return ids
+        rays, inverse_length = (a[seen.ravel()] for a in self._grid_rays)
+        offsets = np.array([0.0, -o.voxel_size, o.voxel_size])  # along the ray, in this order of preference
+        cam = rays[None] * (z[seen][None] + offsets[:, None] * inverse_length[None])[..., None]  # (3, cells, 3)
+        owner = self.owners.lowest(voxel_keys(cam.reshape(-1, 3) @ pose[:3, :3].T + pose[:3, 3], o.voxel_size))
+        owner = owner.reshape(3, -1)
+        held = owner >= 0
+        found = np.where(held.any(axis=0), owner[np.argmax(held, axis=0), np.arange(owner.shape[1])], -1)
+        ids[seen] = found
+        return ids
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
                   K_color: np.ndarray) -> None:  # fmt: skip
@@ -203,10 +164,10 @@ class InstanceMap:
         det_ids, kept = self._masks_at_depth(dets, K_color)
         if not kept:
             return
-        world_to_cam = np.linalg.inv(pose)
-        inst_grid = self._project_instances(depth, world_to_cam)
+        inst_grid = self._visible_instances(depth, pose)
         s = o.grid_step
-        det_grid = det_ids[::s, ::s]
+        q = s // o.pixel_step
+        det_grid = np.where(depth[::s, ::s] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
         index_of = {k: i for i, k in enumerate(kept)}
         lut = np.full(len(dets.detections) + 1, -1, dtype=np.int64)
         for k, i in index_of.items():
@@ -214,22 +175,19 @@ class InstanceMap:
         det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
         iou = iou_matrix(det_compact, inst_grid, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
-        flat_ids, flat_depth = det_ids.ravel(), depth.ravel()
-        measured = np.nonzero((flat_ids >= 0) & (flat_depth > 0))[0]  # row-major, as a boolean mask selects
-        measured = measured[np.argsort(flat_ids[measured], kind="stable")]
-        starts = np.searchsorted(flat_ids[measured], kept), np.searchsorted(flat_ids[measured], kept, side="right")
-        flat_rays = self._rays.reshape(-1, 2)
+        p = o.pixel_step
+        flat_ids, flat_depth = det_ids.ravel(), depth[::p, ::p].ravel()
+        measured = np.nonzero((flat_ids >= 0) & (flat_depth > 0))[0]
+        det = lut[flat_ids[measured]]
+        z = flat_depth[measured].astype(np.float64)
+        measured, det, z = _largest_depth_clusters(measured, det, z, o.depth_gap)  # sorted by detection
+        cam = np.column_stack([self._rays.reshape(-1, 2)[measured] * z[:, None], z])
+        keys_all = voxel_keys(cam @ pose[:3, :3].T + pose[:3, 3], o.voxel_size)
+        bounds = np.searchsorted(det, np.arange(len(kept) + 1))
         for i, k in enumerate(kept):
-            pixels = measured[starts[0][i] : starts[1][i]]  # the detection's pixels with a depth, row-major
-            if len(pixels) < 10:
+            keys = keys_all[bounds[i] : bounds[i + 1]]
+            if len(keys) * p * p < o.min_depth_pixels:
                 continue
-            z = flat_depth[pixels].astype(np.float64)
-            keep = _largest_depth_cluster(z, o.depth_gap)
-            rays = flat_rays[pixels[keep]]
-            zc = z[keep]
-            cam = np.column_stack([rays * zc[:, None], zc])
-            world = cam @ pose[:3, :3].T + pose[:3, 3]
-            keys = voxel_keys(world, o.voxel_size)
             if matches[i] >= 0:
                 inst = self.instances[matches[i]]
                 self.stats.matched += 1
@@ -237,7 +195,7 @@ class InstanceMap:
                 inst = Instance(len(self.instances))
                 self.instances.append(inst)
                 self.stats.created += 1
-            inst.add_voxels(keys)
+            self.owners.add(inst.add_voxels(keys), inst.id)
             inst.frames.add(frame_index)
             inst.detections += 1
             for phrase, score in dets.detections[k].labels.items():
@@ -267,17 +225,24 @@ class InstanceMap:
         return kept
 
 
-def _largest_depth_cluster(z: np.ndarray, gap: float) -> np.ndarray:
-    """Boolean mask of the depths in the largest run of sorted depths without a gap wider than ``gap``."""
-    order = np.argsort(z)
-    zs = z[order]
-    breaks = np.nonzero(np.diff(zs) > gap)[0]
-    starts = np.concatenate([[0], breaks + 1])
-    ends = np.concatenate([breaks + 1, [len(zs)]])
-    best = int(np.argmax(ends - starts))
-    keep = np.zeros(len(z), dtype=bool)
-    keep[order[starts[best] : ends[best]]] = True
-    return keep
+def _largest_depth_clusters(pixels: np.ndarray, det: np.ndarray, z: np.ndarray, gap: float) -> tuple:
+    """Each detection's pixels in the largest run of its sorted depths without a gap wider than ``gap`` (the
+    nearest such run on a tie): (pixels, det, z) of those, sorted by detection, then depth. All (n,)."""
+    order = np.lexsort((z, det))
+    pixels, det, z = pixels[order], det[order], z[order]
+    if not len(z):
+        return pixels, det, z
+    new_run = np.concatenate([[True], (np.diff(det) != 0) | (np.diff(z) > gap)])
+    run = np.cumsum(new_run) - 1
+    starts = np.nonzero(new_run)[0]
+    size = np.diff(np.append(starts, len(z)))
+    run_det = det[starts]
+    by_size = np.lexsort((np.arange(len(starts)), -size, run_det))  # per detection: largest first, then nearest
+    first = np.concatenate([[True], np.diff(run_det[by_size]) != 0])
+    best = np.zeros(len(starts), dtype=bool)
+    best[by_size[first]] = True
+    keep = best[run]
+    return pixels[keep], det[keep], z[keep]
 
 
 def _box_iou(a, b) -> float:

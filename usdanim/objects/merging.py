@@ -54,8 +54,9 @@ def fragment_of(o: InstanceOptions, a: Instance, b: Instance) -> bool:
 
 def merge_while(items: list[Instance], joins: Callable[[Instance, Instance], bool]) -> None:
     """Merge, largest first, every pair of ``items`` (in place) that ``joins(larger, smaller)`` says are one, till
-    none is left. A pair found apart is not asked again while neither has changed (a merge changes one instance
-    only, so each pass after a merge asks about that one's pairs, not all of them again)."""
+    none is left. ``joins`` is asked only about pairs whose voxels' boxes meet (both callers' tests need their
+    cores' boxes to meet), and a pair found apart is not asked again while neither has changed (a merge changes
+    one instance only, so each pass after a merge asks about that one's pairs, not all of them again)."""
     found_apart: set[tuple[int, int, int, int]] = set()
 
     def joined(a: Instance, b: Instance) -> bool:
@@ -71,8 +72,12 @@ def merge_while(items: list[Instance], joins: Callable[[Instance, Instance], boo
     while merged:
         merged = False
         items.sort(key=lambda i: -len(i.voxels))
+        box = np.stack([i.voxel_bounds() for i in items]) if items else np.zeros((0, 2, 3), dtype=np.int64)
         for a_index, a in enumerate(items):
-            b_index = next((k for k in range(a_index + 1, len(items)) if joined(a, items[k])), None)
+            lo, hi = box[a_index + 1 :, 0], box[a_index + 1 :, 1]
+            meet = np.all(lo <= box[a_index, 1], axis=1) & np.all(hi >= box[a_index, 0], axis=1)
+            b_index = next((a_index + 1 + int(k) for k in np.nonzero(meet)[0] if joined(a, items[a_index + 1 + k])),
+                           None)  # fmt: skip
             if b_index is not None:
                 absorb(a, items.pop(b_index))
                 merged = True
