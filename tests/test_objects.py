@@ -273,3 +273,19 @@ def test_a_face_proud_of_its_wall_plane_is_not_room_structure():
     got = structure_faces([wall, top, floor], face_plane, centroids, 0.015)
     assert got.tolist() == [True, True, True, False, False, False, False, True]
     assert not structure_faces([], face_plane, centroids, 0.015).any()
+
+
+def test_each_detection_keeps_its_largest_run_of_depths_not_what_its_mask_edge_spills_onto():
+    """A mask's pixels at the object's depth and a few at the wall 1 m behind (its edge spilling over): only the
+    object's run is kept, per detection, and of two runs as large the nearer (pixels interleaved as a row-major
+    image gives them)."""
+    from usdanim.objects.instances import _largest_depth_clusters
+
+    det = np.array([0, 1, 0, 0, 1, 0, 1, 0, 1, 1])
+    z = np.array([1.0, 2.0, 1.02, 2.0, 3.0, 1.05, 2.05, 1.01, 3.03, 3.1])  # 0: 4 at 1 m, 1 at 2; 1: 2 at 2, 3 at 3
+    pixels = np.arange(10) * 7
+    kept, kept_det, kept_z = _largest_depth_clusters(pixels, det, z, 0.15)
+    assert kept[kept_det == 0].tolist() == [0, 49, 14, 35]  # by depth: 1.0, 1.01, 1.02, 1.05
+    assert sorted(kept[kept_det == 1].tolist()) == [28, 56, 63]
+    tie_det, tie_z = np.array([0, 0, 0, 0]), np.array([2.0, 1.0, 2.05, 1.02])
+    assert _largest_depth_clusters(np.arange(4), tie_det, tie_z, 0.15)[0].tolist() == [1, 3]
