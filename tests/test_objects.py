@@ -58,37 +58,86 @@ def test_an_instance_is_seen_over_its_whole_footprint_and_not_behind_what_hides_
     board = np.stack([*np.meshgrid(g, g), np.full((len(g), len(g)), distance)], -1).reshape(-1, 3)
     keys = np.unique(voxel_keys(board, 0.02))
     imap.instances = [Instance(0, keys)]
-    imap.owners.add(keys, 0)
+    imap.owners.update(keys, np.ones(len(keys), dtype=np.int64), 0)
     v, u = np.mgrid[0:480, 0:640]
     x, y = (u - 320) / 577.0 * distance, (v - 240) / 577.0 * distance
     on_board = (np.abs(x) < 0.2) & (np.abs(y) < 0.2)
     hidden = on_board & (x < 0)  # the board's left half behind a box 30 cm nearer
     depth = np.where(on_board, distance, 0.0).astype(np.float32)
     depth[hidden] = distance - 0.3
-    seen = imap._visible_instances(depth, np.eye(4)) == 0
+    cells, instances = imap._visible_instances(depth, np.eye(4))
+    seen = np.zeros(120 * 160, dtype=bool)
+    seen[cells[instances == 0]] = True
+    seen = seen.reshape(120, 160)
     truth = (on_board & ~hidden)[::4, ::4]
     assert (seen & truth).sum() / (seen | truth).sum() > 0.9  # the rest: a voxel's width at the board's edges
     assert not (seen & hidden[::4, ::4]).any()
 
 
-def test_voxel_owners_answer_the_lowest_instance_holding_each_voxel_as_a_dictionary_would():
-    """The instance map's hash table against a plain dict, over 200 batches that make it grow 16x: every key held
-    answers its lowest owner, every other key -1."""
-    from usdanim.objects.voxel_owners import VoxelOwners
+def test_voxel_owners_keep_the_instances_that_saw_each_voxel_most_as_a_dictionary_would():
+    """The instance map's hash table against a plain dict, over 400 detections of 30 instances that make it grow
+    16x: each voxel keeps the (up to) four instances whose detections saw it most often (a newcomer displaces the
+    least seen only by having seen it more), and a key no instance holds has none."""
+    from usdanim.objects.voxel_owners import OWNERS, VoxelOwners
 
     rng = np.random.default_rng(3)
-    owners, reference = VoxelOwners(bits=10), {}
-    pool = rng.integers(0, 1 << 62, 30_000)
-    for _ in range(200):
-        owner = int(rng.integers(0, 50))
-        keys = np.unique(rng.choice(pool, int(rng.integers(1, 400))))
-        owners.add(keys, owner)
+    owners, reference, seen = VoxelOwners(bits=10), {}, {}
+    pool = rng.integers(0, 1 << 62, 20_000)
+    for _ in range(400):
+        instance = int(rng.integers(0, 30))
+        keys = np.unique(rng.choice(pool[: int(rng.integers(2_000, 20_000))], int(rng.integers(1, 400))))
+        counts = []
         for k in keys.tolist():
-            reference[k] = min(reference.get(k, owner), owner)
+            count = seen[instance, k] = seen.get((instance, k), 0) + 1
+            counts.append(count)
+            held = reference.setdefault(k, [])
+            mine = [c for c, (o, _) in enumerate(held) if o == instance]
+            if mine:
+                held[mine[0]] = (instance, count)
+            elif len(held) < OWNERS:
+                held.append((instance, count))
+            else:
+                least = min(range(OWNERS), key=lambda c: held[c][1])
+                if count > held[least][1]:
+                    held[least] = (instance, count)
+        owners.update(keys, np.array(counts), instance)
     queries = np.concatenate([pool, rng.integers(0, 1 << 62, 5_000)])
-    expected = np.array([reference.get(k, -1) for k in queries.tolist()])
+    got = owners.owners(queries)
+    expected = [sorted(o for o, _ in reference.get(k, [])) for k in queries.tolist()]
     assert len(owners) == len(reference) > 16 * 512
-    assert np.array_equal(owners.lowest(queries), expected)
+    assert [sorted(row[row >= 0].tolist()) for row in got] == expected
+    assert sum(len(h) == OWNERS for h in reference.values()) > 1000  # full voxels, where the least seen went
+
+
+def test_a_vase_the_tables_masks_bled_onto_is_seen_as_the_vase():
+    """The table, seen first, took the vase's voxels in a few detections that bled onto it; the vase's own
+    detections saw them more often, so a later frame sees the vase there, and its detection joins the vase
+    (owned by the first instance to hold them, the vase became a new instance in every frame)."""
+    from usdanim.objects.instances import InstanceMap
+    from usdanim.scan.detections import Detection, FrameDetections
+
+    K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
+    imap = InstanceMap(K, (480, 640))
+    v, u = np.mgrid[0:480, 0:640]
+    vase = (np.abs(u - 320) < 40) & (np.abs(v - 240) < 60)
+    table = (v > 300) & ~vase
+    depth = np.where(vase, 1.9, np.where(v > 300, 2.0, 0.0)).astype(np.float32)  # one depth run with the table
+
+    def frame(*parts):
+        mask = np.zeros((480, 640), dtype=np.uint8)
+        found = []
+        for value, (label, where) in enumerate(parts, 1):
+            mask[where] = value
+            rows, cols = np.nonzero(where)
+            found.append(Detection(value, {label: 0.9}, (cols.min(), rows.min(), cols.max() + 1, rows.max() + 1)))
+        return FrameDetections(mask, found)
+
+    for k in range(3):  # the table's mask spills over the vase
+        imap.integrate(k, depth, np.eye(4), frame(("table", table | vase)), K)
+    for k in range(3, 9):
+        imap.integrate(k, depth, np.eye(4), frame(("table", table), ("vase", vase)), K)
+    assert len(imap.instances) == 2
+    assert imap.instances[1].label == "vase" and imap.instances[1].detections == 6
 
 
 def test_a_fragment_seen_once_merges_with_what_it_is_not_with_what_bled_onto_it():

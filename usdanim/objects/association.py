@@ -12,12 +12,20 @@ def iou_matrix(det_ids: np.ndarray, inst_ids: np.ndarray, n_det: int, n_inst: in
     det_ids: (h, w) int, detection index 0..n_det-1 per pixel, -1 none (detections are disjoint in the mask PNG).
     inst_ids: (h, w) int, visible instance 0..n_inst-1 per pixel after z-buffering, -1 none.
     """
-    d = det_ids.ravel().astype(np.int64) + 1
-    i = inst_ids.ravel().astype(np.int64) + 1
-    joint = np.bincount(d * (n_inst + 1) + i, minlength=(n_det + 1) * (n_inst + 1)).reshape(n_det + 1, n_inst + 1)
-    area_d = joint.sum(axis=1)[1:]
-    area_i = joint.sum(axis=0)[1:]
-    inter = joint[1:, 1:].astype(np.float64)
+    cells = np.flatnonzero(inst_ids >= 0)
+    return iou_with_overlaps(det_ids, cells, inst_ids.ravel()[cells], n_det, n_inst)
+
+
+def iou_with_overlaps(det_ids: np.ndarray, cells: np.ndarray, insts: np.ndarray, n_det: int,
+                      n_inst: int) -> np.ndarray:  # fmt: skip
+    """(n_det, n_inst) mask IoU where instances may share pixels: det_ids as for ``iou_matrix``; instance
+    ``insts[k]`` is seen at flat pixel ``cells[k]``, (m,) pairs, each at most once. Three ``bincount``s."""
+    d = det_ids.ravel().astype(np.int64)
+    area_d = np.bincount(d[d >= 0], minlength=n_det)[:n_det]
+    area_i = np.bincount(insts, minlength=n_inst)[:n_inst]
+    on = d[cells]
+    both = on >= 0
+    inter = np.bincount(on[both] * n_inst + insts[both], minlength=n_det * n_inst).reshape(n_det, n_inst)
     union = area_d[:, None] + area_i[None, :] - inter
     return np.where(union > 0, inter / np.maximum(union, 1), 0.0)
 

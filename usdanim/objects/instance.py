@@ -30,9 +30,9 @@ class Instance:
             object.__setattr__(self, "version", getattr(self, "version", 0) + 1)
         object.__setattr__(self, name, value)
 
-    def add_voxels(self, keys: np.ndarray) -> np.ndarray:
+    def add_voxels(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One detection's voxel keys: each voxel's count goes up by one, new voxels come in at count one; returns
-        the new ones (sorted)."""
+        the detection's unique keys (sorted) and their counts now."""
         keys = np.unique(keys)
         at = np.searchsorted(self.voxels, keys)
         present = at < len(self.voxels)
@@ -41,7 +41,7 @@ class Instance:
         counts[at[present]] += 1
         self.voxels = np.insert(self.voxels, at[~present], keys[~present])
         self.counts = np.insert(counts, at[~present], 1)
-        return keys[~present]
+        return keys, self.counts[np.searchsorted(self.voxels, keys)]
 
     def cached(self, key: tuple, make: Callable[[], object]):
         """``make()``, computed once per state of the instance (its voxels, counts and detections) and ``key``."""

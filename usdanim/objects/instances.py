@@ -1,7 +1,7 @@
 """3D object instances fused from per-frame 2D detections (the report's InstanceMap, after FM-Fusion).
 
-Per frame: drop tiny masks and boxes over 90 % of the image; NMS with smaller masks first; look up which instance
-holds the voxel of each cell's depth (the frame's view of the instances, z-buffered by the sensor itself);
+Per frame: drop tiny masks and boxes over 90 % of the image; NMS with smaller masks first; look up which instances
+hold the voxel of each cell's depth (the frame's view of the instances, z-buffered by the sensor itself);
 associate detections to instances by mask IoU (one detection per instance, highest IoU wins); integrate each
 detection's depth points, voxelised, into its instance; fuse label scores into a probability vector over the
 normalised vocabulary. After the sequence: merge instances that overlap in 3D with compatible labels, and those
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..scan.detections import FrameDetections
-from .association import assign, iou_matrix
+from .association import assign, iou_with_overlaps
 from .instance import Instance, key_centres, voxel_keys
 from .labels import is_structure, normalize
 from .merging import merge
@@ -63,7 +63,7 @@ class InstanceMap:
         self.h, self.w = depth_shape
         self.options = options
         self.instances: list[Instance] = []
-        self.owners = VoxelOwners()  # voxel key -> instances holding it, for ``_visible_instances``
+        self.owners = VoxelOwners()  # voxel key -> the instances that saw it most, for ``_visible_instances``
         self.frames = 0
         self.stats = FrameStats()
         if options.grid_step % options.pixel_step:
@@ -134,27 +134,27 @@ class InstanceMap:
             self._colour_map = (key, inside, vv[inside] * wc + uu[inside])
         return self._colour_map[1], self._colour_map[2]
 
-    def _visible_instances(self, depth: np.ndarray, pose: np.ndarray) -> np.ndarray:
-        """(h/s, w/s) instance seen at each grid cell (-1 none or no depth): the instance holding the voxel of the
-        surface the depth image saw there; failing that the voxel one in front of it, then one behind (sensor
-        noise; the voxel another view put the same surface into). What the instances look like from this camera,
-        z-buffered by the sensor itself, at a few lookups per cell whatever the instances hold."""
+    def _visible_instances(self, depth: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The instances seen at the cells of the (h/s, w/s) grid: (cells, instances), (m,) pairs, flat row-major
+        cell indices. At each cell with a depth, every instance holding the voxel of the surface the sensor saw
+        there; failing that the voxel one in front of it, then one behind (sensor noise; the voxel another view
+        put the same surface into). The sensor's depth is the z-buffer, and the cost is a few lookups per cell
+        whatever the instances hold."""
         o = self.options
         s = o.grid_step
-        z = depth[::s, ::s].astype(np.float64)
-        ids = np.full(z.shape, -1, dtype=np.int64)
-        seen = z > 0
-        if not len(self.owners) or not seen.any():
-            return ids
-        rays, inverse_length = (a[seen.ravel()] for a in self._grid_rays)
+        z = depth[::s, ::s].astype(np.float64).ravel()
+        seen = np.flatnonzero(z > 0)
+        if not len(self.owners) or not len(seen):
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        rays, inverse_length = (a[seen] for a in self._grid_rays)
         offsets = np.array([0.0, -o.voxel_size, o.voxel_size])  # along the ray, in this order of preference
         cam = rays[None] * (z[seen][None] + offsets[:, None] * inverse_length[None])[..., None]  # (3, cells, 3)
-        owner = self.owners.lowest(voxel_keys(cam.reshape(-1, 3) @ pose[:3, :3].T + pose[:3, 3], o.voxel_size))
-        owner = owner.reshape(3, -1)
-        held = owner >= 0
-        found = np.where(held.any(axis=0), owner[np.argmax(held, axis=0), np.arange(owner.shape[1])], -1)
-        ids[seen] = found
-        return ids
+        keys = voxel_keys(cam.reshape(-1, 3) @ pose[:3, :3].T + pose[:3, 3], o.voxel_size)
+        owners = self.owners.owners(keys).reshape(3, len(seen), -1)
+        held = (owners >= 0).any(axis=2)
+        chosen = owners[np.argmax(held, axis=0), np.arange(len(seen))]  # (cells, OWNERS): first offset held
+        row, column = np.nonzero(chosen >= 0)
+        return seen[row], chosen[row, column]
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
                   K_color: np.ndarray) -> None:  # fmt: skip
@@ -164,7 +164,7 @@ class InstanceMap:
         det_ids, kept = self._masks_at_depth(dets, K_color)
         if not kept:
             return
-        inst_grid = self._visible_instances(depth, pose)
+        seen = self._visible_instances(depth, pose)
         s = o.grid_step
         q = s // o.pixel_step
         det_grid = np.where(depth[::s, ::s] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
@@ -173,7 +173,7 @@ class InstanceMap:
         for k, i in index_of.items():
             lut[k] = i
         det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
-        iou = iou_matrix(det_compact, inst_grid, len(kept), len(self.instances))
+        iou = iou_with_overlaps(det_compact, *seen, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
         p = o.pixel_step
         flat_ids, flat_depth = det_ids.ravel(), depth[::p, ::p].ravel()
@@ -195,7 +195,7 @@ class InstanceMap:
                 inst = Instance(len(self.instances))
                 self.instances.append(inst)
                 self.stats.created += 1
-            self.owners.add(inst.add_voxels(keys), inst.id)
+            self.owners.update(*inst.add_voxels(keys), inst.id)
             inst.frames.add(frame_index)
             inst.detections += 1
             for phrase, score in dets.detections[k].labels.items():
