@@ -57,6 +57,35 @@ def test_convex_pieces_are_convex_cover_the_proxy_and_repeat():
     assert [p.vertices.tolist() for p in first.pieces] == [p.vertices.tolist() for p in again.pieces]
 
 
+def test_a_crash_in_coacd_costs_the_pieces_not_the_build(monkeypatch):
+    """CoACD crashes on some proxies (a segmentation fault on a lamp's): where it dies on the proxy as it is, its
+    own remeshing gives the pieces; where it dies on that too, the proxy's hull is the one piece. The process
+    goes on either way and says at which concavity it crashed."""
+    import os
+    import signal
+
+    from usdanim.proxies import convex
+
+    real = convex._coacd
+
+    def crashing(vertices, faces, options):
+        if options["preprocess_mode"] == "off" or crash_always:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return real(vertices, faces, options)
+
+    monkeypatch.setattr(convex, "_coacd", crashing)
+    table = _table()
+    crash_always = False
+    remeshed = convex.convex_pieces(table)
+    assert remeshed.crashed == (0.05,) and 2 <= len(remeshed.pieces) <= convex.REMESHED_HULLS
+    assert remeshed.iou > 0.6
+    crash_always = True
+    hull = convex.convex_pieces(table)
+    assert hull.crashed == (0.05,) and len(hull.pieces) == 1
+    table_volume = 1.0 * 0.04 * 0.6 + 4 * 0.06 * 0.06 * 0.7
+    assert hull.iou == pytest.approx(table_volume / (1.0 * 0.741 * 0.6), rel=0.02)  # the box round the table
+
+
 @pytest.mark.slow
 def test_dynamic_objects_build_convex_bodies_that_hold_spheres(synth_scan, built_scene, tmp_path):
     """``build --dynamic-objects``: every object also gets a convex decomposition (one mesh, a GeomSubset per

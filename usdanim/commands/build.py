@@ -157,9 +157,14 @@ def convex_bodies(proxies: dict[str, Proxy]) -> dict[str, ConvexPieces]:
     out = {name: convex_pieces(proxies[name].mesh) for name in track(sorted(proxies), "build: convex pieces")}
     if out:
         ious = [c.iou for c in out.values()]
-        info(f"build: {sum(len(c.pieces) for c in out.values())} convex pieces for {len(out)} objects, volume IoU "
-             f"against the proxies mean {np.mean(ious):.3f} (lowest {min(ious):.3f}), "
-             f"{sum(c.seconds for c in out.values()):.1f} s")  # fmt: skip
+        crashed = [f"{name} at concavity {', '.join(f'{c:g}' for c in c.crashed)}"
+                   for name, c in out.items() if c.crashed]  # fmt: skip
+        info(
+            f"build: {sum(len(c.pieces) for c in out.values())} convex pieces for {len(out)} objects, volume IoU "
+            f"against the proxies mean {np.mean(ious):.3f} (lowest {min(ious):.3f}), "
+            f"{sum(c.seconds for c in out.values()):.1f} s"
+            + (f"; CoACD crashed on {'; '.join(crashed)} (docs/proxies.md: what was done instead)" if crashed else "")
+        )
     return out
 
 
