@@ -146,16 +146,11 @@ def _silhouette(depth: np.ndarray, scale: float) -> np.ndarray:
     over the depth noise's growth), or next to one without depth (0)."""
     d = depth.astype(np.float32) / scale
     out = np.zeros(d.shape, dtype=bool)
-    for axis in (0, 1):
-        a = np.take(d, np.arange(d.shape[axis] - 1), axis=axis)
-        b = np.take(d, np.arange(1, d.shape[axis]), axis=axis)
+    for a, b, lo, hi in ((d[:-1], d[1:], out[:-1], out[1:]), (d[:, :-1], d[:, 1:], out[:, :-1], out[:, 1:])):
         far = np.maximum(a, b)
         edge = (np.abs(a - b) > SILHOUETTE_JUMP + SILHOUETTE_GROWTH * far * far) | (a == 0) | (b == 0)
-        lo = [slice(None)] * 2
-        hi = [slice(None)] * 2
-        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
-        out[tuple(lo)] |= edge
-        out[tuple(hi)] |= edge
+        lo |= edge  # views into out: both pixels of a jump are on the silhouette
+        hi |= edge
     return out
 
 
