@@ -2,7 +2,7 @@
 
     python bench/bench_instances.py
 
-Ours: one ``bincount`` over the two id images (detections, z-buffered instances). Baseline: the straightforward
+Ours: three ``bincount``s over the two id images (detections, z-buffered instances). Baseline: the straightforward
 per-pair loop of the report's code, a full-image mask per detection × instance. Same inputs; the assignments are
 checked identical. Goal: ≥ 20× faster.
 """
