@@ -338,3 +338,28 @@ def test_each_detection_keeps_its_largest_run_of_depths_not_what_its_mask_edge_s
     assert sorted(kept[kept_det == 1].tolist()) == [28, 56, 63]
     tie_det, tie_z = np.array([0, 0, 0, 0]), np.array([2.0, 1.0, 2.05, 1.02])
     assert _largest_depth_clusters(np.arange(4), tie_det, tie_z, 0.15)[0].tolist() == [1, 3]
+
+
+@pytest.mark.parametrize("voxel", [0.01, 0.02])
+def test_a_detection_far_away_fills_every_voxel_its_pixels_fall_in(voxel):
+    """A detection's voxels come from every 2nd depth pixel only where a voxel at 5 m is 2 pixels wide (2 cm);
+    at 1 cm (1.2 pixels there) from every pixel: a board 4.5 m away gets each voxel its pixels fall in but for a
+    sliver at its edges (from every 2nd pixel at 1 cm: 40 % of them)."""
+    from usdanim.objects.instances import InstanceMap, InstanceOptions, voxel_keys
+    from usdanim.scan.detections import Detection, FrameDetections
+
+    K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
+    imap = InstanceMap(K, (480, 640), InstanceOptions(voxel_size=voxel))
+    v, u = np.mgrid[0:480, 0:640]
+    board = (np.abs(u - 320) < 60) & (np.abs(v - 240) < 60)
+    depth = np.where(board, 4.5 + 0.002 * (u - 320) / 60, 0.0).astype(np.float32)  # turned a little
+    mask = board.astype(np.uint8)
+    imap.integrate(
+        0, depth, np.eye(4), FrameDetections(mask, (Detection(1, {"picture": 0.9}, (260, 180, 380, 300)),)), K
+    )
+    z = depth[board].astype(np.float64)
+    points = np.column_stack([(u[board] - 320) / 577.0 * z, (v[board] - 240) / 577.0 * z, z])
+    every = np.unique(voxel_keys(points, voxel))
+    got = imap.instances[0].voxels
+    assert np.isin(got, every).all()
+    assert len(got) / len(every) > (0.999 if voxel < 0.02 else 0.93)

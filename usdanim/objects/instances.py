@@ -32,7 +32,10 @@ class InstanceOptions:
     nms_iou: float = 0.5
     match_iou: float = 0.25
     grid_step: int = 4  # association at 1/step of the depth resolution
-    pixel_step: int = 2  # a detection's voxels from every step-th depth pixel (a 2 cm voxel is 2 pixels at 5 m)
+    # a detection's voxels from every step-th depth pixel where a voxel at ``reach`` m is that many pixels wide
+    # (2 cm at 5 m: 2.3 pixels at 577 px focal length), else from every pixel (a 1 cm voxel there is 1.2)
+    pixel_step: int = 2
+    reach: float = 5.0
     min_depth_pixels: int = 10  # a detection with fewer pixels with a depth (at depth resolution) adds nothing
     depth_gap: float = 0.15  # metres: a mask's depths split at gaps wider than this; the largest part is kept
     merge_overlap: float = 0.3  # shared voxels / the smaller instance's voxels, with compatible labels
@@ -66,12 +69,14 @@ class InstanceMap:
         self.owners = VoxelOwners()  # voxel key -> the instances that saw it most, for ``_visible_instances``
         self.frames = 0
         self.stats = FrameStats()
-        if options.grid_step % options.pixel_step:
+        wide = options.voxel_size * self.K[0, 0] / options.reach >= options.pixel_step
+        self.pixel_step = p = options.pixel_step if wide else 1
+        if options.grid_step % p:
             raise ValueError("grid_step must be a multiple of pixel_step")
-        vv, uu = np.mgrid[0 : self.h : options.pixel_step, 0 : self.w : options.pixel_step]
+        vv, uu = np.mgrid[0 : self.h : p, 0 : self.w : p]
         self._rays = np.stack([(uu - self.K[0, 2]) / self.K[0, 0], (vv - self.K[1, 2]) / self.K[1, 1]], -1)
         self._colour_map: tuple | None = None
-        q = options.grid_step // options.pixel_step
+        q = options.grid_step // p
         grid = self._rays[::q, ::q].reshape(-1, 2)
         grid_rays = np.column_stack([grid, np.ones(len(grid))])  # camera frame, z = 1
         self._grid_rays = grid_rays, 1.0 / np.linalg.norm(grid_rays, axis=1)  # and 1 / their length
@@ -166,7 +171,7 @@ class InstanceMap:
             return
         seen = self._visible_instances(depth, pose)
         s = o.grid_step
-        q = s // o.pixel_step
+        q = s // self.pixel_step
         det_grid = np.where(depth[::s, ::s] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
         index_of = {k: i for i, k in enumerate(kept)}
         lut = np.full(len(dets.detections) + 1, -1, dtype=np.int64)
@@ -175,7 +180,7 @@ class InstanceMap:
         det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
         iou = iou_with_overlaps(det_compact, *seen, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
-        p = o.pixel_step
+        p = self.pixel_step
         flat_ids, flat_depth = det_ids.ravel(), depth[::p, ::p].ravel()
         measured = np.nonzero((flat_ids >= 0) & (flat_depth > 0))[0]
         det = lut[flat_ids[measured]]
