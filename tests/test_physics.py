@@ -77,11 +77,11 @@ def test_a_crash_in_coacd_costs_the_pieces_not_the_build(monkeypatch):
     table = _table()
     crash_always = False
     remeshed = convex.convex_pieces(table)
-    assert remeshed.crashed == (0.05,) and 2 <= len(remeshed.pieces) <= convex.REMESHED_HULLS
+    assert remeshed.crashed == 0.05 and 2 <= len(remeshed.pieces) <= convex.REMESHED_HULLS
     assert remeshed.iou > 0.6
     crash_always = True
     hull = convex.convex_pieces(table)
-    assert hull.crashed == (0.05,) and len(hull.pieces) == 1
+    assert hull.crashed == 0.05 and len(hull.pieces) == 1
     table_volume = 1.0 * 0.04 * 0.6 + 4 * 0.06 * 0.06 * 0.7
     assert hull.iou == pytest.approx(table_volume / (1.0 * 0.741 * 0.6), rel=0.02)  # the box round the table
 

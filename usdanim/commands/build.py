@@ -157,8 +157,7 @@ def convex_bodies(proxies: dict[str, Proxy]) -> dict[str, ConvexPieces]:
     out = {name: convex_pieces(proxies[name].mesh) for name in track(sorted(proxies), "build: convex pieces")}
     if out:
         ious = [c.iou for c in out.values()]
-        crashed = [f"{name} at concavity {', '.join(f'{c:g}' for c in c.crashed)}"
-                   for name, c in out.items() if c.crashed]  # fmt: skip
+        crashed = [f"{name} at concavity {c.crashed:g}" for name, c in out.items() if c.crashed is not None]
         info(
             f"build: {sum(len(c.pieces) for c in out.values())} convex pieces for {len(out)} objects, volume IoU "
             f"against the proxies mean {np.mean(ious):.3f} (lowest {min(ious):.3f}), "

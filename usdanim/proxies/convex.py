@@ -18,6 +18,7 @@ import manifold3d as m3
 import numpy as np
 
 from ..geometry import TriMesh
+from .facet_fit import manifold_to_mesh
 
 CONCAVITIES = (0.05, 0.025)  # CoACD's threshold (the concavity a piece may keep, relative to the object's size),
 # the finer one tried only where the coarser one's union is not within GOOD_IOU of the proxy
@@ -35,7 +36,7 @@ class ConvexPieces:
     pieces: list[TriMesh]
     iou: float
     seconds: float
-    crashed: tuple[float, ...] = ()
+    crashed: float | None = None
 
 
 def _manifold(mesh: TriMesh) -> m3.Manifold:
@@ -68,12 +69,12 @@ def convex_pieces(proxy: TriMesh) -> ConvexPieces:
     start = time.perf_counter()
     vertices, faces = proxy.vertices.astype(np.float64), proxy.faces.astype(np.int32)
     best: tuple[float, list[TriMesh]] = (-1.0, [])
-    crashed: list[float] = []
+    crashed = None
     for concavity in CONCAVITIES:
         parts = _isolated(vertices, faces, threshold=concavity, preprocess_mode="off", resolution=1000,
                           mcts_nodes=10, mcts_iterations=60)  # fmt: skip
         if parts is None:
-            crashed.append(concavity)
+            crashed = concavity
             break
         best = max(best, _scored(parts, proxy), key=lambda b: b[0])
         if best[0] >= GOOD_IOU:
@@ -85,9 +86,9 @@ def convex_pieces(proxy: TriMesh) -> ConvexPieces:
         if parts is not None:
             best = _scored(parts, proxy)
     if not best[1]:
-        hull = m3.Manifold.hull_points(proxy.vertices.astype(np.float32)).to_mesh()
-        best = _scored([(hull.vert_properties[:, :3], hull.tri_verts)], proxy)
-    return ConvexPieces(best[1], best[0], time.perf_counter() - start, tuple(crashed))
+        hull = manifold_to_mesh(m3.Manifold.hull_points(proxy.vertices.astype(np.float32)))
+        best = (union_iou([hull], proxy), [hull])
+    return ConvexPieces(best[1], best[0], time.perf_counter() - start, crashed)
 
 
 def _scored(parts: list, proxy: TriMesh) -> tuple[float, list[TriMesh]]:
