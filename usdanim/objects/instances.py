@@ -82,9 +82,9 @@ class InstanceMap:
         self._grid_rays = grid_rays, 1.0 / np.linalg.norm(grid_rays, axis=1)  # and 1 / their length
 
     # ---- per frame -------------------------------------------------------------------------------------------
-    def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[np.ndarray, list[int]]:
-        """(h/p, w/p) detection index per depth pixel of the ``pixel_step`` grid (-1 none) after filtering and NMS,
-        and the kept detections."""
+    def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[list[int], np.ndarray]:
+        """The kept detections after filtering and NMS (indices into ``dets.detections``), and (h/p, w/p) per depth
+        pixel of the ``pixel_step`` grid the index into that list of the detection there (-1 none)."""
         o = self.options
         mask = dets.mask
         hc, wc = mask.shape
@@ -125,7 +125,9 @@ class InstanceMap:
                 ids[ids == k] = best[1]
                 continue
             survivors.append(k)
-        return ids, survivors
+        compact = np.full(len(dets.detections) + 1, -1, dtype=np.int64)  # the last: -1 indexes it
+        compact[survivors] = np.arange(len(survivors))
+        return survivors, compact[ids]
 
     def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> tuple[np.ndarray, np.ndarray]:
         """(h/p, w/p) bool: depth pixels (of the ``pixel_step`` grid) that fall in the colour image, and the flat
@@ -166,24 +168,19 @@ class InstanceMap:
         """One frame: depth (h, w) float32 metres (0 none), pose camera-to-world, detections, colour K."""
         o = self.options
         self.frames += 1
-        det_ids, kept = self._masks_at_depth(dets, K_color)
+        kept, det_ids = self._masks_at_depth(dets, K_color)
         if not kept:
             return
         seen = self._visible_instances(depth, pose)
         s = o.grid_step
         q = s // self.pixel_step
         det_grid = np.where(depth[::s, ::s] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
-        index_of = {k: i for i, k in enumerate(kept)}
-        lut = np.full(len(dets.detections) + 1, -1, dtype=np.int64)
-        for k, i in index_of.items():
-            lut[k] = i
-        det_compact = np.where(det_grid >= 0, lut[np.maximum(det_grid, 0)], -1)
-        iou = iou_with_overlaps(det_compact, *seen, len(kept), len(self.instances))
+        iou = iou_with_overlaps(det_grid, *seen, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
         p = self.pixel_step
         flat_ids, flat_depth = det_ids.ravel(), depth[::p, ::p].ravel()
         measured = np.nonzero((flat_ids >= 0) & (flat_depth > 0))[0]
-        det = lut[flat_ids[measured]]
+        det = flat_ids[measured]
         z = flat_depth[measured].astype(np.float64)
         measured, det, z = _largest_depth_clusters(measured, det, z, o.depth_gap)  # sorted by detection
         cam = np.column_stack([self._rays.reshape(-1, 2)[measured] * z[:, None], z])

@@ -40,10 +40,11 @@ class VoxelOwners:
             slot = self._find(keys)  # all of them again: the table may have grown, every slot moved
         owners, known = self._owners[slot], self._counts[slot]  # (n, OWNERS)
         mine = owners == owner
+        held = mine.any(axis=1)
         # its own column, else an empty one, else the least seen if this instance has seen the voxel more
-        column = np.where(mine.any(1), np.argmax(mine, 1), np.argmin(np.where(owners == _EMPTY, -1, known), 1))
+        column = np.where(held, np.argmax(mine, 1), np.argmin(np.where(owners == _EMPTY, -1, known), 1))
         rows = np.arange(len(keys))
-        take = mine.any(1) | (owners[rows, column] == _EMPTY) | (counts > known[rows, column])
+        take = held | (owners[rows, column] == _EMPTY) | (counts > known[rows, column])
         self._owners[slot[take], column[take]] = owner
         self._counts[slot[take], column[take]] = counts[take]
 
