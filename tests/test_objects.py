@@ -109,12 +109,24 @@ def test_voxel_owners_keep_the_instances_that_saw_each_voxel_most_as_a_dictionar
     assert sum(len(h) == OWNERS for h in reference.values()) > 1000  # full voxels, where the least seen went
 
 
+def _detections(*parts):
+    """One 640x480 frame's detections: (label, (480, 640) bool mask) each, score 0.9, boxed round its mask."""
+    from usdanim.scan.detections import Detection, FrameDetections
+
+    mask = np.zeros((480, 640), dtype=np.uint8)
+    found = []
+    for value, (label, where) in enumerate(parts, 1):
+        mask[where] = value
+        rows, cols = np.nonzero(where)
+        found.append(Detection(value, {label: 0.9}, (cols.min(), rows.min(), cols.max() + 1, rows.max() + 1)))
+    return FrameDetections(mask, tuple(found))
+
+
 def test_a_vase_the_tables_masks_bled_onto_is_seen_as_the_vase():
     """The table, seen first, took the vase's voxels in a few detections that bled onto it; the vase's own
     detections saw them more often, so a later frame sees the vase there, and its detection joins the vase
     (owned by the first instance to hold them, the vase became a new instance in every frame)."""
     from usdanim.objects.instances import InstanceMap
-    from usdanim.scan.detections import Detection, FrameDetections
 
     K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
     imap = InstanceMap(K, (480, 640))
@@ -123,19 +135,10 @@ def test_a_vase_the_tables_masks_bled_onto_is_seen_as_the_vase():
     table = (v > 300) & ~vase
     depth = np.where(vase, 1.9, np.where(v > 300, 2.0, 0.0)).astype(np.float32)  # one depth run with the table
 
-    def frame(*parts):
-        mask = np.zeros((480, 640), dtype=np.uint8)
-        found = []
-        for value, (label, where) in enumerate(parts, 1):
-            mask[where] = value
-            rows, cols = np.nonzero(where)
-            found.append(Detection(value, {label: 0.9}, (cols.min(), rows.min(), cols.max() + 1, rows.max() + 1)))
-        return FrameDetections(mask, found)
-
     for k in range(3):  # the table's mask spills over the vase
-        imap.integrate(k, depth, np.eye(4), frame(("table", table | vase)), K)
+        imap.integrate(k, depth, np.eye(4), _detections(("table", table | vase)), K)
     for k in range(3, 9):
-        imap.integrate(k, depth, np.eye(4), frame(("table", table), ("vase", vase)), K)
+        imap.integrate(k, depth, np.eye(4), _detections(("table", table), ("vase", vase)), K)
     assert len(imap.instances) == 2
     assert imap.instances[1].label == "vase" and imap.instances[1].detections == 6
 
@@ -346,17 +349,13 @@ def test_a_detection_far_away_fills_every_voxel_its_pixels_fall_in(voxel):
     at 1 cm (1.2 pixels there) from every pixel: a board 4.5 m away gets each voxel its pixels fall in but for a
     sliver at its edges (from every 2nd pixel at 1 cm: 40 % of them)."""
     from usdanim.objects.instances import InstanceMap, InstanceOptions, voxel_keys
-    from usdanim.scan.detections import Detection, FrameDetections
 
     K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
     imap = InstanceMap(K, (480, 640), InstanceOptions(voxel_size=voxel))
     v, u = np.mgrid[0:480, 0:640]
     board = (np.abs(u - 320) < 60) & (np.abs(v - 240) < 60)
     depth = np.where(board, 4.5 + 0.002 * (u - 320) / 60, 0.0).astype(np.float32)  # turned a little
-    mask = board.astype(np.uint8)
-    imap.integrate(
-        0, depth, np.eye(4), FrameDetections(mask, (Detection(1, {"picture": 0.9}, (260, 180, 380, 300)),)), K
-    )
+    imap.integrate(0, depth, np.eye(4), _detections(("picture", board)), K)
     z = depth[board].astype(np.float64)
     points = np.column_stack([(u[board] - 320) / 577.0 * z, (v[board] - 240) / 577.0 * z, z])
     every = np.unique(voxel_keys(points, voxel))
