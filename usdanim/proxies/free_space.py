@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+
+from . import frame_tests
 
 SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
 
@@ -44,37 +45,16 @@ class FreeSpace:
         if self.silhouettes is None:
             self.silhouettes = np.stack([np.packbits(_silhouette(d, self.depth_scale), axis=1) for d in self.depths])
 
-    def _pixels(self, points: np.ndarray, world_to_cam: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The points (n, 3) in one frame's camera: ((n, 3) camera coordinates, (n,) depth z, (n,) pixel column u,
-        (n,) row v, (n,) bool: in front of the camera (z > 0.1 m) and inside the image)."""
-        h, w = self.depths.shape[1:]
-        p = points @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
-        z = p[:, 2]
-        ok = z > 0.1
-        u = np.round(self.K[0, 0] * p[:, 0] / np.where(ok, z, 1) + self.K[0, 2]).astype(np.int64)
-        v = np.round(self.K[1, 1] * p[:, 1] / np.where(ok, z, 1) + self.K[1, 2]).astype(np.int64)
-        ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        return p, z, u, v, ok
-
-    def _depths_at(self, points: np.ndarray,
-                   at_silhouettes: bool = True) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:  # fmt: skip
-        """Per frame, for the points (n, 3): ((n,) their depth z in it, (n,) float32 the frame's depth at their pixel,
-        (n,) bool: in view, with a depth there, and unless ``at_silhouettes`` not on one of its ``silhouettes``)."""
-        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
-            _, z, u, v, ok = self._pixels(points, m)
-            d = np.zeros(len(points), dtype=np.float32)
-            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            ok &= d > 0
-            if not at_silhouettes:
-                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
-            yield z, d, ok
+    def _arrays(self) -> tuple:
+        """(depths, world_to_cam, K, scale, silhouettes) as the compiled loops (``frame_tests``) take them."""
+        assert self.silhouettes is not None
+        return (self.depths, np.ascontiguousarray(self.world_to_cam, dtype=np.float64),
+                np.ascontiguousarray(self.K, dtype=np.float64), float(self.depth_scale), self.silhouettes)  # fmt: skip
 
     def seen_free(self, points: np.ndarray, margin: float) -> np.ndarray:
-        """(n,) bool: some frame saw past the point (its depth there is farther than the point + margin)."""
-        free = np.zeros(len(points), dtype=bool)
-        for z, d, ok in self._depths_at(points):
-            free |= ok & (z < d - margin)
-        return free
+        """(n,) bool: some frame saw past the point (n, 3): its depth there is farther than the point + margin."""
+        depths, world_to_cam, K, scale, _ = self._arrays()
+        return frame_tests.seen_free(_points(points), depths, world_to_cam, K, scale, float(margin))
 
     def seen_past_share(self, points: np.ndarray, margin: float, occluded: float = 0.05,
                         at_silhouettes: bool = True) -> np.ndarray:  # fmt: skip
@@ -82,19 +62,9 @@ class FreeSpace:
         ``occluded`` m in front of it, which saw more than ``margin`` past it (0 where none has it in view): a vote
         that depth noise does not tip, where ``seen_free``'s any frame of hundreds does. Unless ``at_silhouettes``,
         a frame has no vote where the point falls on one of its ``silhouettes``: past a 2.5 cm board's edge."""
-        past = np.zeros(len(points))
-        view = np.zeros(len(points))
-        for z, d, ok in self._depths_at(points, at_silhouettes):
-            ok &= d > z - occluded
-            view += ok
-            past += ok & (z < d - margin)
+        view, past = frame_tests.seen_past(_points(points), *self._arrays(), float(margin), float(occluded),
+                                           bool(at_silhouettes))  # fmt: skip
         return np.where(view > 0, past / np.maximum(view, 1), 0.0)
-
-    def _off_silhouette(self, frame: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """(n,) bool: the pixels (columns ``u``, rows ``v``, (n,) each, in the image) not on the frame's silhouette
-        (bits packed along each row, the first pixel the highest bit)."""
-        assert self.silhouettes is not None
-        return (self.silhouettes[frame][v, u >> 3] >> (7 - (u & 7)).astype(np.uint8)) & 1 == 0
 
     def surface_offsets(self, points: np.ndarray, normals: np.ndarray, occluded: float = 0.05, min_cos: float = 0.3,
                         at_silhouettes: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -105,26 +75,18 @@ class FreeSpace:
         of 'saw past it' or not counts every frame whose noise fell on the far side. A frame has no say where the
         point falls on one of its ``silhouettes`` (unless ``at_silhouettes``): a pixel at the edge of a 4 cm chair
         leg holds its depth or the floor's, and the leg came out thinner by the pixel's width."""
-        residual = np.full((len(self.depths), len(points)), np.nan, dtype=np.float32)
-        for k, (depth, m) in enumerate(zip(self.depths, self.world_to_cam, strict=True)):
-            p, z, u, v, ok = self._pixels(points, m)
-            dist = np.linalg.norm(p, axis=1)
-            cos = -np.einsum("ij,ij->i", p, normals @ m[:3, :3].T) / np.maximum(dist, 1e-9)
-            ok &= cos > min_cos
-            if not ok.any():
-                continue
-            if not at_silhouettes:
-                ok[ok] = self._off_silhouette(k, u[ok], v[ok])
-            d = np.zeros(len(points))
-            d[ok] = depth[v[ok], u[ok]] / self.depth_scale
-            along = (d - z) * dist / np.where(ok, z, 1) * cos  # the ray's excess, along the outward direction
-            ok &= (d > 0) & (along > -occluded)
-            residual[k, ok] = along[ok]
+        residual = frame_tests.offsets(_points(points), _points(normals), *self._arrays(), float(occluded),
+                                       float(min_cos), bool(at_silhouettes))  # fmt: skip
         count = np.count_nonzero(np.isfinite(residual), axis=0)
         out = np.full(len(points), np.nan)
         if count.any():
             out[count > 0] = np.nanmedian(residual[:, count > 0], axis=0)
         return out, count
+
+
+def _points(points: np.ndarray) -> np.ndarray:
+    """(n, 3) float64, C order, as the compiled loops take them."""
+    return np.ascontiguousarray(np.reshape(points, (-1, 3)), dtype=np.float64)
 
 
 def seen_through(points: np.ndarray, free_space: FreeSpace, cell: float = THROUGH_CELL) -> np.ndarray:

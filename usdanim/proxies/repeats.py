@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.signal import fftconvolve
+from scipy.fft import irfftn, next_fast_len, rfftn
 from scipy.spatial import cKDTree
 
 from ..geometry import TriMesh
@@ -105,10 +105,15 @@ def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool) -> li
     no shift up or down (both stand on the floor)."""
     near, near_lo = _occupancy(target)
     near = ndimage.binary_dilation(near > 0, np.ones((3, 3, 3))).astype(np.float32)
+    turned = [_occupancy(source @ turn_matrix(turn).T) for turn in TURNS]
+    # one transform of the target for every turn: each correlation at a common size that none wraps round
+    size = [next_fast_len(n + max(g.shape[a] for g, _ in turned) - 1, real=True) for a, n in enumerate(near.shape)]
+    near_f = rfftn(near, size)
     scored = []
-    for turn in TURNS:
-        grid, lo = _occupancy(source @ turn_matrix(turn).T)
-        hits = fftconvolve(near, grid[::-1, ::-1, ::-1], mode="full")  # [k]: source cell i onto target i + k - s + 1
+    for turn, (grid, lo) in zip(TURNS, turned, strict=True):
+        full = tuple(np.array(near.shape) + grid.shape - 1)
+        hits = irfftn(near_f * rfftn(grid[::-1, ::-1, ::-1], size), size)[tuple(slice(0, n) for n in full)]
+        hits = np.rint(hits)  # [k]: source cell i onto target i + k - s + 1; counts, so ties fall to the first
         if level:  # the vertical shift that keeps heights: cell i + lo onto i + lo
             k1 = lo[1] - near_lo[1] + grid.shape[1] - 1
             if not 0 <= k1 < hits.shape[1]:
@@ -135,13 +140,20 @@ def _pairs(moved: np.ndarray, moved_normals: np.ndarray, target_normals: np.ndar
     """For each moved point (n, 3; normals (n, 3)), its nearest of the ``NEIGHBOURS`` nearest target points
     (``tree``) within ``reach`` whose normal (``target_normals``) is within 60° of its own: ((n,) bool: it has one,
     (n,) its index). A chair's back is 4 cm thick: by distance alone its front face lies on the other's back face."""
-    distance, j = tree.query(moved, k=NEIGHBOURS, distance_upper_bound=reach)
-    found = np.isfinite(distance)
-    j = np.where(found, j, 0)
-    agree = found & (np.einsum("nc,nkc->nk", moved_normals, target_normals[j]) > 0.5)
-    first = np.argmax(agree, axis=1)  # the neighbours come nearest first
-    rows = np.arange(len(moved))
-    return agree[rows, first], j[rows, first]
+    distance, nearest = tree.query(moved, distance_upper_bound=reach)  # most points face their nearest's way
+    ok = np.isfinite(distance)
+    nearest = np.where(ok, nearest, 0)
+    ok &= np.einsum("nc,nc->n", moved_normals, target_normals[nearest]) > 0.5
+    rest = np.flatnonzero(np.isfinite(distance) & ~ok)  # the others: the next nearest, up to NEIGHBOURS
+    if len(rest):
+        distance, j = tree.query(moved[rest], k=NEIGHBOURS, distance_upper_bound=reach)
+        found = np.isfinite(distance)
+        j = np.where(found, j, 0)
+        agree = found & (np.einsum("nc,nkc->nk", moved_normals[rest], target_normals[j]) > 0.5)
+        first = np.argmax(agree, axis=1)  # the neighbours come nearest first
+        rows = np.arange(len(rest))
+        ok[rest], nearest[rest] = agree[rows, first], j[rows, first]
+    return ok, nearest
 
 
 def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
