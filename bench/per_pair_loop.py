@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from usdanim.objects.instances import voxel_keys
+from usdanim.objects.instance import voxel_keys
 from usdanim.scan.reader import ReadOptions, ScanFolder
 
 

@@ -50,7 +50,8 @@ def test_an_instance_is_seen_over_its_whole_footprint_and_not_behind_what_hides_
     far (centres projected alone covered a ninth of a table beside the camera walk at 0.8 m, so its every
     detection started a new instance); where a nearer thing hides part of the board, that part is not the board's
     (the sensor's depth is the z-buffer)."""
-    from usdanim.objects.instances import Instance, InstanceMap, voxel_keys
+    from usdanim.objects.instance import Instance, voxel_keys
+    from usdanim.objects.instances import InstanceMap
 
     K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
     imap = InstanceMap(K, (480, 640))
@@ -167,7 +168,8 @@ def test_a_chairs_seat_seen_apart_joins_the_chair_not_the_chair_beside_it():
     """A chair's back and legs (one instance, 51 frames) and its seat (another, 7 frames), which share no voxel:
     the seat lies within the chair's hull and joins it (seed 5 at 150 frames: the seat became a chair of its own,
     0.17 volume IoU); a second chair 10 cm beside the first shares no hull with it and stays a chair of its own."""
-    from usdanim.objects.instances import Instance, InstanceMap, voxel_keys
+    from usdanim.objects.instance import Instance, voxel_keys
+    from usdanim.objects.instances import InstanceMap
 
     def grid(lo, hi, step=0.02):
         axes = [np.arange(a, b, step) + step / 2 for a, b in zip(lo, hi, strict=True)]
@@ -348,7 +350,8 @@ def test_a_detection_far_away_fills_every_voxel_its_pixels_fall_in(voxel):
     """A detection's voxels come from every 2nd depth pixel only where a voxel at 5 m is 2 pixels wide (2 cm);
     at 1 cm (1.2 pixels there) from every pixel: a board 4.5 m away gets each voxel its pixels fall in but for a
     sliver at its edges (from every 2nd pixel at 1 cm: 40 % of them)."""
-    from usdanim.objects.instances import InstanceMap, InstanceOptions, voxel_keys
+    from usdanim.objects.instance import voxel_keys
+    from usdanim.objects.instances import InstanceMap, InstanceOptions
 
     K = np.array([[577.0, 0, 320], [0, 577.0, 240], [0, 0, 1]])
     imap = InstanceMap(K, (480, 640), InstanceOptions(voxel_size=voxel))

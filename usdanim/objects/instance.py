@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 _STATE = ("voxels", "counts", "detections")
@@ -91,6 +92,22 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     """(n,) int64 keys of the voxels containing (n, 3) points (±10 km range at 1 cm)."""
     ijk = np.floor(points / voxel).astype(np.int64) + _OFFSET
     return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
+
+
+@numba.njit(cache=True, nogil=True)
+def ray_voxel_keys(rays: np.ndarray, depths: np.ndarray, pose: np.ndarray, voxel: float) -> np.ndarray:
+    """(r, n) int64 ``voxel_keys`` of the points at ``depths`` (r, n; z in the camera, metres) along the camera's
+    ``rays`` (n, 2; x/z and y/z), brought to the world by ``pose`` (4, 4, camera to world)."""
+    out = np.empty(depths.shape, dtype=np.int64)
+    for r in range(depths.shape[0]):
+        for i in range(depths.shape[1]):
+            z = depths[r, i]
+            x, y = rays[i, 0] * z, rays[i, 1] * z
+            i0 = np.int64(np.floor((pose[0, 0] * x + pose[0, 1] * y + pose[0, 2] * z + pose[0, 3]) / voxel))
+            i1 = np.int64(np.floor((pose[1, 0] * x + pose[1, 1] * y + pose[1, 2] * z + pose[1, 3]) / voxel))
+            i2 = np.int64(np.floor((pose[2, 0] * x + pose[2, 1] * y + pose[2, 2] * z + pose[2, 3]) / voxel))
+            out[r, i] = ((i0 + _OFFSET) << 42) | ((i1 + _OFFSET) << 21) | (i2 + _OFFSET)
+    return out
 
 
 def key_ijk(keys: np.ndarray) -> np.ndarray:

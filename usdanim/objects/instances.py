@@ -14,11 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..scan.detections import FrameDetections
 from .association import assign, iou_with_overlaps
-from .instance import Instance, key_centres, voxel_keys
+from .instance import Instance, key_centres, ray_voxel_keys
 from .labels import is_structure, normalize
 from .merging import merge
 from .voxel_owners import VoxelOwners
@@ -77,9 +78,8 @@ class InstanceMap:
         self._rays = np.stack([(uu - self.K[0, 2]) / self.K[0, 0], (vv - self.K[1, 2]) / self.K[1, 1]], -1)
         self._colour_map: tuple | None = None
         q = options.grid_step // p
-        grid = self._rays[::q, ::q].reshape(-1, 2)
-        grid_rays = np.column_stack([grid, np.ones(len(grid))])  # camera frame, z = 1
-        self._grid_rays = grid_rays, 1.0 / np.linalg.norm(grid_rays, axis=1)  # and 1 / their length
+        grid = self._rays[::q, ::q].reshape(-1, 2)  # camera frame, x/z and y/z
+        self._grid_rays = grid, 1.0 / np.linalg.norm(np.column_stack([grid, np.ones(len(grid))]), axis=1)  # 1/length
 
     # ---- per frame -------------------------------------------------------------------------------------------
     def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[list[int], np.ndarray]:
@@ -88,7 +88,7 @@ class InstanceMap:
         o = self.options
         mask = dets.mask
         hc, wc = mask.shape
-        areas = np.bincount(mask.ravel(), minlength=256)
+        areas = _value_counts(mask)
         kept: list[int] = []
         for k, d in enumerate(dets.detections):
             self.stats.detections += 1
@@ -104,30 +104,29 @@ class InstanceMap:
                 self.stats.structure += 1
                 continue
             kept.append(k)
-        inside, colour_pixel = self._depth_to_colour(K_color, hc, wc)
-        values = np.zeros(self._rays.shape[:2], dtype=np.uint8)
-        values[inside] = mask.ravel()[colour_pixel]
-        lut = np.full(256, -1, dtype=np.int64)
-        for k in kept:
-            lut[dets.detections[k].value] = k
-        ids = lut[values]
         # NMS, smaller masks scored higher (the report). The PNG's masks are already disjoint (later ones overwrite
         # earlier ones), so overlap is judged on the boxes; a suppressed detection's pixels go to its survivor,
         # which saw the same object.
         order = sorted(kept, key=lambda k: (areas[dets.detections[k].value], k))
         survivors: list[int] = []
+        goes_to = {}
         for k in order:
             bk = dets.detections[k].box
             overlaps = [(_box_iou(bk, dets.detections[j].box), j) for j in survivors]
             best = max(overlaps, default=(0.0, -1))
             if best[0] > o.nms_iou:
                 self.stats.suppressed += 1
-                ids[ids == k] = best[1]
+                goes_to[k] = best[1]
                 continue
             survivors.append(k)
-        compact = np.full(len(dets.detections) + 1, -1, dtype=np.int64)  # the last: -1 indexes it
-        compact[survivors] = np.arange(len(survivors))
-        return survivors, compact[ids]
+        place = {k: i for i, k in enumerate(survivors)}
+        lut = np.full(256, -1, dtype=np.int64)  # mask value -> its survivor's place
+        for k in kept:
+            lut[dets.detections[k].value] = place[goes_to.get(k, k)]
+        inside, colour_pixel = self._depth_to_colour(K_color, hc, wc)
+        ids = np.full(self._rays.shape[:2], -1, dtype=np.int64)
+        ids[inside] = lut[mask.ravel()[colour_pixel]]
+        return survivors, ids
 
     def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> tuple[np.ndarray, np.ndarray]:
         """(h/p, w/p) bool: depth pixels (of the ``pixel_step`` grid) that fall in the colour image, and the flat
@@ -155,13 +154,9 @@ class InstanceMap:
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         rays, inverse_length = (a[seen] for a in self._grid_rays)
         offsets = np.array([0.0, -o.voxel_size, o.voxel_size])  # along the ray, in this order of preference
-        cam = rays[None] * (z[seen][None] + offsets[:, None] * inverse_length[None])[..., None]  # (3, cells, 3)
-        keys = voxel_keys(cam.reshape(-1, 3) @ pose[:3, :3].T + pose[:3, 3], o.voxel_size)
-        owners = self.owners.owners(keys).reshape(3, len(seen), -1)
-        held = (owners >= 0).any(axis=2)
-        chosen = owners[np.argmax(held, axis=0), np.arange(len(seen))]  # (cells, OWNERS): first offset held
-        row, column = np.nonzero(chosen >= 0)
-        return seen[row], chosen[row, column]
+        along = z[seen][None] + offsets[:, None] * inverse_length[None]  # (3, cells) depths
+        place, instance = self.owners.first_held(ray_voxel_keys(rays, along, pose, o.voxel_size))
+        return seen[place], instance
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
                   K_color: np.ndarray) -> None:  # fmt: skip
@@ -183,8 +178,7 @@ class InstanceMap:
         det = flat_ids[measured]
         z = flat_depth[measured].astype(np.float64)
         measured, det, z = _largest_depth_clusters(measured, det, z, o.depth_gap)  # sorted by detection
-        cam = np.column_stack([self._rays.reshape(-1, 2)[measured] * z[:, None], z])
-        keys_all = voxel_keys(cam @ pose[:3, :3].T + pose[:3, 3], o.voxel_size)
+        keys_all = ray_voxel_keys(self._rays.reshape(-1, 2)[measured], z[None], pose, o.voxel_size)[0]
         bounds = np.searchsorted(det, np.arange(len(kept) + 1))
         for i, k in enumerate(kept):
             keys = keys_all[bounds[i] : bounds[i + 1]]
@@ -253,3 +247,13 @@ def _box_iou(a, b) -> float:
     inter = iw * ih
     union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
     return inter / union if union > 0 else 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _value_counts(image: np.ndarray) -> np.ndarray:
+    """(256,) int64: how many pixels of a uint8 image (h, w) hold each value (``np.bincount`` without its copy of
+    the image into 64-bit integers: a 1296 x 968 mask, 1.7 ms)."""
+    out = np.zeros(256, dtype=np.int64)
+    for v in image.ravel():
+        out[v] += 1
+    return out

@@ -1,11 +1,11 @@
 """Which instances hold a voxel: the instance map's look-up from voxel key to instances, so that a frame's view of
 the instances comes from its own depth (a few lookups per cell) and not from projecting every voxel they hold.
 
-An open-addressing hash table in numpy arrays (linear probing, at most half full, keys spread by splitmix64's
-finaliser): a lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels),
-vectorised over a frame's cells. A sorted array searched for one frame's 57,000 lookups took 3x longer at 300,000
+An open-addressing hash table (linear probing, at most half full, keys spread by splitmix64's finaliser) in numpy
+arrays, probed by compiled loops (numba): a lookup is O(1) whatever the scan holds (a 3,000-frame scan holds
+hundreds of thousands of voxels). A sorted array searched for one frame's 57,000 lookups took 3x longer at 300,000
 voxels and grows with the scan; Open3D's ``core.HashMap`` took 2-7 ms for the same lookups, varying from call to
-call.
+call; the same table probed in vectorised numpy rounds, 2.5 ms; compiled, 0.6 ms.
 
 Each voxel keeps up to ``OWNERS`` instances, those whose detections saw it most often. One owner is not enough:
 a table's masks bleed onto the vase on it in a few frames; with the vase's voxels the table's alone, each later
@@ -14,6 +14,7 @@ vase detection met only the table there and started a new instance (1,800 fragme
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 OWNERS = 4
@@ -33,59 +34,22 @@ class VoxelOwners:
         return self._n
 
     def update(self, keys: np.ndarray, counts: np.ndarray, owner: int) -> None:
-        """Instance ``owner`` has now seen each of ``keys`` (n,) int64, unique, in ``counts`` (n,) detections."""
-        slot = self._find(keys)
-        if (slot < 0).any():
-            self._insert(keys[slot < 0])
-            slot = self._find(keys)  # all of them again: the table may have grown, every slot moved
-        owners, known = self._owners[slot], self._counts[slot]  # (n, OWNERS)
-        mine = owners == owner
-        held = mine.any(axis=1)
-        # its own column, else an empty one, else the least seen if this instance has seen the voxel more
-        column = np.where(held, np.argmax(mine, 1), np.argmin(np.where(owners == _EMPTY, -1, known), 1))
-        rows = np.arange(len(keys))
-        take = held | (owners[rows, column] == _EMPTY) | (counts > known[rows, column])
-        self._owners[slot[take], column[take]] = owner
-        self._counts[slot[take], column[take]] = counts[take]
+        """Instance ``owner`` has now seen each of ``keys`` (n,) int64, unique, in ``counts`` (n,) detections: it
+        takes its own column, else an empty one, else that of the least seen owner if it has seen the voxel more."""
+        if 2 * (self._n + len(keys)) > len(self._keys):
+            self._grow(self._n + len(keys))
+        self._n += _update(self._keys, self._owners, self._counts, self._bits, np.ascontiguousarray(keys, np.int64),
+                           np.ascontiguousarray(counts, np.int32), owner)  # fmt: skip
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
         """(n, OWNERS) int32: the instances holding each query key, -1 in the columns of none."""
-        return self._owners[self._find(queries)]  # an absent key's slot -1 is the last row, always empty
+        slots = _find(self._keys, self._bits, np.ascontiguousarray(queries, np.int64))
+        return self._owners[slots]  # an absent key's slot -1 is the last row, always empty
 
-    def _home(self, keys: np.ndarray) -> np.ndarray:
-        x = keys.astype(np.uint64)
-        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        x = x ^ (x >> np.uint64(31))
-        return (x >> np.uint64(64 - self._bits)).astype(np.int64)
-
-    def _find(self, keys: np.ndarray) -> np.ndarray:
-        """(n,) int64 slot of each key, -1 where absent."""
-        out = np.full(len(keys), -1, dtype=np.int64)
-        todo = np.arange(len(keys))
-        slot = self._home(keys)
-        mask = (1 << self._bits) - 1
-        while len(todo):
-            there = self._keys[slot]
-            hit = there == keys[todo]
-            out[todo[hit]] = slot[hit]
-            go = ~hit & (there != _EMPTY)
-            todo, slot = todo[go], (slot[go] + 1) & mask
-        return out
-
-    def _insert(self, keys: np.ndarray) -> None:
-        """Place keys (n,), unique and absent, with no owners yet."""
-        if 2 * (self._n + len(keys)) > len(self._keys):
-            self._grow(self._n + len(keys))
-        todo = np.arange(len(keys))
-        slot = self._home(keys)
-        mask = (1 << self._bits) - 1
-        while len(todo):
-            free = self._keys[slot] == _EMPTY
-            self._keys[slot[free]] = keys[todo[free]]  # keys wanting one slot: one of them gets it
-            placed = self._keys[slot] == keys[todo]  # (where a key lands does not change what a lookup answers)
-            todo, slot = todo[~placed], (slot[~placed] + 1) & mask
-        self._n += len(keys)
+    def first_held(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For (r, n) query keys, n places with r keys each in order of preference: the owners of each place's
+        first key that has any, as (place, instance) pairs ((m,) int64 each, by place, then column)."""
+        return _first_held(self._keys, self._owners, self._bits, np.ascontiguousarray(queries, np.int64))
 
     def _grow(self, n: int) -> None:
         full = self._keys != _EMPTY
@@ -94,12 +58,101 @@ class VoxelOwners:
             self._bits += 1
         self._keys = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
         self._owners, self._counts = _columns(self._bits)
-        self._n = 0
-        self._insert(keys)
-        slot = self._find(keys)
-        self._owners[slot], self._counts[slot] = owners, counts
+        _place(self._keys, self._owners, self._counts, self._bits, keys, owners, counts)
 
 
 def _columns(bits: int) -> tuple[np.ndarray, np.ndarray]:
     """(owners, counts), (2^bits + 1, OWNERS) int32 each: one row per slot and an empty last row."""
     return np.full((1 + (1 << bits), OWNERS), _EMPTY, dtype=np.int32), np.zeros((1 + (1 << bits), OWNERS), np.int32)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _home(key: int, bits: int) -> int:
+    """The slot a key's probe starts at: the top ``bits`` of splitmix64's finaliser of it."""
+    x = np.uint64(key)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    x = x ^ (x >> np.uint64(31))
+    return np.int64(x >> np.uint64(64 - bits))
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(table: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
+    """(n,) int64 slot of each query key, -1 where absent."""
+    mask = (1 << bits) - 1
+    out = np.full(len(queries), -1, dtype=np.int64)
+    for i in range(len(queries)):
+        slot = _home(queries[i], bits)
+        while table[slot] != _EMPTY:
+            if table[slot] == queries[i]:
+                out[i] = slot
+                break
+            slot = (slot + 1) & mask
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _first_held(table: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
+    """``VoxelOwners.first_held``."""
+    mask = (1 << bits) - 1
+    places = np.empty(queries.shape[1] * owners.shape[1], dtype=np.int64)
+    held = np.empty_like(places)
+    m = 0
+    for i in range(queries.shape[1]):
+        for r in range(queries.shape[0]):
+            slot = _home(queries[r, i], bits)
+            while table[slot] != _EMPTY and table[slot] != queries[r, i]:
+                slot = (slot + 1) & mask
+            if table[slot] == _EMPTY or owners[slot, 0] == _EMPTY:  # owners fill their columns in order
+                continue
+            for c in range(owners.shape[1]):
+                if owners[slot, c] != _EMPTY:
+                    places[m], held[m] = i, owners[slot, c]
+                    m += 1
+            break
+    return places[:m], held[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _update(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int, keys: np.ndarray,
+            counts: np.ndarray, owner: int) -> int:  # fmt: skip
+    """``VoxelOwners.update`` on a table with room for ``keys``; returns how many keys were new."""
+    mask = (1 << bits) - 1
+    new = 0
+    for i in range(len(keys)):
+        slot = _home(keys[i], bits)
+        while table[slot] != _EMPTY and table[slot] != keys[i]:
+            slot = (slot + 1) & mask
+        if table[slot] == _EMPTY:
+            table[slot] = keys[i]
+            new += 1
+        column = -1
+        for c in range(owners.shape[1]):  # its own column
+            if owners[slot, c] == owner:
+                column = c
+                break
+        if column < 0:  # else the first empty one, else the least seen (the first of those)
+            column, least = 0, np.iinfo(np.int64).max
+            for c in range(owners.shape[1]):
+                score = -1 if owners[slot, c] == _EMPTY else known[slot, c]
+                if score < least:
+                    column, least = c, score
+            if owners[slot, column] != _EMPTY and counts[i] <= known[slot, column]:
+                continue
+        owners[slot, column] = owner
+        known[slot, column] = counts[i]
+    return new
+
+
+@numba.njit(cache=True, nogil=True)
+def _place(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int, keys: np.ndarray,
+           rows: np.ndarray, counts: np.ndarray) -> None:  # fmt: skip
+    """Put ``keys`` (n,), unique and absent, into an empty table with their owners' rows (n, OWNERS) each."""
+    mask = (1 << bits) - 1
+    for i in range(len(keys)):
+        slot = _home(keys[i], bits)
+        while table[slot] != _EMPTY:
+            slot = (slot + 1) & mask
+        table[slot] = keys[i]
+        owners[slot] = rows[i]
+        known[slot] = counts[i]
