@@ -75,7 +75,7 @@ RULES = {
     "9 facet fit": _options_off(fit_surface=False),
     "9 trim to hull": _off(object_proxy, "trim_to_hull", lambda manifold, *args: manifold),
     "11 boards": _options_off(boards=False),
-    "12 twins": _off(build_module, "_with_twins", lambda model, options, free, blockers, samples, proxies: proxies),
+    "12 twins": _off(build_module, "_twin_of", lambda *args: None),
 }
 
 

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import heapq
 import os
 import sys
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable, Hashable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import TypeVar
 
 from rich.console import Console
@@ -21,19 +22,18 @@ def track(items: Iterable[T], description: str, total: int | None = None) -> Ite
     """Iterate ``items`` with a progress bar named ``description`` (transient bars on a terminal)."""
     if total is None and hasattr(items, "__len__"):
         total = len(items)  # type: ignore[arg-type]
-    progress = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        disable=not sys.stderr.isatty(),
-    )
+    progress = _bars()
     with progress:
         task = progress.add_task(description, total=total)
         for item in items:
             yield item
             progress.advance(task)
+
+
+def _bars() -> Progress:
+    """A rich progress display on stderr (transient bars on a terminal, none elsewhere)."""
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, disable=not sys.stderr.isatty())  # fmt: skip
 
 
 def cores() -> int:
@@ -51,6 +51,42 @@ def track_map(fn: Callable[[T], R], items: list[T], description: str) -> list[R]
         return [fn(item) for item in track(items, description)]
     with ThreadPoolExecutor(max_workers=min(cores(), len(items))) as pool:
         return list(track(pool.map(fn, items), description, total=len(items)))
+
+
+Task = tuple[tuple, Hashable, Callable[[], object]]  # (priority: lowest first, key, the work)
+
+
+def track_tasks(tasks: list[Task], then: Callable[[Hashable, dict], list[Task]], description: str) -> dict:
+    """Run ``tasks`` on ``cores()`` threads, at most that many at once, each free thread taking the waiting task of
+    lowest priority; as each finishes, ``then(its key, the results so far)`` may add tasks (work that waited on
+    it). {key: result}, with a progress bar whose total grows with the tasks added. A task's exception is raised
+    here. For per-object work in compiled code (``track_map``) where some of it depends on other parts."""
+    waiting: list = []
+    count = 0
+
+    def add(new: list[Task]) -> None:
+        nonlocal count
+        for priority, key, work in new:
+            heapq.heappush(waiting, (priority, count, key, work))
+            count += 1
+
+    add(tasks)
+    results: dict = {}
+    progress = _bars()
+    with progress, ThreadPoolExecutor(max_workers=cores()) as pool:
+        bar = progress.add_task(description, total=count)
+        running: dict = {}
+        while waiting or running:
+            while waiting and len(running) < cores():
+                _, _, key, work = heapq.heappop(waiting)
+                running[pool.submit(work)] = key
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                key = running.pop(future)
+                results[key] = future.result()
+                add(then(key, results))
+                progress.update(bar, total=count, advance=1)
+    return results
 
 
 def info(message: str) -> None:

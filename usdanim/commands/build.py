@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +18,10 @@ from ..geometry import TriMesh
 from ..objects.instances import InstanceMap, InstanceOptions
 from ..objects.labels import AGAINST_WALL, BOARDS, SOLID, normalize
 from ..objects.scene_objects import SceneObject, assign_faces, make_objects
-from ..progress import info, status, track, track_map
+from ..progress import Task, info, status, track, track_tasks
 from ..proxies.convex import ConvexPieces, convex_pieces
 from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
-from ..proxies.repeats import completed_by_twin, proxy_surface
+from ..proxies.repeats import Surface, completed_by_twin, proxy_surface
 from ..proxies.room_proxies import RoomPart, room_parts
 from ..proxies.stacking import foot, standing_on_it
 from ..reconstruction.fusion import FusionOptions, TsdfFusion
@@ -182,33 +183,57 @@ def proxy_options(options: BuildOptions, label: str) -> ProxyOptions:
 
 
 def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) -> dict[str, Proxy]:
-    """A proxy per object, of its faces less those of another object standing on it; objects too small or
-    degenerate for one are logged and skipped."""
+    """A proxy per object, of its faces less those of another object standing on it, each then completed by the
+    proxy of another object of its label where that one does (``_twin_of``); objects too small or degenerate for
+    one are logged and skipped. On ``cores()`` threads: the objects with others of their label first, largest
+    first, and each one's completion as soon as its label's proxies are all made."""
     if not model.objects:
         return {}
+    objects = model.objects
     blockers = proxy_blockers(model.segmentation.planes)
-    out: dict[str, Proxy] = {}
-    skipped = []
     samples = [sample_faces(model.mesh.vertices, model.mesh.faces[obj.faces], options.voxel_size)
-               for obj in model.objects]  # fmt: skip
+               for obj in objects]  # fmt: skip
     samples = _without_what_stands_on_them(samples)
+    labels = [normalize(obj.label) for obj in objects]
+    groups = {label: [k for k in range(len(objects)) if labels[k] == label] for label in labels}
 
-    def one(item: tuple[SceneObject, tuple[np.ndarray, np.ndarray]]) -> Proxy | str:
-        obj, (points, normals) = item
+    def proxy(k: int) -> Proxy | str:
         try:
-            return make_proxy(points, proxy_options(options, obj.label), blockers, free, normals)
+            return make_proxy(samples[k][0], proxy_options(options, objects[k].label), blockers, free, samples[k][1])
         except ProxyError as exc:
-            return f"{obj.name} ({exc})"
+            return f"{objects[k].name} ({exc})"
 
-    made = track_map(one, list(zip(model.objects, samples, strict=True)), "build: collision proxies")
-    for obj, proxy in zip(model.objects, made, strict=True):
-        if isinstance(proxy, str):
-            skipped.append(proxy)
-        else:
-            out[obj.name] = proxy
+    def twins(key: tuple[str, int], results: dict) -> list[Task]:
+        """The completions of the label of a proxy just made, once all of its label's are."""
+        group = groups[labels[key[1]]]
+        if key[0] != "proxy" or len(group) < 2 or not all(("proxy", j) in results for j in group):
+            return []
+        made = {j: results["proxy", j] for j in group if isinstance(results["proxy", j], Proxy)}
+        # each sampled once, not once per object it is a twin of (at the build's voxel size)
+        surfaces = {j: proxy_surface(made[j], options.voxel_size) for j in made}
+        now = (False, -np.inf)  # before any proxy still waiting
+        return [(now, ("twin", k), partial(_twin_of, k, made, surfaces, samples[k], free, blockers, options))
+                for k in made if len(made) > 1 and not made[k].revolved]  # fmt: skip
+
+    first = [((len(groups[labels[k]]) < 2, -len(samples[k][0])), ("proxy", k), partial(proxy, k))
+             for k in range(len(objects))]  # fmt: skip
+    done = track_tasks(first, twins, "build: collision proxies")
+    out: dict[str, Proxy] = {}
+    skipped, completed = [], []
+    for k, obj in enumerate(objects):
+        made = done["proxy", k]
+        if isinstance(made, str):
+            skipped.append(made)
+            continue
+        out[obj.name] = made
+        if done.get(("twin", k)) is not None:
+            out[obj.name] = done["twin", k]
+            completed.append(obj.name)
     if skipped:
         info(f"build: no proxy for {len(skipped)} objects: {', '.join(skipped)}")
-    return _with_twins(model, options, free, blockers, samples, out)
+    if completed:
+        info(f"build: {len(completed)} proxies completed by another object of their label: {', '.join(completed)}")
+    return out
 
 
 def _without_what_stands_on_them(samples: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -222,37 +247,16 @@ def _without_what_stands_on_them(samples: list[tuple[np.ndarray, np.ndarray]]) -
     return out
 
 
-def _with_twins(model: SceneModel, options: BuildOptions, free: FreeSpace, blockers: list[tuple[np.ndarray, float]],
-                samples: list[tuple[np.ndarray, np.ndarray]],
-                proxies: dict[str, Proxy]) -> dict[str, Proxy]:  # fmt: skip
-    """The ``proxies``, each completed by the proxy of another object of its label where that one does (a chair
-    behind the table, its seat and legs hidden by the table top, and a chair seen whole:
-    ``repeats.completed_by_twin``), but for round things completed all round (``Proxy.revolved``); the twins are the
-    proxies as they were before any of this, so the order of the objects does not matter."""
-    labels = [normalize(obj.label) for obj in model.objects]
-    repeated = {obj.name for k, obj in enumerate(model.objects) if obj.name in proxies and labels.count(labels[k]) > 1}
-    # each sampled once, not once per object it is a twin of (at the build's voxel size, as before)
-    surfaces = {name: proxy_surface(proxies[name], options.voxel_size) for name in repeated}
-
-    def one(k: int) -> Proxy | None:
-        obj = model.objects[k]
-        twins = [o.name for j, o in enumerate(model.objects) if j != k and labels[j] == labels[k] and o.name in proxies]
-        if obj.name not in proxies or not twins or proxies[obj.name].revolved:  # a vase: not by a vase of another size
-            return None
-        return completed_by_twin(proxies[obj.name], *samples[k], [proxies[t] for t in twins], free, blockers,
-                                 options.proxy_voxel_size, options.proxy_faces,
-                                 [surfaces[t] for t in twins])  # fmt: skip
-
-    out = dict(proxies)
-    completed = []
-    done = track_map(one, list(range(len(model.objects))), "build: completing repeated objects")
-    for obj, proxy in zip(model.objects, done, strict=True):
-        if proxy is not None:
-            out[obj.name] = proxy
-            completed.append(obj.name)
-    if completed:
-        info(f"build: {len(completed)} proxies completed by another object of their label: {', '.join(completed)}")
-    return out
+def _twin_of(k: int, proxies: dict[int, Proxy], surfaces: dict[int, Surface],
+             sample: tuple[np.ndarray, np.ndarray], free: FreeSpace, blockers: list[tuple[np.ndarray, float]],
+             options: BuildOptions) -> Proxy | None:  # fmt: skip
+    """Object ``k``'s proxy completed by the proxy of another object of its label (``proxies``: those of its label,
+    by object index; ``surfaces``: theirs) where that one does (a chair behind the table, its seat and legs hidden
+    by the table top, and a chair seen whole: ``repeats.completed_by_twin``; ``sample``: its surface points and
+    normals); the twins are the proxies as they were before any completion, so the order does not matter."""
+    others = [j for j in proxies if j != k]
+    return completed_by_twin(proxies[k], *sample, [proxies[j] for j in others], free, blockers,
+                             options.proxy_voxel_size, options.proxy_faces, [surfaces[j] for j in others])  # fmt: skip
 
 
 def write_scene(out: str | Path, model: SceneModel, options: BuildOptions, scan_name: str) -> Path:
