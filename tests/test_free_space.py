@@ -46,11 +46,29 @@ def _per_frame(fs, points: np.ndarray, normals: np.ndarray) -> dict[str, tuple[n
     return {"free": (free,), "share": share, "residual": (residual,)}
 
 
+def _silhouette(depth: np.ndarray, scale: float) -> np.ndarray:
+    """(h, w) bool, in numpy: the pixels next to a 4-neighbour nearer or farther by more than the jump, or to one
+    without depth (how ``FreeSpace`` found them before the compiled loop)."""
+    from usdanim.proxies.free_space import SILHOUETTE_GROWTH, SILHOUETTE_JUMP
+
+    d = depth.astype(np.float32) / scale
+    out = np.zeros(d.shape, dtype=bool)
+    for a, b, lo, hi in ((d[:-1], d[1:], out[:-1], out[1:]), (d[:, :-1], d[:, 1:], out[:, :-1], out[:, 1:])):
+        far = np.maximum(a, b)
+        edge = (np.abs(a - b) > SILHOUETTE_JUMP + SILHOUETTE_GROWTH * far * far) | (a == 0) | (b == 0)
+        lo |= edge
+        hi |= edge
+    return out
+
+
 def test_the_compiled_free_space_loops_match_the_per_frame_computation():
     box = trimesh.creation.box([0.6, 0.8, 0.5])
     box.apply_translation([0.0, 0.4, 0.0])
     views = ring_of_views([box], [0.0, 0.4, 0.0], radius=1.6, height=1.2, count=9)
     fs = free_space(views)
+    want_silhouettes = np.stack([np.packbits(_silhouette(d, fs.depth_scale), axis=1) for d in fs.depths])
+    assert np.array_equal(fs.silhouettes, want_silhouettes)
+    assert 0.02 < np.unpackbits(fs.silhouettes, axis=2).mean() < 0.9  # round the box (and the empty space round it)
     rng = np.random.default_rng(3)
     points = rng.uniform([-0.6, -0.1, -0.6], [0.6, 1.0, 0.6], (4000, 3))  # in, on, beside and behind the box
     normals = rng.normal(size=(4000, 3))

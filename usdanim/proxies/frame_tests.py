@@ -101,3 +101,28 @@ def offsets(points: np.ndarray, normals: np.ndarray, depths: np.ndarray, world_t
             if d > 0 and along > -occluded:
                 out[k, i] = along
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def silhouettes(depths: np.ndarray, scale: float, jump: float, growth: float) -> np.ndarray:
+    """(f, h, ceil(w / 8)) uint8, bits packed along each row as ``np.packbits`` packs them: the pixels of each depth
+    image (f, h, w; 1/scale metres) next to a 4-neighbour nearer or farther by more than ``jump`` + ``growth`` · z²
+    (z the farther of the two, metres; 5 cm at 1 m, 35 cm at 4 m with the build's, over the depth noise's growth) or
+    next to one without depth; both pixels of a jump are on it. In float32, as numpy computes it on the images."""
+    f, h, w = depths.shape
+    out = np.zeros((f, h, (w + 7) // 8), dtype=np.uint8)
+    s, j, g = np.float32(scale), np.float32(jump), np.float32(growth)
+    for k in range(f):
+        for y in range(h):
+            for x in range(w):
+                a = np.float32(depths[k, y, x]) / s
+                for dy, dx in ((0, 1), (1, 0)):
+                    yy, xx = y + dy, x + dx
+                    if yy >= h or xx >= w:
+                        continue
+                    b = np.float32(depths[k, yy, xx]) / s
+                    far = max(a, b)
+                    if abs(a - b) > j + g * far * far or a == 0 or b == 0:
+                        out[k, y, x >> 3] |= np.uint8(0x80 >> (x & 7))
+                        out[k, yy, xx >> 3] |= np.uint8(0x80 >> (xx & 7))
+    return out

@@ -12,7 +12,7 @@ from . import frame_tests
 SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
 
 
-SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``_silhouette``)
+SILHOUETTE_GROWTH = 0.02  # this large is an object's silhouette (``frame_tests.silhouettes``)
 
 
 # seen_through: no surface where most frames saw this far past it, voted per cell of this size
@@ -31,8 +31,8 @@ class FreeSpace:
 
     depths: (n, h, w) uint16 in 1/depth_scale metres (0 none). world_to_cam: (n, 4, 4) from the stage frame.
     K: (3, 3) of the depth camera. silhouettes: (n, h, ceil(w / 8)) uint8, bits packed along each row
-    (``np.packbits``): the pixels next to a jump in depth or to a pixel without depth (``_silhouette``; found when
-    not given).
+    (``np.packbits``): the pixels next to a jump in depth or to a pixel without depth (``frame_tests.silhouettes``;
+    found when not given).
     """
 
     depths: np.ndarray
@@ -43,7 +43,8 @@ class FreeSpace:
 
     def __post_init__(self) -> None:
         if self.silhouettes is None:
-            self.silhouettes = np.stack([np.packbits(_silhouette(d, self.depth_scale), axis=1) for d in self.depths])
+            self.silhouettes = frame_tests.silhouettes(self.depths, float(self.depth_scale), SILHOUETTE_JUMP,
+                                                       SILHOUETTE_GROWTH)  # fmt: skip
 
     def _arrays(self) -> tuple:
         """(depths, world_to_cam, K, scale, silhouettes) as the compiled loops (``frame_tests``) take them."""
@@ -100,20 +101,6 @@ def seen_through(points: np.ndarray, free_space: FreeSpace, cell: float = THROUG
     _, first, inverse = np.unique(_cell_keys(np.floor(points / cell)), return_index=True, return_inverse=True)
     share = free_space.seen_past_share(points[first], THROUGH_MARGIN, at_silhouettes=False)
     return share[inverse.ravel()] > THROUGH_SHARE
-
-
-def _silhouette(depth: np.ndarray, scale: float) -> np.ndarray:
-    """(h, w) bool: the pixels of a depth image (h, w; ``scale`` units per metre) next to a neighbour (4-connected)
-    nearer or farther by more than ``SILHOUETTE_JUMP`` + ``SILHOUETTE_GROWTH`` · z² (5 cm at 1 m, 35 cm at 4 m,
-    over the depth noise's growth), or next to one without depth (0)."""
-    d = depth.astype(np.float32) / scale
-    out = np.zeros(d.shape, dtype=bool)
-    for a, b, lo, hi in ((d[:-1], d[1:], out[:-1], out[1:]), (d[:, :-1], d[:, 1:], out[:, :-1], out[:, 1:])):
-        far = np.maximum(a, b)
-        edge = (np.abs(a - b) > SILHOUETTE_JUMP + SILHOUETTE_GROWTH * far * far) | (a == 0) | (b == 0)
-        lo |= edge  # views into out: both pixels of a jump are on the silhouette
-        hi |= edge
-    return out
 
 
 def _cell_keys(cells: np.ndarray) -> np.ndarray:
