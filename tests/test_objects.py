@@ -108,6 +108,35 @@ def test_voxel_owners_keep_the_instances_that_saw_each_voxel_most_as_a_dictionar
     assert len(owners) == len(reference) > 16 * 512
     assert [sorted(row[row >= 0].tolist()) for row in got] == expected
     assert sum(len(h) == OWNERS for h in reference.values()) > 1000  # full voxels, where the least seen went
+    # a cell's three voxels along its ray, in order of preference: the owners of the first one anybody holds
+    rows = rng.choice(queries, (3, 4_000))
+    place, instance = owners.first_held(rows)
+    want = []
+    for i in range(rows.shape[1]):
+        first = next((k for k in rows[:, i].tolist() if reference.get(k)), None)
+        want += [(i, o) for o in sorted(o for o, _ in reference.get(first, []))]
+    assert sorted(zip(place.tolist(), instance.tolist(), strict=True)) == want
+    assert 0 < len(set(place.tolist())) < rows.shape[1]  # some places have none held
+
+
+def test_an_instance_counts_each_voxel_once_per_detection_that_saw_it():
+    """``Instance.add_voxels`` against a counter: detections with repeated keys (many pixels in one voxel) raise
+    each voxel's count by one per detection; the voxels stay sorted and unique; each call returns the detection's
+    unique keys and their counts after it."""
+    from usdanim.objects.instance import Instance
+
+    rng = np.random.default_rng(5)
+    inst, counter = Instance(0), {}
+    for _ in range(200):
+        keys = rng.integers(0, 3_000, int(rng.integers(0, 500))) * 7919  # repeats within a detection
+        unique, counts = inst.add_voxels(keys)
+        for k in set(keys.tolist()):
+            counter[k] = counter.get(k, 0) + 1
+        assert unique.tolist() == sorted(set(keys.tolist()))
+        assert counts.tolist() == [counter[k] for k in unique.tolist()]
+    assert inst.voxels.tolist() == sorted(counter)
+    assert inst.counts.tolist() == [counter[k] for k in sorted(counter)]
+    assert max(counter.values()) > 10
 
 
 def _detections(*parts):

@@ -34,15 +34,8 @@ class Instance:
     def add_voxels(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One detection's voxel keys: each voxel's count goes up by one, new voxels come in at count one; returns
         the detection's unique keys (sorted) and their counts now."""
-        keys = np.unique(keys)
-        at = np.searchsorted(self.voxels, keys)
-        present = at < len(self.voxels)
-        present[present] = self.voxels[at[present]] == keys[present]
-        counts = self.counts.copy()
-        counts[at[present]] += 1
-        self.voxels = np.insert(self.voxels, at[~present], keys[~present])
-        self.counts = np.insert(counts, at[~present], 1)
-        return keys, self.counts[np.searchsorted(self.voxels, keys)]
+        self.voxels, self.counts, unique, counts = _merged(self.voxels, self.counts, np.sort(keys))
+        return unique, counts
 
     def cached(self, key: tuple, make: Callable[[], object]):
         """``make()``, computed once per state of the instance (its voxels, counts and detections) and ``key``."""
@@ -83,6 +76,33 @@ class Instance:
     @property
     def label(self) -> str:
         return next(iter(self.distribution()))
+
+
+@numba.njit(cache=True, nogil=True)
+def _merged(voxels: np.ndarray, counts: np.ndarray, keys: np.ndarray) -> tuple:
+    """``Instance.add_voxels`` in one pass over its sorted ``voxels`` (n,) and ``counts`` (n,) and the detection's
+    sorted ``keys`` (m,), repeats allowed: (voxels, counts) after it, (the unique keys, their counts after it)."""
+    out_v = np.empty(len(voxels) + len(keys), dtype=np.int64)
+    out_c = np.empty(len(voxels) + len(keys), dtype=np.int64)
+    unique = np.empty(len(keys), dtype=np.int64)
+    unique_c = np.empty(len(keys), dtype=np.int64)
+    i = n = u = 0
+    for j in range(len(keys)):
+        if j > 0 and keys[j] == keys[j - 1]:
+            continue
+        while i < len(voxels) and voxels[i] < keys[j]:
+            out_v[n], out_c[n] = voxels[i], counts[i]
+            i += 1
+            n += 1
+        seen = i < len(voxels) and voxels[i] == keys[j]
+        out_v[n], out_c[n] = keys[j], counts[i] + 1 if seen else 1
+        i += 1 if seen else 0
+        unique[u], unique_c[u] = keys[j], out_c[n]
+        n += 1
+        u += 1
+    rest = len(voxels) - i
+    out_v[n : n + rest], out_c[n : n + rest] = voxels[i:], counts[i:]
+    return out_v[: n + rest].copy(), out_c[: n + rest].copy(), unique[:u].copy(), unique_c[:u].copy()
 
 
 _OFFSET = 1 << 20

@@ -223,22 +223,41 @@ class InstanceMap:
 
 def _largest_depth_clusters(pixels: np.ndarray, det: np.ndarray, z: np.ndarray, gap: float) -> tuple:
     """Each detection's pixels in the largest run of its sorted depths without a gap wider than ``gap`` (the
-    nearest such run on a tie): (pixels, det, z) of those, sorted by detection, then depth. All (n,)."""
-    order = np.lexsort((z, det))
-    pixels, det, z = pixels[order], det[order], z[order]
-    if not len(z):
-        return pixels, det, z
-    new_run = np.concatenate([[True], (np.diff(det) != 0) | (np.diff(z) > gap)])
-    run = np.cumsum(new_run) - 1
-    starts = np.nonzero(new_run)[0]
-    size = np.diff(np.append(starts, len(z)))
-    run_det = det[starts]
-    by_size = np.lexsort((np.arange(len(starts)), -size, run_det))  # per detection: largest first, then nearest
-    first = np.concatenate([[True], np.diff(run_det[by_size]) != 0])
-    best = np.zeros(len(starts), dtype=bool)
-    best[by_size[first]] = True
-    keep = best[run]
+    nearest such run on a tie): (pixels, det, z) of those, sorted by detection, then depth (then pixel). All (n,);
+    ``det`` indices from 0."""
+    keep = _largest_runs(det, z, gap)
     return pixels[keep], det[keep], z[keep]
+
+
+@numba.njit(cache=True, nogil=True)
+def _largest_runs(det: np.ndarray, z: np.ndarray, gap: float) -> np.ndarray:
+    """``_largest_depth_clusters``' kept entries, as indices in its output order."""
+    n_det = det.max() + 1 if len(det) else 0
+    starts = np.zeros(n_det + 1, dtype=np.int64)  # a counting sort by detection, stable
+    for d in det:
+        starts[d + 1] += 1
+    starts = np.cumsum(starts)
+    by_det = np.empty(len(det), dtype=np.int64)
+    filled = starts[:-1].copy()
+    for i in range(len(det)):
+        by_det[filled[det[i]]] = i
+        filled[det[i]] += 1
+    keep = np.empty(len(det), dtype=np.int64)
+    m = 0
+    for d in range(n_det):
+        rows = by_det[starts[d] : starts[d + 1]]
+        if not len(rows):
+            continue
+        rows = rows[np.argsort(z[rows], kind="mergesort")]
+        best_start, best_size, start = 0, 0, 0
+        for i in range(1, len(rows) + 1):
+            if i == len(rows) or z[rows[i]] - z[rows[i - 1]] > gap:
+                if i - start > best_size:
+                    best_start, best_size = start, i - start
+                start = i
+        keep[m : m + best_size] = rows[best_start : best_start + best_size]
+        m += best_size
+    return keep[:m].copy()
 
 
 def _box_iou(a, b) -> float:
