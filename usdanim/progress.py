@@ -79,8 +79,13 @@ def track_tasks(tasks: list[Task], then: Callable[[Hashable, dict], list[Task]],
         while waiting or running:
             while waiting and len(running) < cores():
                 _, _, key, work = heapq.heappop(waiting)
-                running[pool.submit(work)] = key
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
+                if cores() == 1:  # here, in order (and seen by a profiler)
+                    results[key] = work()
+                    add(then(key, results))
+                    progress.update(bar, total=count, advance=1)
+                else:
+                    running[pool.submit(work)] = key
+            done, _ = wait(running, return_when=FIRST_COMPLETED) if running else (set(), set())
             for future in done:
                 key = running.pop(future)
                 results[key] = future.result()

@@ -112,19 +112,22 @@ def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool) -> li
     scored = []
     for turn, (grid, lo) in zip(TURNS, turned, strict=True):
         full = tuple(np.array(near.shape) + grid.shape - 1)
-        hits = irfftn(near_f * rfftn(grid[::-1, ::-1, ::-1], size), size)[tuple(slice(0, n) for n in full)]
-        hits = np.rint(hits)  # [k]: source cell i onto target i + k - s + 1; counts, so ties fall to the first
-        if level:  # the vertical shift that keeps heights: cell i + lo onto i + lo
+        product = near_f * rfftn(grid[::-1, ::-1, ::-1], size)  # [k]: source cell i onto target i + k - s + 1
+        if level:  # the vertical shift that keeps heights, cell i + lo onto i + lo: one plane of the correlation
             k1 = lo[1] - near_lo[1] + grid.shape[1] - 1
-            if not 0 <= k1 < hits.shape[1]:
+            if not 0 <= k1 < full[1]:
                 continue
-            flat = hits[:, k1, :]
+            phase = np.exp(2j * np.pi * np.arange(size[1]) * k1 / size[1]) / size[1]  # the inverse along Y, at k1
+            plane = irfftn(np.einsum("ajb,j->ab", product, phase.astype(np.complex64)), (size[0], size[2]))
+            flat = np.rint(plane[: full[0], : full[2]])  # counts, so ties fall to the first
             k0, k2 = np.unravel_index(int(np.argmax(flat)), flat.shape)
-            k = np.array([k0, k1, k2])
+            k, best = np.array([k0, k1, k2]), flat[k0, k2]
         else:
+            hits = np.rint(irfftn(product, size)[tuple(slice(0, n) for n in full)])
             k = np.array(np.unravel_index(int(np.argmax(hits)), hits.shape))
+            best = hits[tuple(k)]
         shift = (k - (np.array(grid.shape) - 1) + near_lo - lo) * CELL
-        scored.append((float(hits[tuple(k)]), float(turn), shift.astype(np.float64)))
+        scored.append((float(best), float(turn), shift.astype(np.float64)))
     scored.sort(key=lambda s: -s[0])
     chosen: list[tuple[float, np.ndarray]] = []
     for _, turn, shift in scored:
