@@ -80,7 +80,7 @@ def test_scan_to_stage_is_a_typed_matrix_that_maps_cameras_above_the_floor(built
 
 def test_rebuild_gives_byte_identical_usda_layers(built_scene, synth_scan, tmp_path, monkeypatch):
     """The same layers byte for byte, also on one core: the per-object steps run on every core the build may use
-    (``progress.track_map``), in any order, and keep the objects' order."""
+    (``progress.track_tasks``), in any order, and keep the objects' order."""
     from usdanim.progress import cores
 
     monkeypatch.setenv("OMP_NUM_THREADS", "1")

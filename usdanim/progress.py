@@ -44,15 +44,6 @@ def cores() -> int:
     return max(1, min(n, int(asked))) if asked.isdigit() else max(1, n)
 
 
-def track_map(fn: Callable[[T], R], items: list[T], description: str) -> list[R]:
-    """``[fn(item) for item in items]`` on ``cores()`` threads, in order, with a progress bar: for per-object work
-    that spends its time in compiled code (mesh booleans, decimation, ray casting, k-d trees)."""
-    if cores() == 1 or len(items) < 2:
-        return [fn(item) for item in track(items, description)]
-    with ThreadPoolExecutor(max_workers=min(cores(), len(items))) as pool:
-        return list(track(pool.map(fn, items), description, total=len(items)))
-
-
 Task = tuple[tuple, Hashable, Callable[[], object]]  # (priority: lowest first, key, the work)
 
 
@@ -60,7 +51,8 @@ def track_tasks(tasks: list[Task], then: Callable[[Hashable, dict], list[Task]],
     """Run ``tasks`` on ``cores()`` threads, at most that many at once, each free thread taking the waiting task of
     lowest priority; as each finishes, ``then(its key, the results so far)`` may add tasks (work that waited on
     it). {key: result}, with a progress bar whose total grows with the tasks added. A task's exception is raised
-    here. For per-object work in compiled code (``track_map``) where some of it depends on other parts."""
+    here. For per-object work that spends its time in compiled code (mesh booleans, decimation, ray casting, k-d
+    trees, numba), some of it waiting on other parts."""
     waiting: list = []
     count = 0
 

@@ -212,6 +212,7 @@ def object_proxies(model: SceneModel, options: BuildOptions, free: FreeSpace) ->
         # each sampled once, not once per object it is a twin of (at the build's voxel size)
         surfaces = {j: proxy_surface(made[j], options.voxel_size) for j in made}
         now = (False, -np.inf)  # before any proxy still waiting
+        # round things are completed all round (``Proxy.revolved``), not by a vase of another size
         return [(now, ("twin", k), partial(_twin_of, k, made, surfaces, samples[k], free, blockers, options))
                 for k in made if len(made) > 1 and not made[k].revolved]  # fmt: skip
 

@@ -5,7 +5,8 @@ An open-addressing hash table (linear probing, at most half full, keys spread by
 arrays, probed by compiled loops (numba): a lookup is O(1) whatever the scan holds (a 3,000-frame scan holds
 hundreds of thousands of voxels). A sorted array searched for one frame's 57,000 lookups took 3x longer at 300,000
 voxels and grows with the scan; Open3D's ``core.HashMap`` took 2-7 ms for the same lookups, varying from call to
-call; the same table probed in vectorised numpy rounds, 2.5 ms; compiled, 0.6 ms.
+call; the same table probed in vectorised numpy rounds, 2.5 ms and as much again to pick each cell's owners;
+compiled, both in one pass, 1.7 ms.
 
 Each voxel keeps up to ``OWNERS`` instances, those whose detections saw it most often. One owner is not enough:
 a table's masks bleed onto the vase on it in a few frames; with the vase's voxels the table's alone, each later
