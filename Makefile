@@ -17,6 +17,8 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,video]"
+	@echo "compiling usdanim's numba loops (once per install, about 20 s)"
+	$(PY) -m usdanim.compiled
 	touch $(STAMP)
 
 # make install CUDA=1: the same install (the PyPI open3d wheel for Linux x86_64 is built with CUDA), then a check

@@ -1,0 +1,40 @@
+"""The compiled loops (numba) compiled ahead of the first build: ``python -m usdanim.compiled`` (``make install``
+runs it) calls each on tiny arrays of the types a build gives it, so that numba compiles and caches it (in the
+package's ``__pycache__``) now, not ~10 s into the first build."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def warm() -> None:
+    """Compile (or load from the cache) every compiled loop, with the argument types a build uses."""
+    from .objects import instances, voxel_owners
+    from .objects.instance import Instance, ray_voxel_keys
+    from .proxies.free_space import FreeSpace
+
+    depths = np.full((2, 8, 16), 1500, dtype=np.uint16)
+    depths[:, :, :4] = 0
+    free = FreeSpace(depths, np.stack([np.eye(4)] * 2), np.array([[10.0, 0, 8], [0, 10.0, 4], [0, 0, 1]]))
+    points = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 2.0]])
+    free.seen_free(points, 0.03)
+    free.seen_past_share(points, 0.02, at_silhouettes=False)
+    free.surface_offsets(points, -points / np.linalg.norm(points, axis=1, keepdims=True))
+    keys = ray_voxel_keys(np.zeros((3, 2)), np.ones((1, 3)), np.eye(4), 0.02)[0]
+    inst = Instance(0)
+    owners = voxel_owners.VoxelOwners(bits=2)
+    for step in range(3):  # the third grows the table
+        unique, counts = inst.add_voxels(keys + step)
+        owners.update(unique, counts, 0)
+    owners.first_held(np.stack([keys, keys + 1]))
+    owners.owners(keys)
+    instances._value_counts(np.zeros((4, 4), dtype=np.uint8))
+    instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
+
+
+if __name__ == "__main__":
+    start = time.perf_counter()
+    warm()
+    print(f"usdanim: compiled loops ready ({time.perf_counter() - start:.1f} s)")
