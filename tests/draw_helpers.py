@@ -91,6 +91,22 @@ def wait_for(driver, script: str, timeout: float = 30.0):
     raise AssertionError(f"page never had {script!r}; it says {shown!r}; console: {driver.get_log('browser')}")
 
 
+def screenshot(driver, path: Path, tries: int = 3) -> None:
+    """Save a screenshot of the page to ``path``: a look for a person, not what a test asserts. Software WebGL on
+    a loaded 2-core machine can keep the renderer from answering chromedriver's screenshot within its 10 s; a
+    second try after the page had a moment then answers (a fresh-clone CI run failed on the first)."""
+    from selenium.common.exceptions import TimeoutException
+
+    for attempt in range(tries):
+        try:
+            driver.save_screenshot(str(path))
+            return
+        except TimeoutException:
+            if attempt == tries - 1:
+                raise
+            time.sleep(2.0)
+
+
 def drag(driver, canvas, points: np.ndarray) -> None:
     """Press, drag through ``points`` (n, 2) image pixels of the canvas's view, release: real pointer events."""
     from selenium.webdriver.common.action_chains import ActionChains

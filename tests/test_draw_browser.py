@@ -10,7 +10,7 @@ import json
 import numpy as np
 import pytest
 from conftest import shared_data
-from draw_helpers import ARTIFACTS, chrome, copy_stage, drag, wait_for
+from draw_helpers import ARTIFACTS, chrome, copy_stage, drag, screenshot, wait_for
 from pxr import UsdGeom
 
 from usdanim.cli import main
@@ -80,7 +80,7 @@ def test_draw_demo_strokes_on_a_photo_and_the_3d_view(browser, built_scene, synt
             drag(browser, canvas, s.points)
             wait_for(browser, f"window.usdanim.stats.labelMs.length === {s.index + 1}")
         assert _labels(browser) == MOTIONS
-        browser.save_screenshot(str(ARTIFACTS / "draw_photo.png"))
+        screenshot(browser, ARTIFACTS / "draw_photo.png")
         _select(browser, "3d")
         for s in demo_strokes(session.rays, lo, hi).strokes:  # the 3D view opens on the demo's camera
             drag(browser, canvas, s.points)
@@ -96,11 +96,11 @@ def test_draw_demo_strokes_on_a_photo_and_the_3d_view(browser, built_scene, synt
         assert "30 fps" in browser.find_element("id", "frame").text
         browser.find_element("id", "play").click()  # pause: software WebGL rendering flat out starves the screenshot
         wait_for(browser, "!window.usdanim.playing")
-        browser.save_screenshot(str(ARTIFACTS / "draw_3d_playing.png"))
+        screenshot(browser, ARTIFACTS / "draw_3d_playing.png")
         _select(browser, photo_id)
         browser.execute_script("window.usdanim.playing = false; document.getElementById('scrub').value = 60;"
                                "document.getElementById('scrub').dispatchEvent(new Event('input'));")  # fmt: skip
-        browser.save_screenshot(str(ARTIFACTS / "draw_photo_avatar.png"))
+        screenshot(browser, ARTIFACTS / "draw_photo_avatar.png")
         browser.find_element("id", "save").click()
         saved = wait_for(browser, "window.usdanim.stats.saved", 60)
         strokes_file = stage.parent / "shots" / "browser.strokes.json"
@@ -211,6 +211,6 @@ def test_walk_and_jump_on_a_real_scan_photo(browser, tmp_path):
         walk, jump = np.array(paths[0]), np.array(paths[1])
         assert np.all(np.abs(walk[:, 1]) < 0.06)  # the walk is on the floor (y = 0)
         assert abs(jump[0, 1]) < 0.06 and abs(jump[-1, 1]) < 0.06 and jump[:, 1].max() > 0.25
-        browser.save_screenshot(str(ARTIFACTS / "draw_real_scan.png"))
+        screenshot(browser, ARTIFACTS / "draw_real_scan.png")
     finally:
         server.stop()
