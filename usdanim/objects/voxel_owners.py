@@ -77,33 +77,36 @@ def _home(key: int, bits: int) -> int:
     return np.int64(x >> np.uint64(64 - bits))
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _probe(table: np.ndarray, bits: int, key: int) -> int:
+    """The slot holding ``key``, else the empty slot where its probe ends (where it would go)."""
+    mask = (1 << bits) - 1
+    slot = _home(key, bits)
+    while table[slot] != _EMPTY and table[slot] != key:
+        slot = (slot + 1) & mask
+    return slot
+
+
 @numba.njit(cache=True, nogil=True)
 def _find(table: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
     """(n,) int64 slot of each query key, -1 where absent."""
-    mask = (1 << bits) - 1
     out = np.full(len(queries), -1, dtype=np.int64)
     for i in range(len(queries)):
-        slot = _home(queries[i], bits)
-        while table[slot] != _EMPTY:
-            if table[slot] == queries[i]:
-                out[i] = slot
-                break
-            slot = (slot + 1) & mask
+        slot = _probe(table, bits, queries[i])
+        if table[slot] != _EMPTY:
+            out[i] = slot
     return out
 
 
 @numba.njit(cache=True, nogil=True)
 def _first_held(table: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
     """``VoxelOwners.first_held``."""
-    mask = (1 << bits) - 1
     places = np.empty(queries.shape[1] * owners.shape[1], dtype=np.int64)
     held = np.empty_like(places)
     m = 0
     for i in range(queries.shape[1]):
         for r in range(queries.shape[0]):
-            slot = _home(queries[r, i], bits)
-            while table[slot] != _EMPTY and table[slot] != queries[r, i]:
-                slot = (slot + 1) & mask
+            slot = _probe(table, bits, queries[r, i])
             if table[slot] == _EMPTY or owners[slot, 0] == _EMPTY:  # owners fill their columns in order
                 continue
             for c in range(owners.shape[1]):
@@ -118,12 +121,9 @@ def _first_held(table: np.ndarray, owners: np.ndarray, bits: int, queries: np.nd
 def _update(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int, keys: np.ndarray,
             counts: np.ndarray, owner: int) -> int:  # fmt: skip
     """``VoxelOwners.update`` on a table with room for ``keys``; returns how many keys were new."""
-    mask = (1 << bits) - 1
     new = 0
     for i in range(len(keys)):
-        slot = _home(keys[i], bits)
-        while table[slot] != _EMPTY and table[slot] != keys[i]:
-            slot = (slot + 1) & mask
+        slot = _probe(table, bits, keys[i])
         if table[slot] == _EMPTY:
             table[slot] = keys[i]
             new += 1
@@ -149,11 +149,8 @@ def _update(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int,
 def _place(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int, keys: np.ndarray,
            rows: np.ndarray, counts: np.ndarray) -> None:  # fmt: skip
     """Put ``keys`` (n,), unique and absent, into an empty table with their owners' rows (n, OWNERS) each."""
-    mask = (1 << bits) - 1
     for i in range(len(keys)):
-        slot = _home(keys[i], bits)
-        while table[slot] != _EMPTY:
-            slot = (slot + 1) & mask
+        slot = _probe(table, bits, keys[i])  # absent: the empty slot its probe ends at
         table[slot] = keys[i]
         owners[slot] = rows[i]
         known[slot] = counts[i]
