@@ -64,25 +64,28 @@ def track_tasks(tasks: list[Task], then: Callable[[Hashable, dict], list[Task]],
 
     add(tasks)
     results: dict = {}
+    workers = cores()
     progress = _bars()
-    with progress, ThreadPoolExecutor(max_workers=cores()) as pool:
+    with progress, ThreadPoolExecutor(max_workers=workers) as pool:
         bar = progress.add_task(description, total=count)
+
+        def finished(key: Hashable, result: object) -> None:
+            results[key] = result
+            add(then(key, results))
+            progress.update(bar, total=count, advance=1)
+
         running: dict = {}
         while waiting or running:
-            while waiting and len(running) < cores():
+            while waiting and len(running) < workers:
                 _, _, key, work = heapq.heappop(waiting)
-                if cores() == 1:  # here, in order (and seen by a profiler)
-                    results[key] = work()
-                    add(then(key, results))
-                    progress.update(bar, total=count, advance=1)
+                if workers == 1:  # here, in order (and seen by a profiler)
+                    finished(key, work())
                 else:
                     running[pool.submit(work)] = key
-            done, _ = wait(running, return_when=FIRST_COMPLETED) if running else (set(), set())
-            for future in done:
-                key = running.pop(future)
-                results[key] = future.result()
-                add(then(key, results))
-                progress.update(bar, total=count, advance=1)
+            if running:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    finished(running.pop(future), future.result())
     return results
 
 
