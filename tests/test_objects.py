@@ -119,6 +119,26 @@ def test_voxel_owners_keep_the_instances_that_saw_each_voxel_most_as_a_dictionar
     assert 0 < len(set(place.tolist())) < rows.shape[1]  # some places have none held
 
 
+def test_voxel_keys_of_depth_pixels_are_those_of_their_points():
+    """``ray_voxel_keys`` (compiled, from a camera's rays and depths) gives the ``voxel_keys`` of the same points
+    brought to the world, key for key, also for points on voxel boundaries and behind the origin."""
+    from usdanim.objects.instance import key_ijk, ray_voxel_keys, voxel_keys
+
+    rng = np.random.default_rng(7)
+    rays = rng.uniform(-0.6, 0.6, (5_000, 2))
+    depths = np.vstack([rng.uniform(0.1, 6.0, 5_000), np.round(rng.uniform(0.1, 6.0, 5_000) / 0.02) * 0.02])
+    angle = 0.7
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]]
+    pose[:3, 3] = [-3.1, 1.4, 2.2]
+    got = ray_voxel_keys(rays, depths, pose, 0.02)
+    for row, z in zip(got, depths, strict=True):
+        cam = np.column_stack([rays * z[:, None], z])
+        want = voxel_keys(cam @ pose[:3, :3].T + pose[:3, 3], 0.02)
+        assert np.array_equal(row, want)
+    assert (key_ijk(got.ravel()) < 0).any()  # negative voxel indices too
+
+
 def test_an_instance_counts_each_voxel_once_per_detection_that_saw_it():
     """``Instance.add_voxels`` against a counter: detections with repeated keys (many pixels in one voxel) raise
     each voxel's count by one per detection; the voxels stay sorted and unique; each call returns the detection's
