@@ -13,7 +13,7 @@ from usdanim.commands.build import BuildOptions, build
 from usdanim.commands.evaluation import evaluate
 from usdanim.geometry import TriMesh
 from usdanim.proxies.object_proxy import ProxyOptions, make_proxy, sample_faces
-from usdanim.reconstruction.fusion import face_components
+from usdanim.reconstruction.mesh_cleanup import face_components
 from usdanim.reconstruction.plane_classes import classify_planes
 from usdanim.reconstruction.planes import Plane, segment_planes
 from usdanim.usd.read import open_stage, scan_to_stage, subsets

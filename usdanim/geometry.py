@@ -65,31 +65,6 @@ class TriMesh:
         return normals, 0.5 * norm
 
 
-def canonical_order(mesh: TriMesh) -> TriMesh:
-    """The same mesh with vertices sorted by position and faces by their vertices.
-
-    Open3D's multi-threaded hash map returns marching-cubes output in a run-dependent order; sorting makes the
-    mesh, and every face index derived from it, identical across runs. Each face keeps its orientation (its
-    indices are rotated, never swapped).
-    """
-    v = mesh.vertices
-    order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    faces = rank[mesh.faces]
-    # rotate each face so that its smallest index comes first (orientation preserved)
-    shift = np.argmin(faces, axis=1)
-    rows = np.arange(len(faces))[:, None]
-    faces = faces[rows, (shift[:, None] + np.arange(3)[None, :]) % 3]
-    forder = np.lexsort((faces[:, 2], faces[:, 1], faces[:, 0]))
-    return TriMesh(
-        v[order],
-        faces[forder],
-        None if mesh.colors is None else mesh.colors[order],
-        None if mesh.normals is None else mesh.normals[order],
-    )
-
-
 def smoothed_face_normals(mesh: TriMesh, iterations: int = 2) -> np.ndarray:
     """(m, 3) unit face normals averaged over the neighbourhood (face → vertex → face, ``iterations`` times).
 

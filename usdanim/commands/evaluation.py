@@ -122,7 +122,7 @@ def _occupancy(mesh: TriMesh, points: np.ndarray) -> np.ndarray:
 
 def _parts(mesh: TriMesh) -> list[TriMesh]:
     """Vertex-connected components (the synthetic objects are unions of closed parts)."""
-    from ..reconstruction.fusion import face_components
+    from ..reconstruction.mesh_cleanup import face_components
 
     comp = face_components(mesh.faces, len(mesh.vertices))
     return [TriMesh(mesh.vertices, mesh.faces[comp == c]) for c in np.unique(comp)]

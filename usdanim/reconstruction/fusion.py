@@ -8,9 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import TriMesh, canonical_order
+from ..geometry import TriMesh
 from ..open3d_lib import open3d
 from ..scan.reader import Frame
+from .mesh_cleanup import clean_mesh
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class TsdfFusion:
         self.frames = 0
 
     def integrate(self, frame: Frame) -> None:
-        """Integrate one frame: uint16 depth, uint8 RGB colour (at the depth size, with its own K), pose.
+        """Integrate one frame: uint16 depth, uint8 RGB colour (any size, with its own K), pose.
 
         Colour is sampled by projecting each voxel with the colour camera's K, so the colour camera's different
         field of view and centre are honoured.
@@ -72,27 +73,18 @@ class TsdfFusion:
         self.frames += 1
 
     def extract(self) -> TriMesh:
-        """Marching-cubes mesh with vertex colours and normals; small floating components removed."""
+        """Marching-cubes mesh with vertex colours and normals, clean and in canonical order
+        (``mesh_cleanup.clean_mesh``: small floating components removed)."""
         # Surfaces must be seen by 3 frames (noise rejection), fewer for short scans.
         weight_threshold = float(min(3, max(1, self.frames // 20)))
-        mesh = self.grid.extract_triangle_mesh(weight_threshold=weight_threshold).to_legacy()
-        if len(mesh.triangles) == 0:
+        mesh = self.grid.extract_triangle_mesh(weight_threshold=weight_threshold).cpu()
+        if mesh.triangle.indices.shape[0] == 0:
             raise ValueError("TSDF fusion produced an empty mesh (no depth in range?)")
-        mesh.remove_duplicated_vertices()
-        mesh.remove_degenerate_triangles()
-        faces = np.asarray(mesh.triangles)
-        component = face_components(faces, len(mesh.vertices))
-        counts = np.bincount(component)
-        mesh.remove_triangles_by_mask(counts[component] < self.options.min_component_faces)
-        mesh.remove_unreferenced_vertices()
-        mesh.compute_vertex_normals()
-        return canonical_order(
-            TriMesh(
-                np.asarray(mesh.vertices, dtype=np.float64),
-                np.asarray(mesh.triangles, dtype=np.int64),
-                np.asarray(mesh.vertex_colors, dtype=np.float32),
-                np.asarray(mesh.vertex_normals, dtype=np.float32),
-            )
+        return clean_mesh(
+            mesh.vertex.positions.numpy(),
+            mesh.triangle.indices.numpy().astype(np.int64),
+            mesh.vertex.colors.numpy(),
+            self.options.min_component_faces,
         )
 
 
@@ -115,17 +107,6 @@ def open3d_device(name: str):
         reason = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip().splitlines()[-1]
         raise InputError(None, f"--device {name}: not available ({reason})") from None
     return device
-
-
-def face_components(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """(m,) connected-component label of each face (faces sharing a vertex are connected)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
-    graph = coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])), shape=(n_vertices,) * 2)
-    _, labels = connected_components(graph, directed=False)
-    return labels[faces[:, 0]]
 
 
 def fuse(frames: Iterable[Frame], K: np.ndarray, options: FusionOptions = FusionOptions()) -> TriMesh:
