@@ -28,7 +28,7 @@ def _fail(capsys, argv):
 
 
 def _colour_agreement(frame, full: np.ndarray, k_depth: np.ndarray) -> float:
-    """Mean |difference| between the frame's resized colour and the stored colour image sampled at the same 3D
+    """Mean |difference| between the frame's decoded colour and the stored colour image sampled at the same 3D
     points (depth pixels projected with K_color and K_color_file respectively)."""
     v, u = np.nonzero(frame.depth_raw[::7, ::7] > 0)
     v, u = v * 7, u * 7
@@ -48,16 +48,18 @@ def _colour_agreement(frame, full: np.ndarray, k_depth: np.ndarray) -> float:
     return float(np.abs(a[ok] - b[ok]).mean())
 
 
-def test_reads_frames_resizes_colour_to_depth(small_scan):
+def test_reads_frames_colour_decoded_at_scale(small_scan):
+    """A 1296×968 JPEG beside 640×480 depth decodes at 1/2 scale (the smallest 1/2^k not below the depth size),
+    unresampled, with the K of that size."""
     scan = ScanFolder(small_scan)
     assert len(scan) == 4
     frame = next(scan.iter_frames())
-    assert frame.color.shape == (480, 640, 3) and frame.depth_raw.shape == (480, 640)
+    assert frame.color.shape == (484, 648, 3) and frame.depth_raw.shape == (480, 640)
     assert np.allclose(frame.K_color_file, np.loadtxt(small_scan / "intrinsic" / "intrinsic_color.txt")[:3, :3])
     full = read_image(small_scan / "color" / "0.jpg")
     assert full.shape == (968, 1296, 3)
-    # The resized image and its K see the same colour at the same 3D point as the stored image and its K;
-    # a slip of the principal point shows up as texture mismatch (measured: 1.3 grey levels; 2.4 with K_color's
+    # The decoded image and its K see the same colour at the same 3D point as the stored image and its K;
+    # a slip of the principal point shows up as texture mismatch (measured: 1.2 grey levels; 2.4 with K_color's
     # centre moved by one pixel).
     good = _colour_agreement(frame, full, scan.K_depth)
     shifted = dataclasses.replace(frame, K_color=frame.K_color + np.array([[0, 0, 1.0], [0, 0, 0], [0, 0, 0]]))

@@ -86,12 +86,14 @@ def resize(pixels: np.ndarray, width: int, height: int) -> np.ndarray:
 
 
 def read_color(path: str | Path, width: int, height: int) -> tuple[np.ndarray, tuple[int, int]]:
-    """Read a colour image as (height, width, 3) uint8 RGB, resized to that size, and its stored (width, height).
+    """Read a colour image as (h, w, 3) uint8 RGB near (width, height), and its stored (width, height).
 
     JPEGs are decoded by libjpeg-turbo's scaled inverse DCT (through Pillow: OpenImageIO has no reduced-size
-    JPEG decode) at the smallest 1/2^k size not below the target, then resized: a ScanNet 1296×968 frame decodes
-    at 648×484 in about half the time of a full decode. Other formats are read by OpenImageIO. Grey images are
-    repeated to RGB, 16-bit ones shifted to 8 bits, alpha dropped. ``InputError`` names a missing or corrupt file.
+    JPEG decode) at the smallest 1/2^k of the stored size not below the target, and kept at that size: a ScanNet
+    1296×968 frame decodes at 648×484 in 8 ms where a full decode takes 19 and resizing it to 640×480 7 more; the
+    caller samples it with its own K (``scale_intrinsics``). Other formats are read by OpenImageIO and resized to
+    (width, height). Grey images are repeated to RGB, 16-bit ones shifted to 8 bits, alpha dropped.
+    ``InputError`` names a missing or corrupt file.
     """
     path = Path(path)
     if path.suffix.lower() in (".jpg", ".jpeg"):
@@ -102,16 +104,16 @@ def read_color(path: str | Path, width: int, height: int) -> tuple[np.ndarray, t
                 pixels = np.asarray(image if image.mode == "RGB" else image.convert("RGB"))
         except (OSError, SyntaxError, ValueError) as exc:
             raise InputError(path, f"corrupt image ({str(exc).strip() or type(exc).__name__})") from None
-    else:
-        pixels = read_image(path)
-        size = (pixels.shape[1], pixels.shape[0])
-        if pixels.ndim == 2:
-            pixels = pixels[..., None]
-        if pixels.shape[2] < 3:
-            pixels = np.repeat(pixels[..., :1], 3, axis=2)
-        pixels = pixels[..., :3]
-        if pixels.dtype != np.uint8:
-            pixels = (pixels >> 8).astype(np.uint8)
+        return pixels, size
+    pixels = read_image(path)
+    size = (pixels.shape[1], pixels.shape[0])
+    if pixels.ndim == 2:
+        pixels = pixels[..., None]
+    if pixels.shape[2] < 3:
+        pixels = np.repeat(pixels[..., :1], 3, axis=2)
+    pixels = pixels[..., :3]
+    if pixels.dtype != np.uint8:
+        pixels = (pixels >> 8).astype(np.uint8)
     return resize(np.ascontiguousarray(pixels), width, height), size
 
 

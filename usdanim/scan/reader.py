@@ -42,9 +42,10 @@ class Frame:
     """One decoded RGB-D frame.
 
     depth_raw: (h, w) uint16 in units of 1/depth_scale metres, 0 = none (also outside [depth_min, depth_max]).
-    color: (h, w, 3) uint8 RGB resized to the depth image (DESIGN.md's reader contract). K_color: (3, 3) of
-    ``color``. K_color_file: (3, 3) of the colour file at its stored size, the pixel frame of the detections: the
-    colour intrinsics, or the depth intrinsics scaled to that size when the scan has none. pose: (4, 4) float64
+    color: (hc, wc, 3) uint8 RGB near the depth image's size (``read_color``: a JPEG at the smallest 1/2^k of its
+    stored size not below it, unresampled; other formats resized to it). K_color: (3, 3) of ``color``.
+    K_color_file: (3, 3) of the colour file at its stored size, the pixel frame of the detections: the colour
+    intrinsics, or the depth intrinsics scaled to that size when the scan has none. pose: (4, 4) float64
     camera-to-world (both cameras share it, as in ScanNet exports).
     """
 
@@ -236,7 +237,7 @@ class ScanFolder:
             self.detection_problems.add("malformed detections", dets)
             dets = None
         k_file = self._file_intrinsics(depth.shape, file_size)
-        (h, w), (wc, hc) = depth.shape, file_size
+        (h, w), (wc, hc) = color.shape[:2], file_size
         k_color = scale_intrinsics(k_file, w / wc, h / hc)
         return Frame(index, depth_path.stem, depth, self.options.depth_scale, color, k_color, k_file, pose, dets)
 
