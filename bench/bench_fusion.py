@@ -49,7 +49,7 @@ class PeakRss:
 
 def ours(scan_dir: Path, options: FusionOptions, detections: bool = False) -> tuple[float, int, int]:
     """Our fusion step from files to mesh; ``detections`` also decodes prediction/ as ``usdanim build`` does."""
-    scan = ScanFolder(scan_dir, ReadOptions(detections=detections))
+    scan = ScanFolder(scan_dir, ReadOptions(detections=detections, color_pixel=options.voxel_size))  # as build reads
     start = time.perf_counter()
     fusion = TsdfFusion(scan.K_depth, options)
     for frame in scan.iter_frames():
@@ -62,10 +62,10 @@ def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tup
     """The plain Open3D loop of its own examples, on frames already decoded in memory.
 
     ``stored_colour``: the colour images as the files hold them (1296×968 for ScanNet) with their K, which is what
-    a bare loop over the scan integrates; otherwise the colour our reader makes (resized to the depth image).
+    a bare loop over the scan integrates; otherwise the colour our reader makes (decoded at the voxel's detail).
     """
     o3d = open3d()
-    scan = ScanFolder(scan_dir, ReadOptions(detections=False))
+    scan = ScanFolder(scan_dir, ReadOptions(detections=False, color_pixel=options.voxel_size))
     frames = list(scan.iter_frames())
     device = o3d.core.Device("CPU:0")
     K = o3d.core.Tensor(scan.K_depth)
@@ -101,9 +101,9 @@ def bare_grid(options: FusionOptions, device):
     )
 
 
-def decode_cpu(scan_dir: Path, frames: int = 40) -> float:
+def decode_cpu(scan_dir: Path, options: FusionOptions, frames: int = 40) -> float:
     """CPU seconds per frame that decoding a frame (depth + colour, as our fusion step reads them) takes."""
-    scan = ScanFolder(scan_dir, ReadOptions(detections=False))
+    scan = ScanFolder(scan_dir, ReadOptions(detections=False, color_pixel=options.voxel_size))
     k = min(frames, len(scan))
     cpu = time.process_time()
     for i in range(k):
@@ -131,7 +131,7 @@ def main() -> None:
         with PeakRss() as rss:
             t_ours, faces_ours, n = ours(scan, options)
         t_base, faces_base, cpu_base = baseline(scan, options, stored_colour=True)
-        cpu_decode = decode_cpu(scan)
+        cpu_decode = decode_cpu(scan, options)
         t_same, _, _ = baseline(scan, options, stored_colour=False)
         has_detections = (scan / "prediction").is_dir()
         t_dets = ours(scan, options, detections=True)[0] if has_detections else None
@@ -148,7 +148,7 @@ def main() -> None:
     )
     print(f"ratio ours/baseline: {t_ours / t_base:.2f} (goal <= 1.3)")
     print(
-        f"stricter: the bare loop on our reader's frames (colour already at the depth size): "
+        f"stricter: the bare loop on our reader's frames (colour as our reader decodes it): "
         f"{1000 * t_same / n:.1f} ms/frame, ratio {t_ours / t_same:.2f}"
     )
     if t_dets is not None:

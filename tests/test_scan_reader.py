@@ -68,6 +68,23 @@ def test_reads_frames_colour_decoded_at_scale(small_scan):
     assert frame.depth.dtype == np.float32 and 0.3 < np.median(frame.depth[frame.depth > 0]) < 5.0
 
 
+def test_colour_decoded_at_the_voxels_detail(small_scan):
+    """With ``color_pixel`` (the build passes its voxel size), colour decodes at the smallest size whose pixel at
+    depth_max is no larger: ScanNet's colour camera (fx 1170 px at 1296×968) at 5 m needs 250 px of focal length
+    for 2 cm, so 1/4 (324×242); 1/2 for 1 cm; full size for 5 mm. The colour still agrees with the stored image."""
+    k_file = np.loadtxt(small_scan / "intrinsic" / "intrinsic_color.txt")[:3, :3]
+    full = read_image(small_scan / "color" / "0.jpg")
+    # mean grey-level differences measured: 1.76, 1.21, 0 (a 4×4 or 2×2 block's average against one pixel)
+    for pixel, shape, agree in ((0.02, (242, 324, 3), 2.0), (0.01, (484, 648, 3), 1.5), (0.005, (968, 1296, 3), 0.5)):
+        scan = ScanFolder(small_scan, ReadOptions(color_pixel=pixel))
+        frame = next(scan.iter_frames())
+        assert frame.color.shape == shape
+        fx = frame.K_color[0, 0]
+        assert np.isclose(fx, k_file[0, 0] * shape[1] / 1296)
+        assert fx * pixel / 5.0 >= 1.0 and (shape[1] == 1296 or fx / 2 * pixel / 5.0 < 1.0)  # the coarsest enough
+        assert _colour_agreement(frame, full, scan.K_depth) < agree
+
+
 def test_png_colour_and_no_colour_intrinsics(small_scan):
     """PNG colour goes through OpenImageIO; without intrinsic_color.txt the depth K scaled to the file stands in."""
     for p in sorted((small_scan / "color").iterdir()):

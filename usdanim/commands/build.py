@@ -46,7 +46,8 @@ class BuildOptions:
     dynamic_objects: bool = False  # also a convex decomposition of every object, as a rigid body
 
     def read_options(self) -> ReadOptions:
-        return ReadOptions(self.frame_step, self.depth_scale, self.depth_max, skip_corrupt=self.skip_corrupt)
+        return ReadOptions(self.frame_step, self.depth_scale, self.depth_max, skip_corrupt=self.skip_corrupt,
+                           color_pixel=self.voxel_size)  # fmt: skip
 
     def fusion_options(self) -> FusionOptions:
         return FusionOptions(voxel_size=self.voxel_size, depth_max=self.depth_max, device=self.device)

@@ -6,6 +6,7 @@ metres. Depth images are uint16 in units of 1/``depth_scale`` metres; 0 and 6553
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import re
@@ -16,6 +17,7 @@ from multiprocessing import shared_memory
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from ..errors import InputError
 from .detections import FrameDetections, prediction_files, read_detections
@@ -35,6 +37,10 @@ class ReadOptions:
     depth_min: float = 0.1
     skip_corrupt: bool = False
     detections: bool = True  # read prediction/ when the scan has it
+    # The colour detail wanted (m) at depth_max: fusion's voxel size, which no finer colour survives. Colour is then
+    # decoded at the smallest size whose pixel at depth_max is no larger (a ScanNet frame at 2 cm voxels: 1/4,
+    # 324×242); 0: at about the depth image's size.
+    color_pixel: float = 0.0
 
 
 @dataclass
@@ -180,7 +186,7 @@ class ScanFolder:
             self.frames.append((i, depth[i], color[i], m))
         if not self.frames:
             raise InputError(root, f"no valid frame ({self.skipped.summary()})")
-        self._depth_shape: tuple[int, int] | None = None
+        self._color_size: tuple[int, int] | None = None
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -275,10 +281,26 @@ class ScanFolder:
                 if frame is not None:
                     yield frame
 
-    def _job(self, k: int) -> tuple[Path, Path, Path | None, Path | None, ReadOptions]:
+    def _job(self, k: int) -> tuple[Path, Path, Path | None, Path | None, ReadOptions, tuple[int, int] | None]:
         _, depth_path, color_path, _ = self.frames[k]
         label, mask = prediction_files(self.root, color_path.stem) if self.has_predictions else (None, None)
-        return depth_path, color_path, label, mask, self.options
+        return depth_path, color_path, label, mask, self.options, self.color_size()
+
+    def color_size(self) -> tuple[int, int] | None:
+        """The (width, height) colour is decoded near (``read_color``): where a pixel of the first frame's colour
+        file at ``depth_max`` spans ``color_pixel`` metres; None (the depth image's size) when ``color_pixel`` is
+        0 or the first frame's images cannot be opened (their frame is then skipped or reported as corrupt)."""
+        if self._color_size is None and self.options.color_pixel > 0:
+            _, depth_path, color_path, _ = self.frames[0]
+            try:
+                with Image.open(color_path) as color, Image.open(depth_path) as depth:
+                    file_size, depth_size = color.size, depth.size
+            except (OSError, SyntaxError, ValueError):
+                return None
+            fx = self._file_intrinsics((depth_size[1], depth_size[0]), file_size)[0, 0]
+            scale = min(1.0, self.options.depth_max / self.options.color_pixel / fx)
+            self._color_size = (max(1, math.ceil(file_size[0] * scale)), max(1, math.ceil(file_size[1] * scale)))
+        return self._color_size
 
     def _iter_process(self, prefetch: int) -> Iterator[Frame]:
         first = decode_frame(*self._job(0))
@@ -372,10 +394,10 @@ def decode_detections(label_path: Path | None, mask_path: Path | None) -> FrameD
 
 
 def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, mask_path: Path | None,
-                 options: ReadOptions) -> tuple | str:  # fmt: skip
-    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB at the depth
-    size, the colour file's (width, height), detections: ``FrameDetections``, None, or the problem of a malformed
-    file as one line).
+                 options: ReadOptions, color_size: tuple[int, int] | None = None) -> tuple | str:  # fmt: skip
+    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB near
+    ``color_size`` (default: the depth image's), the colour file's (width, height), detections:
+    ``FrameDetections``, None, or the problem of a malformed file as one line).
 
     Returns ``"depth"`` or ``"color"`` for a corrupt file when ``options.skip_corrupt``; raises otherwise.
     A plain function, so that it runs in a worker process.
@@ -387,7 +409,7 @@ def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, ma
             return "depth"
         raise
     try:
-        color, file_size = read_color(color_path, raw.shape[1], raw.shape[0])
+        color, file_size = read_color(color_path, *(color_size or (raw.shape[1], raw.shape[0])))
     except InputError:
         if options.skip_corrupt:
             return "color"
