@@ -14,6 +14,7 @@ def warm() -> None:
     from .objects import instances, voxel_owners
     from .objects.instance import Instance, ray_voxel_keys
     from .proxies.free_space import FreeSpace
+    from .reconstruction.adjacency import face_adjacency
     from .reconstruction.mesh_cleanup import clean_mesh
 
     depths = np.full((2, 8, 16), 1500, dtype=np.uint16)
@@ -34,6 +35,7 @@ def warm() -> None:
     instances._value_counts(np.zeros((4, 4), dtype=np.uint8))
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
     clean_mesh(square, np.array([[0, 1, 2], [0, 2, 3]]), square, 1)
+    face_adjacency(np.array([[0, 1, 2], [0, 2, 3]]))
     instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
 
 

@@ -98,3 +98,33 @@ def hull_test(of: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     except (QhullError, ValueError):
         return lambda points: np.zeros(len(points), dtype=bool)
     return lambda points: triangulation.find_simplex(points) >= 0
+
+
+# numpy ≥ 2.3's plain ``np.unique(values)`` goes through a hash table, and ``np.unique(rows, axis=0)`` sorts rows
+# as opaque records: on 845,000 keys of many distinct values they took 1.1 s where one sort takes 0.07 s.
+
+
+def distinct(values: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of a 1-D array (``np.unique(values)``, by one sort)."""
+    s = np.sort(np.asarray(values).ravel())
+    keep = np.ones(len(s), dtype=bool)
+    keep[1:] = s[1:] != s[:-1]
+    return s[keep]
+
+
+def distinct_rows(rows: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
+    """``np.unique(rows, axis=0, return_inverse=..., return_counts=...)`` for (n, k) integer rows, by one sort
+    of a key per row (mixed radix over the columns, first most significant) where the rows' ranges fit 63 bits."""
+    rows = np.asarray(rows)
+    if len(rows) == 0 or rows.ndim != 2 or rows.dtype.kind not in "iu":
+        return np.unique(rows, axis=0, return_inverse=return_inverse, return_counts=return_counts)
+    lo = rows.min(axis=0).astype(np.int64)
+    span = rows.max(axis=0).astype(np.int64) - lo + 1
+    if float(np.prod(span.astype(np.float64))) >= 2.0**62:
+        return np.unique(rows, axis=0, return_inverse=return_inverse, return_counts=return_counts)
+    key = np.zeros(len(rows), dtype=np.int64)
+    for column in range(rows.shape[1]):
+        key = key * span[column] + (rows[:, column].astype(np.int64) - lo[column])
+    _, first, inverse, counts = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
+    out = (rows[first],) + ((inverse,) if return_inverse else ()) + ((counts,) if return_counts else ())
+    return out if len(out) > 1 else out[0]

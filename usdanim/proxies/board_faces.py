@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from ..geometry import distinct_rows
+
 SPACING = 0.01  # m: the points are thinned to this spacing
 
 
@@ -98,7 +100,7 @@ def _parts(p: np.ndarray, axis: int, sign: int, others: list[int]) -> list[Face]
         cells = ij[owner == group]
         a, b = np.floor((lo2 - corner) / CELL), np.floor((hi2 - corner) / CELL)
         inside = np.all((cells >= a) & (cells <= b), axis=1)
-        fill = len(np.unique(cells[inside], axis=0)) / float(np.prod(b - a + 1))
+        fill = len(distinct_rows(cells[inside])) / float(np.prod(b - a + 1))
         if fill < MIN_FILL:
             continue
         lo, hi = np.zeros(3), np.zeros(3)

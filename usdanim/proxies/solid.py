@@ -6,7 +6,7 @@ from __future__ import annotations
 import manifold3d as m3
 import numpy as np
 
-from ..geometry import TriMesh
+from ..geometry import TriMesh, distinct_rows
 from ..open3d_lib import open3d
 from ..reconstruction.raycast import distances_to_mesh
 from .facet_fit import manifold_to_mesh, mesh_to_manifold
@@ -176,7 +176,7 @@ def closed_surface(mesh: TriMesh) -> bool:
     directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     if np.any(directed[:, 0] == directed[:, 1]):
         return False
-    uniq, counts = np.unique(directed, axis=0, return_counts=True)
+    uniq, counts = distinct_rows(directed, return_counts=True)
     if np.any(counts != 1):
         return False  # an edge used twice in one direction: non-manifold or inconsistent
     reverse = {tuple(e) for e in uniq[:, ::-1].tolist()}

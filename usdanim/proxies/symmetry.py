@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..geometry import distinct_rows
 from .free_space import FreeSpace
 from .voxel_fill import main_cluster, thin_out
 
@@ -109,8 +110,7 @@ def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpa
                 mirrored[:, axis] += shift
                 kept = kept_moved
         new[new] = kept
-        _, owner, count = np.unique(np.floor(mirrored[new] / voxel).astype(np.int64), axis=0, return_inverse=True,
-                                    return_counts=True)  # fmt: skip
+        _, owner, count = distinct_rows(np.floor(mirrored[new] / voxel).astype(np.int64), True, True)
         new[new] = count[owner.ravel()] >= MIN_POINTS
         added_points.append(mirrored[new])
         added_normals.append(turned[new])

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from ..geometry import distinct, distinct_rows
 from .free_space import (
     FreeSpace,
     _cell_keys,
@@ -134,7 +135,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     ijk = ijk[keep]
     if normals is not None:
         behind = np.floor((points[keep] - depth_behind[keep, None] * normals[keep]) / voxel).astype(np.int64)
-        ijk = np.unique(np.vstack([ijk, behind]), axis=0)
+        ijk = distinct_rows(np.vstack([ijk, behind]))
     reach = ijk
     if solid_inside and free_space is not None:  # the grid reaches the shadows: a sofa's unseen back to the wall
         cast = shadows(points[keep], blockers if cast_on is None else cast_on, voxel)
@@ -178,7 +179,7 @@ def solid_voxels(points: np.ndarray, voxel: float, blockers: list[tuple[np.ndarr
     # no depth frames: fill the cavities that the occupied voxels, the floor and the walls close off
     labels, _ = ndimage.label(~(occ | blocked))
     edge = np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
-    cavity = (labels > 0) & ~np.isin(labels, np.unique(edge))
+    cavity = (labels > 0) & ~np.isin(labels, distinct(edge))
     return (occ | (cavity & inbox)) & ~blocked, origin
 
 

@@ -3,22 +3,47 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+from ..geometry import distinct
 
 
 def face_adjacency(faces: np.ndarray) -> np.ndarray:
-    """(k, 2) int64 pairs of faces that share an edge (each pair once, smaller index first).
+    """(k, 2) int64 pairs of faces that share an edge (each pair once, smaller index first, sorted).
 
-    faces: (m, 3) int64. Non-manifold edges (more than two faces) pair every face with the next one on it.
+    faces: (m, 3) int64. Non-manifold edges (more than two faces) pair every face with the next one on it, taking
+    the faces' first edges (vertex 0 to 1) in face order, then their second, then their third. The edges go
+    through a compiled hash table in one pass: sorting 3m edge keys took four times as long.
     """
-    m = len(faces)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    edges.sort(axis=1)
-    owner = np.tile(np.arange(m), 3)
-    key = edges[:, 0] * (int(edges.max()) + 1 if len(edges) else 1) + edges[:, 1]
-    order = np.argsort(key, kind="stable")
-    key, owner = key[order], owner[order]
-    same = key[1:] == key[:-1]
-    pairs = np.stack([owner[:-1][same], owner[1:][same]], axis=1)
-    pairs.sort(axis=1)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    return np.unique(pairs, axis=0)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    if len(faces) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    pair = distinct(_shared_edges(faces, int(faces.max()) + 1))
+    return np.stack([pair // len(faces), pair % len(faces)], axis=1)
+
+
+@njit(cache=True, nogil=True)
+def _shared_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Each pair of faces met on an edge as one key, smaller * m + larger (repeats and all)."""
+    m = faces.shape[0]
+    size = 1
+    while size < 6 * m:  # 3m edges at most, the table at most half full
+        size *= 2
+    keys = np.full(size, -1, dtype=np.int64)
+    last = np.empty(size, dtype=np.int64)  # the face that met the edge last
+    out = np.empty(3 * m, dtype=np.int64)
+    found = 0
+    for j in range(3):
+        for f in range(m):
+            a, b = faces[f, j], faces[f, (j + 1) % 3]
+            key = min(a, b) * n_vertices + max(a, b)
+            slot = (key * 0x9E3779B97F4A7C15) & (size - 1)
+            while keys[slot] != -1 and keys[slot] != key:
+                slot = (slot + 1) & (size - 1)
+            if keys[slot] == -1:
+                keys[slot] = key
+            elif last[slot] != f:
+                out[found] = min(last[slot], f) * m + max(last[slot], f)
+                found += 1
+            last[slot] = f
+    return out[:found]

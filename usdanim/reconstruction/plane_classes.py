@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import distinct
 from .planes import Plane
 
 HORIZONTAL_COS = np.cos(np.deg2rad(10.0))
@@ -53,7 +54,7 @@ def classify_planes(
         elif ny < -HORIZONTAL_COS and h > top:
             plane.label = "ceiling"
         elif abs(ny) < VERTICAL_SIN and plane.area >= 0.5:
-            fv = np.unique(faces[face_plane == index])
+            fv = distinct(faces[face_plane == index])
             extent = y[fv].max() - y[fv].min()
             behind = (vertices @ plane.normal) < plane.offset - 0.15
             # nothing scanned behind it, and tall or large (scans rarely see the top of a wall)

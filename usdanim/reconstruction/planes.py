@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry import TriMesh, smoothed_face_normals
+from ..geometry import TriMesh, distinct_rows, smoothed_face_normals
 from .adjacency import face_adjacency
 
 
@@ -151,7 +151,7 @@ def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions()) -> Pla
     # Leaf graph: leaves joined by a mesh edge.
     la, lb = face_leaf[adjacency[:, 0]], face_leaf[adjacency[:, 1]]
     keep = (la >= 0) & (lb >= 0) & (la != lb)
-    leaf_pairs = np.unique(np.sort(np.stack([la[keep], lb[keep]], 1), axis=1), axis=0)
+    leaf_pairs = distinct_rows(np.sort(np.stack([la[keep], lb[keep]], 1), axis=1))
     neighbours: list[list[int]] = [[] for _ in leaves]
     for p, q in leaf_pairs:
         neighbours[p].append(int(q))
