@@ -23,8 +23,9 @@ from _machine import describe, rss_mib
 
 from usdanim.open3d_lib import open3d
 from usdanim.reconstruction.fusion import FusionOptions, TsdfFusion
+from usdanim.scan.decode import decode_frame
 from usdanim.scan.images import read_image
-from usdanim.scan.reader import ReadOptions, ScanFolder, decode_frame
+from usdanim.scan.reader import ReadOptions, ScanFolder
 
 
 class PeakRss:

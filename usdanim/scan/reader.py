@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import os
 import re
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
@@ -20,8 +19,9 @@ import numpy as np
 from PIL import Image
 
 from ..errors import InputError
-from .detections import FrameDetections, prediction_files, read_detections
-from .images import read_color, read_image, scale_intrinsics
+from .decode import decode_frame, decode_into, lower_priority, read_depth, read_slot
+from .detections import FrameDetections, prediction_files
+from .images import scale_intrinsics
 
 _INDEX = re.compile(r"^(?:frame-)?(\d+)$")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -48,8 +48,9 @@ class Frame:
     """One decoded RGB-D frame.
 
     depth_raw: (h, w) uint16 in units of 1/depth_scale metres, 0 = none (also outside [depth_min, depth_max]).
-    color: (hc, wc, 3) uint8 RGB near the depth image's size (``read_color``: a JPEG at the smallest 1/2^k of its
-    stored size not below it, unresampled; other formats resized to it). K_color: (3, 3) of ``color``.
+    color: (hc, wc, 3) uint8 RGB near ``ScanFolder.color_size`` (the voxel's detail; by default the depth image's
+    size): a JPEG at the smallest 1/2^k of its stored size not below it, unresampled, other formats resized to it
+    (``read_color``). K_color: (3, 3) of ``color``.
     K_color_file: (3, 3) of the colour file at its stored size, the pixel frame of the detections: the colour
     intrinsics, or the depth intrinsics scaled to that size when the scan has none. pose: (4, 4) float64
     camera-to-world (both cameras share it, as in ScanNet exports).
@@ -186,7 +187,7 @@ class ScanFolder:
             self.frames.append((i, depth[i], color[i], m))
         if not self.frames:
             raise InputError(root, f"no valid frame ({self.skipped.summary()})")
-        self._color_size: tuple[int, int] | None = None
+        self._color_size: tuple[tuple[int, int] | None] | None = None  # (the size,) once asked
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -290,17 +291,20 @@ class ScanFolder:
         """The (width, height) colour is decoded near (``read_color``): where a pixel of the first frame's colour
         file at ``depth_max`` spans ``color_pixel`` metres; None (the depth image's size) when ``color_pixel`` is
         0 or the first frame's images cannot be opened (their frame is then skipped or reported as corrupt)."""
-        if self._color_size is None and self.options.color_pixel > 0:
-            _, depth_path, color_path, _ = self.frames[0]
-            try:
-                with Image.open(color_path) as color, Image.open(depth_path) as depth:
-                    file_size, depth_size = color.size, depth.size
-            except (OSError, SyntaxError, ValueError):
-                return None
-            fx = self._file_intrinsics((depth_size[1], depth_size[0]), file_size)[0, 0]
-            scale = min(1.0, self.options.depth_max / self.options.color_pixel / fx)
-            self._color_size = (max(1, math.ceil(file_size[0] * scale)), max(1, math.ceil(file_size[1] * scale)))
-        return self._color_size
+        if self._color_size is None:
+            self._color_size = (self._detail_size(),) if self.options.color_pixel > 0 else (None,)
+        return self._color_size[0]
+
+    def _detail_size(self) -> tuple[int, int] | None:
+        _, depth_path, color_path, _ = self.frames[0]
+        try:
+            with Image.open(color_path) as color, Image.open(depth_path) as depth:
+                file_size, depth_size = color.size, depth.size
+        except (OSError, SyntaxError, ValueError):
+            return None
+        fx = self._file_intrinsics((depth_size[1], depth_size[0]), file_size)[0, 0]
+        scale = min(1.0, self.options.depth_max / self.options.color_pixel / fx)
+        return max(1, math.ceil(file_size[0] * scale)), max(1, math.ceil(file_size[1] * scale))
 
     def _iter_process(self, prefetch: int) -> Iterator[Frame]:
         first = decode_frame(*self._job(0))
@@ -312,10 +316,10 @@ class ScanFolder:
         ring = shared_memory.SharedMemory(create=True, size=slot_bytes * prefetch)
         try:
             context = multiprocessing.get_context("fork")
-            with ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=_lower_priority) as pool:
+            with ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=lower_priority) as pool:
 
                 def submit(k: int):
-                    return pool.submit(_decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
+                    return pool.submit(decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
 
                 jobs = [submit(k) for k in range(1, min(prefetch, len(self.frames)))]
                 frame = self._frame(0, first)
@@ -325,7 +329,7 @@ class ScanFolder:
                     decoded = jobs.pop(0).result()
                     if isinstance(decoded, tuple) and decoded[0] == "slot":
                         offset = (k % prefetch) * slot_bytes
-                        decoded = (*_read_slot(ring.buf, offset, shapes), *decoded[1:])
+                        decoded = (*read_slot(ring.buf, offset, shapes), *decoded[1:])
                     nxt = k + len(jobs) + 1
                     if nxt < len(self.frames):
                         jobs.append(submit(nxt))
@@ -335,85 +339,3 @@ class ScanFolder:
         finally:
             ring.close()
             ring.unlink()
-
-
-_ATTACHED: dict[str, shared_memory.SharedMemory] = {}
-
-
-def _lower_priority() -> None:
-    """The decoder yields the CPU to the integrating process's threads when both want it."""
-    os.nice(5)
-
-
-def _slot_views(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
-    (dh, dw), color_shape = shapes
-    depth = np.ndarray((dh, dw), dtype=np.uint16, buffer=buf, offset=offset)
-    color = np.ndarray(color_shape, dtype=np.uint8, buffer=buf, offset=offset + dh * dw * 2)
-    return depth, color
-
-
-def _read_slot(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
-    depth, color = _slot_views(buf, offset, shapes)
-    return depth.copy(), color.copy()
-
-
-def _decode_into(name: str, offset: int, shapes, *job):
-    """Worker-process side: decode one frame into its ring slot; returns ``("slot", file size, detections)``, a
-    corrupt marker, or everything itself when the images' shapes differ from the ring's."""
-    decoded = decode_frame(*job)
-    if isinstance(decoded, str):
-        return decoded
-    depth, color, file_size, dets = decoded
-    if (depth.shape, color.shape) != shapes:
-        return decoded
-    shm = _ATTACHED.get(name)
-    if shm is None:  # the parent owns and unlinks the block (a forked child shares its resource tracker)
-        shm = _ATTACHED[name] = shared_memory.SharedMemory(name=name)
-    d, c = _slot_views(shm.buf, offset, shapes)
-    d[...] = depth
-    c[...] = color
-    return ("slot", file_size, dets)
-
-
-def read_depth(path: Path) -> np.ndarray:
-    """(h, w) uint16 depth image; ``InputError`` naming the file when it is not one."""
-    raw = read_image(path)
-    if raw.ndim != 2 or raw.dtype != np.uint16:
-        raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {raw.dtype} with shape {raw.shape}")
-    return raw
-
-
-def decode_detections(label_path: Path | None, mask_path: Path | None) -> FrameDetections | str | None:
-    """The frame's detections, None when it has none, or the one-line problem of a malformed file."""
-    if label_path is None or not label_path.exists():
-        return None
-    try:
-        return read_detections(label_path, mask_path)
-    except InputError as exc:
-        return str(exc)
-
-
-def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, mask_path: Path | None,
-                 options: ReadOptions, color_size: tuple[int, int] | None = None) -> tuple | str:  # fmt: skip
-    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB near
-    ``color_size`` (default: the depth image's), the colour file's (width, height), detections:
-    ``FrameDetections``, None, or the problem of a malformed file as one line).
-
-    Returns ``"depth"`` or ``"color"`` for a corrupt file when ``options.skip_corrupt``; raises otherwise.
-    A plain function, so that it runs in a worker process.
-    """
-    try:
-        raw = read_depth(depth_path)
-    except InputError:
-        if options.skip_corrupt:
-            return "depth"
-        raise
-    try:
-        color, file_size = read_color(color_path, *(color_size or (raw.shape[1], raw.shape[0])))
-    except InputError:
-        if options.skip_corrupt:
-            return "color"
-        raise
-    lo, hi = options.depth_min * options.depth_scale, options.depth_max * options.depth_scale
-    depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
-    return depth, color, file_size, decode_detections(label_path, mask_path)

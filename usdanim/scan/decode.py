@@ -1,0 +1,99 @@
+"""Decoding one frame's files: a plain function (``decode_frame``), so that it runs in a worker process, and the
+slots of the shared-memory ring that such a worker decodes into (``decode_into``, read back by ``read_slot``)."""
+
+from __future__ import annotations
+
+import os
+from multiprocessing import shared_memory
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InputError
+from .detections import FrameDetections, read_detections
+from .images import read_color, read_image
+
+if TYPE_CHECKING:
+    from .reader import ReadOptions
+
+_ATTACHED: dict[str, shared_memory.SharedMemory] = {}
+
+
+def lower_priority() -> None:
+    """The decoder yields the CPU to the integrating process's threads when both want it."""
+    os.nice(5)
+
+
+def _slot_views(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
+    (dh, dw), color_shape = shapes
+    depth = np.ndarray((dh, dw), dtype=np.uint16, buffer=buf, offset=offset)
+    color = np.ndarray(color_shape, dtype=np.uint8, buffer=buf, offset=offset + dh * dw * 2)
+    return depth, color
+
+
+def read_slot(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
+    depth, color = _slot_views(buf, offset, shapes)
+    return depth.copy(), color.copy()
+
+
+def decode_into(name: str, offset: int, shapes, *job):
+    """Worker-process side: decode one frame into its ring slot; returns ``("slot", file size, detections)``, a
+    corrupt marker, or everything itself when the images' shapes differ from the ring's."""
+    decoded = decode_frame(*job)
+    if isinstance(decoded, str):
+        return decoded
+    depth, color, file_size, dets = decoded
+    if (depth.shape, color.shape) != shapes:
+        return decoded
+    shm = _ATTACHED.get(name)
+    if shm is None:  # the parent owns and unlinks the block (a forked child shares its resource tracker)
+        shm = _ATTACHED[name] = shared_memory.SharedMemory(name=name)
+    d, c = _slot_views(shm.buf, offset, shapes)
+    d[...] = depth
+    c[...] = color
+    return ("slot", file_size, dets)
+
+
+def read_depth(path: Path) -> np.ndarray:
+    """(h, w) uint16 depth image; ``InputError`` naming the file when it is not one."""
+    raw = read_image(path)
+    if raw.ndim != 2 or raw.dtype != np.uint16:
+        raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {raw.dtype} with shape {raw.shape}")
+    return raw
+
+
+def decode_detections(label_path: Path | None, mask_path: Path | None) -> FrameDetections | str | None:
+    """The frame's detections, None when it has none, or the one-line problem of a malformed file."""
+    if label_path is None or not label_path.exists():
+        return None
+    try:
+        return read_detections(label_path, mask_path)
+    except InputError as exc:
+        return str(exc)
+
+
+def decode_frame(depth_path: Path, color_path: Path, label_path: Path | None, mask_path: Path | None,
+                 options: ReadOptions, color_size: tuple[int, int] | None = None) -> tuple | str:  # fmt: skip
+    """Decode one frame: (depth uint16 with out-of-range values zeroed, colour (h, w, 3) uint8 RGB near
+    ``color_size`` (default: the depth image's), the colour file's (width, height), detections:
+    ``FrameDetections``, None, or the problem of a malformed file as one line).
+
+    Returns ``"depth"`` or ``"color"`` for a corrupt file when ``options.skip_corrupt``; raises otherwise.
+    A plain function, so that it runs in a worker process.
+    """
+    try:
+        raw = read_depth(depth_path)
+    except InputError:
+        if options.skip_corrupt:
+            return "depth"
+        raise
+    try:
+        color, file_size = read_color(color_path, *(color_size or (raw.shape[1], raw.shape[0])))
+    except InputError:
+        if options.skip_corrupt:
+            return "color"
+        raise
+    lo, hi = options.depth_min * options.depth_scale, options.depth_max * options.depth_scale
+    depth = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw).astype(np.uint16)
+    return depth, color, file_size, decode_detections(label_path, mask_path)
