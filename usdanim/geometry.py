@@ -114,17 +114,26 @@ def distinct(values: np.ndarray) -> np.ndarray:
 
 def distinct_rows(rows: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
     """``np.unique(rows, axis=0, return_inverse=..., return_counts=...)`` for (n, k) integer rows, by one sort
-    of a key per row (mixed radix over the columns, first most significant) where the rows' ranges fit 63 bits."""
+    of their ``row_keys`` where the rows' ranges fit 62 bits together."""
     rows = np.asarray(rows)
     if len(rows) == 0 or rows.ndim != 2 or rows.dtype.kind not in "iu":
         return np.unique(rows, axis=0, return_inverse=return_inverse, return_counts=return_counts)
-    lo = rows.min(axis=0).astype(np.int64)
-    span = rows.max(axis=0).astype(np.int64) - lo + 1
-    if float(np.prod(span.astype(np.float64))) >= 2.0**62:
+    span = rows.max(axis=0).astype(np.float64) - rows.min(axis=0).astype(np.float64) + 1
+    if float(np.prod(span)) >= 2.0**62:
         return np.unique(rows, axis=0, return_inverse=return_inverse, return_counts=return_counts)
-    key = np.zeros(len(rows), dtype=np.int64)
-    for column in range(rows.shape[1]):
-        key = key * span[column] + (rows[:, column].astype(np.int64) - lo[column])
-    _, first, inverse, counts = np.unique(key, return_index=True, return_inverse=True, return_counts=True)
+    _, first, inverse, counts = np.unique(row_keys(rows), return_index=True, return_inverse=True, return_counts=True)
     out = (rows[first],) + ((inverse,) if return_inverse else ()) + ((counts,) if return_counts else ())
     return out if len(out) > 1 else out[0]
+
+
+def row_keys(rows: np.ndarray) -> np.ndarray:
+    """(n,) int64: one key per row of integers (n, k; of any numeric type, whole numbers), ordered as the rows (first
+    column most significant: cells by x, then y, then z); equal rows, equal keys. The rows' ranges must fit 63 bits
+    together (a room's cells at any voxel size do)."""
+    rows = rows.astype(np.int64)
+    rows -= rows.min(axis=0)
+    span = rows.max(axis=0) + 1
+    key = rows[:, 0].copy()
+    for column in range(1, rows.shape[1]):
+        key = key * span[column] + rows[:, column]
+    return key

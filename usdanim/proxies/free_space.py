@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import row_keys
 from . import frame_tests
 
 SILHOUETTE_JUMP = 0.03  # m, and growing by SILHOUETTE_GROWTH per m² of depth: a jump between neighbouring pixels
@@ -98,15 +99,6 @@ def seen_through(points: np.ndarray, free_space: FreeSpace, cell: float = THROUG
     (its first point's vote): a bed's 160,000 points, every frame, were most of the time of its proxy."""
     if len(points) == 0:
         return np.zeros(0, dtype=bool)
-    _, first, inverse = np.unique(_cell_keys(np.floor(points / cell)), return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(row_keys(np.floor(points / cell)), return_index=True, return_inverse=True)
     share = free_space.seen_past_share(points[first], THROUGH_MARGIN, at_silhouettes=False)
     return share[inverse.ravel()] > THROUGH_SHARE
-
-
-def _cell_keys(cells: np.ndarray) -> np.ndarray:
-    """(n,) int64: one key per integer cell index (n, 3; of any numeric type), ordered as the cells (x, then y,
-    then z); equal cells, equal keys."""
-    cells = cells.astype(np.int64)
-    cells -= cells.min(axis=0)
-    size = cells.max(axis=0) + 1
-    return (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]

@@ -7,11 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..geometry import distinct, distinct_rows
-from .free_space import (
-    FreeSpace,
-    _cell_keys,
-)
+from ..geometry import distinct, distinct_rows, row_keys
+from .free_space import FreeSpace
 
 STRUCTURE_MARGIN = 0.02  # m: object points this close to the floor or a wall are taken for that floor or wall
 FLOOR_CLEARANCE = 0.25  # voxel: voxels whose centre lies under this above the floor are not the object's
@@ -193,7 +190,7 @@ def thin_index(points: np.ndarray, spacing: float) -> np.ndarray:
     """(k,) the indices of ``thin_out``'s points: the first in each cell, in the cells' (x, y, z) order."""
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
-    return np.unique(_cell_keys(np.round(points / spacing)), return_index=True)[1]
+    return np.unique(row_keys(np.round(points / spacing)), return_index=True)[1]
 
 
 def within_hull(centres: np.ndarray, points: np.ndarray, spacing: float) -> np.ndarray:
