@@ -1,10 +1,12 @@
 """Fusion benchmark: our whole fusion step (files → mesh) against the bare VoxelBlockGrid loop on frames in memory.
 
-    python bench/bench_fusion.py [SCAN] [--voxel-size 0.02] [--threads N]
+    python bench/bench_fusion.py [SCAN] [--voxel-size 0.02] [--threads N] [--repeat 3]
 
 Without SCAN a 300-frame `usdanim synth` scan (seed 3) is made in a temporary folder first. Prints ms per frame
 of both, their ratio (goal ≤ 1.3), the floor that the machine's cores set (the bare loop's CPU time plus decoding's,
-spread over all cores) and the peak resident memory of our step. ``--threads N`` caps Open3D's
+spread over all cores; goal: ours within 1.15× it) and the peak resident memory of our step. Ours and the bare loop
+run ``--repeat`` times in turn and their medians are compared: on a shared machine the speed drifts by 1.5× within
+minutes. ``--threads N`` caps Open3D's
 worker threads in both runs: with fewer integration threads than cores, the decoding process has a core of its own,
 as it has on any machine with more cores than Open3D keeps busy.
 """
@@ -59,29 +61,35 @@ def ours(scan_dir: Path, options: FusionOptions, detections: bool = False) -> tu
     return time.perf_counter() - start, len(mesh.faces), len(scan)
 
 
-def baseline(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> tuple[float, int, float]:
-    """The plain Open3D loop of its own examples, on frames already decoded in memory.
+def baseline_frames(scan_dir: Path, options: FusionOptions, stored_colour: bool) -> list[tuple]:
+    """The frames the bare loop integrates, decoded into Open3D images in memory: (depth, colour, colour K,
+    extrinsic) each.
 
     ``stored_colour``: the colour images as the files hold them (1296×968 for ScanNet) with their K, which is what
     a bare loop over the scan integrates; otherwise the colour our reader makes (decoded at the voxel's detail).
     """
     o3d = open3d()
     scan = ScanFolder(scan_dir, ReadOptions(detections=False, color_pixel=options.voxel_size))
-    frames = list(scan.iter_frames())
-    device = o3d.core.Device("CPU:0")
-    K = o3d.core.Tensor(scan.K_depth)
-    depth = [o3d.t.geometry.Image(np.ascontiguousarray(f.depth_raw[..., None])) for f in frames]
-    if stored_colour:
-        paths = {index: color_path for index, _, color_path, _ in scan.frames}
-        color = [o3d.t.geometry.Image(np.ascontiguousarray(read_image(paths[f.index])[..., :3])) for f in frames]
-        k_color = [o3d.core.Tensor(f.K_color_file) for f in frames]
-    else:
-        color = [o3d.t.geometry.Image(np.ascontiguousarray(f.color)) for f in frames]
-        k_color = [o3d.core.Tensor(f.K_color) for f in frames]
-    extrinsics = [o3d.core.Tensor(np.linalg.inv(f.pose)) for f in frames]
+    paths = {index: color_path for index, _, color_path, _ in scan.frames}
+    out = []
+    for f in scan.iter_frames():
+        depth = o3d.t.geometry.Image(np.ascontiguousarray(f.depth_raw[..., None]))
+        if stored_colour:
+            color = o3d.t.geometry.Image(np.ascontiguousarray(read_image(paths[f.index])[..., :3]))
+            k_color = o3d.core.Tensor(f.K_color_file)
+        else:
+            color, k_color = o3d.t.geometry.Image(np.ascontiguousarray(f.color)), o3d.core.Tensor(f.K_color)
+        out.append((depth, color, k_color, o3d.core.Tensor(np.linalg.inv(f.pose))))
+    return out
+
+
+def baseline(frames: list[tuple], K: np.ndarray, options: FusionOptions) -> tuple[float, int, float]:
+    """The plain Open3D loop of its own examples over ``baseline_frames``: (seconds, faces, CPU seconds)."""
+    o3d = open3d()
+    K = o3d.core.Tensor(K)
     start, cpu = time.perf_counter(), time.process_time()
-    grid = bare_grid(options, device)
-    for d, c, kc, e in zip(depth, color, k_color, extrinsics, strict=True):
+    grid = bare_grid(options, o3d.core.Device("CPU:0"))
+    for d, c, kc, e in frames:
         blocks = grid.compute_unique_block_coordinates(d, K, e, 1000.0, options.depth_max, options.trunc_voxels)
         grid.integrate(blocks, d, c, K, kc, e, 1000.0, options.depth_max, options.trunc_voxels)
     mesh = grid.extract_triangle_mesh(weight_threshold=3.0)
@@ -117,6 +125,7 @@ def main() -> None:
     parser.add_argument("scan", nargs="?", type=Path)
     parser.add_argument("--voxel-size", type=float, default=0.02)
     parser.add_argument("--threads", type=int, default=0, help="Open3D worker threads (default: all cores)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of ours and the bare loop, taken in turn")
     args = parser.parse_args()
     if args.threads:
         open3d().utility.set_max_threads(args.threads)
@@ -129,23 +138,34 @@ def main() -> None:
             scan = Path(tmp) / "scan"
             print("making a 300-frame synthetic scan (seed 3) ...", flush=True)
             synthesize(scan, SynthOptions(seed=3, frames=300))
-        with PeakRss() as rss:
+        K = ScanFolder(scan).K_depth
+        with PeakRss() as rss:  # before the bare loop's frames are held in memory
             t_ours, faces_ours, n = ours(scan, options)
-        t_base, faces_base, cpu_base = baseline(scan, options, stored_colour=True)
-        cpu_decode = decode_cpu(scan, options)
-        t_same, _, _ = baseline(scan, options, stored_colour=False)
+        runs_ours, runs_base, cpu_base, cpu_decode = [t_ours], [], [], []
+        stored = baseline_frames(scan, options, stored_colour=True)
+        for k in range(max(1, args.repeat)):  # in turn: a shared machine's speed drifts within minutes
+            if k:
+                runs_ours.append(ours(scan, options)[0])
+            t_base, faces_base, cpu = baseline(stored, K, options)
+            runs_base.append(t_base)
+            cpu_base.append(cpu)
+            cpu_decode.append(decode_cpu(scan, options))
+        del stored
+        t_ours, t_base = float(np.median(runs_ours)), float(np.median(runs_base))
+        t_same, _, _ = baseline(baseline_frames(scan, options, stored_colour=False), K, options)
         has_detections = (scan / "prediction").is_dir()
         t_dets = ours(scan, options, detections=True)[0] if has_detections else None
     print(f"machine: {describe()}")
     threads = open3d().utility.get_max_threads()
     print(
         f"scan: {scan if args.scan else 'synth seed 3'}, {n} frames, voxel {args.voxel_size * 100:g} cm, "
-        f"{threads} Open3D threads"
+        f"{threads} Open3D threads; medians of {len(runs_ours)} runs taken in turn"
     )
-    print(f"ours (files -> mesh, decode in a worker process): {1000 * t_ours / n:.1f} ms/frame, {faces_ours} faces")
+    print(f"ours (files -> mesh, decode in worker processes): {1000 * t_ours / n:.1f} ms/frame, {faces_ours} faces "
+          f"(runs: {', '.join(f'{1000 * t / n:.1f}' for t in runs_ours)})")  # fmt: skip
     print(
         f"baseline (bare VoxelBlockGrid loop, stored frames in memory): {1000 * t_base / n:.1f} ms/frame, "
-        f"{faces_base} faces"
+        f"{faces_base} faces (runs: {', '.join(f'{1000 * t / n:.1f}' for t in runs_base)})"
     )
     print(f"ratio ours/baseline: {t_ours / t_base:.2f} (goal <= 1.3)")
     print(
@@ -158,11 +178,12 @@ def main() -> None:
             f"ratio {t_dets / t_base:.2f}"
         )
     cores = os.cpu_count() or 1
-    floor = max(t_base / n, (cpu_base / n + cpu_decode) / cores)
+    cpu_b, cpu_d = float(np.median(cpu_base)) / n, float(np.median(cpu_decode))
+    floor = max(t_base / n, (cpu_b + cpu_d) / cores)
     print(
-        f"CPU a frame: the bare loop {1000 * cpu_base / n:.1f} ms (all its threads), decoding "
-        f"{1000 * cpu_decode:.1f} ms; on {cores} cores no files -> mesh step can beat {1000 * floor:.1f} ms/frame: "
-        f"ratio >= {floor * n / t_base:.2f}"
+        f"CPU a frame: the bare loop {1000 * cpu_b:.1f} ms (all its threads), decoding {1000 * cpu_d:.1f} ms; on "
+        f"{cores} cores no files -> mesh step can beat {1000 * floor:.1f} ms/frame: ratio >= {floor * n / t_base:.2f}; "
+        f"ours {t_ours / n / floor:.2f}x that floor (goal <= 1.15)"
     )
     print(f"peak resident memory during our fusion: {rss.peak:.0f} MiB ({rss.peak - rss.base:.0f} MiB above start)")
 

@@ -188,14 +188,22 @@ def test_failed_build_leaves_existing_output_untouched(capsys, small_scan, tmp_p
     assert [p.name for p in tmp_path.iterdir() if "partial" in p.name] == []
 
 
-def test_process_and_thread_decoding_give_the_same_frames(synth_scan):
+@pytest.mark.parametrize("decoders", [1, 3])
+def test_process_and_thread_decoding_give_the_same_frames(synth_scan, decoders):
+    """In order and the same, however many decoding processes fill the ring (3 with a ring of 4 slots: each slot
+    rewritten while the others are still being decoded)."""
     scan = ScanFolder(synth_scan)
     by_thread = list(scan.iter_frames(processes=False))
-    by_process = list(ScanFolder(synth_scan).iter_frames(processes=True, prefetch=3))
+    by_process = list(ScanFolder(synth_scan).iter_frames(processes=True, prefetch=4, decoders=decoders))
     assert [f.index for f in by_thread] == [f.index for f in by_process] == [f[0] for f in scan.frames]
+    assert sum(f.detections is not None for f in by_thread) > len(by_thread) // 2
     for a, b in zip(by_thread, by_process, strict=True):
         assert np.array_equal(a.depth_raw, b.depth_raw) and np.array_equal(a.color, b.color)
         assert np.array_equal(a.pose, b.pose)
+        assert (a.detections is None) == (b.detections is None)
+        if a.detections is not None:
+            assert np.array_equal(a.detections.mask, b.detections.mask)
+            assert a.detections.detections == b.detections.detections
 
 
 def test_process_decoding_reports_corrupt_files(small_scan):

@@ -19,6 +19,7 @@ import numpy as np
 from PIL import Image
 
 from ..errors import InputError
+from ..progress import cores
 from .decode import decode_frame, decode_into, lower_priority, read_depth, read_slot
 from .detections import FrameDetections, prediction_files
 from .images import scale_intrinsics
@@ -254,12 +255,17 @@ class ScanFolder:
         # No colour intrinsics: the colour image spans the depth camera's view, scaled to its size.
         return scale_intrinsics(self.K_depth, file_size[0] / depth_shape[1], file_size[1] / depth_shape[0])
 
-    def iter_frames(self, prefetch: int = 6, processes: bool | None = None) -> Iterator[Frame]:
+    def iter_frames(self, prefetch: int = 6, processes: bool | None = None, decoders: int | None = None
+                    ) -> Iterator[Frame]:  # fmt: skip
         """Decode frames ahead of the consumer, yielding them in order.
 
-        Longer scans decode in a worker process that writes into a shared-memory ring: Open3D keeps Python's GIL
-        while it integrates, so a decoding thread would wait for it instead of overlapping (measured: no overlap
-        at all). Short scans, ``processes=False`` and platforms without ``fork`` decode on a worker thread.
+        Longer scans decode in worker processes (``decoders``, default two where there are two cores) that write
+        into a shared-memory ring: Open3D keeps Python's GIL while it integrates, so a decoding thread would wait
+        for it instead of overlapping (measured: no overlap at all). Two decoders, not one: while the consumer
+        integrates on every core, one decoder falls behind, and the consumer then waits for it with a core idle
+        (on two cores, 4.5–5 s of a 14–17 s fusion loop over 295 frames; with two decoders 2.2 s of 12–14 s, which is
+        the two cores' CPU time of the loop and its decoding). Short scans,
+        ``processes=False`` and platforms without ``fork`` decode on a worker thread.
         Corrupt images raise ``InputError`` naming the file unless ``skip_corrupt`` is set; then they are skipped
         and counted in ``skipped``.
         """
@@ -270,7 +276,7 @@ class ScanFolder:
         if processes and "fork" not in multiprocessing.get_all_start_methods():
             processes = False
         if processes:
-            yield from self._iter_process(prefetch)
+            yield from self._iter_process(prefetch, min(2, cores()) if decoders is None else decoders)
             return
         with ThreadPoolExecutor(max_workers=1) as pool:
             jobs = [pool.submit(decode_frame, *self._job(k)) for k in range(min(prefetch, len(self.frames)))]
@@ -306,7 +312,7 @@ class ScanFolder:
         scale = min(1.0, self.options.depth_max / self.options.color_pixel / fx)
         return max(1, math.ceil(file_size[0] * scale)), max(1, math.ceil(file_size[1] * scale))
 
-    def _iter_process(self, prefetch: int) -> Iterator[Frame]:
+    def _iter_process(self, prefetch: int, decoders: int) -> Iterator[Frame]:
         first = decode_frame(*self._job(0))
         if isinstance(first, str):  # corrupt first frame: size unknown, keep it simple
             yield from self.iter_frames(prefetch, processes=False)
@@ -316,7 +322,7 @@ class ScanFolder:
         ring = shared_memory.SharedMemory(create=True, size=slot_bytes * prefetch)
         try:
             context = multiprocessing.get_context("fork")
-            with ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=lower_priority) as pool:
+            with ProcessPoolExecutor(max_workers=decoders, mp_context=context, initializer=lower_priority) as pool:
 
                 def submit(k: int):
                     return pool.submit(decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
