@@ -871,9 +871,8 @@ def test_a_placement_is_made_exact_on_the_twins_planes():
     """The seen sides of a chair (the back of its back, its seat's top and one side, 1 cm samples) placed from 1.4 cm
     and 1 degree off onto the same chair's surface sampled 2 cm apart: point to point it stops millimetres off
     (measured 2.1 mm, 0.12 degrees), on the planes it is exact."""
-    from scipy.spatial import cKDTree
-
     import usdanim.proxies.repeats as repeats
+    from usdanim.proxies.facing_pairs import FacingGrid
     from usdanim.proxies.voxel_fill import thin_index
 
     chair = trimesh.util.concatenate([_box([-0.22, 0.40, -0.22], [0.22, 0.45, 0.22]),
@@ -884,7 +883,7 @@ def test_a_placement_is_made_exact_on_the_twins_planes():
     source, source_normals = sample_faces(np.asarray(chair.vertices), np.asarray(chair.faces), 0.01)
     seen = (source_normals[:, 2] < -0.9) | (source_normals[:, 1] > 0.9) | (source_normals[:, 0] > 0.9)
     source, source_normals = source[seen], source_normals[seen]
-    tree = cKDTree(target)
+    tree = FacingGrid(target, target_normals, repeats.REACH)
     start = repeats.refine(source, source_normals, target, target_normals, tree, np.radians(1.0),
                            np.array([0.01, 0.0, 0.01]), True)  # fmt: skip
     placed = repeats.onto_planes(source, source_normals, target, target_normals, tree, start, True)
@@ -896,9 +895,8 @@ def test_a_placement_slid_along_a_chairs_back_is_slid_back():
     """The seen side of a chair's back (its back face and top, 1 cm samples) placed 14 cm along the same chair's
     surface: point to point it slides back only half way and stops, 0.82 of its points still on the chair (measured
     7.5 cm off); tried again from either side, it comes back to its place (measured 5 mm off, 0.97 on it)."""
-    from scipy.spatial import cKDTree
-
     import usdanim.proxies.repeats as repeats
+    from usdanim.proxies.facing_pairs import FacingGrid
     from usdanim.proxies.voxel_fill import thin_index
 
     chair = trimesh.util.concatenate(_chair())
@@ -909,7 +907,7 @@ def test_a_placement_slid_along_a_chairs_back_is_slid_back():
     source, source_normals = sample_faces(np.asarray(back.vertices), np.asarray(back.faces), 0.01)
     seen = (source_normals[:, 2] < -0.9) | (source_normals[:, 1] > 0.9)
     source, source_normals = source[seen], source_normals[seen]
-    tree = cKDTree(target)
+    tree = FacingGrid(target, target_normals, repeats.REACH)
     stuck = repeats.refine(source, source_normals, target, target_normals, tree, 0.0, np.array([0.14, 0.0, 0.0]), True)
     assert stuck.shift[0] > 0.05 and stuck.share < 0.9
     placed = repeats.unstuck(source, source_normals, target, target_normals, tree, stuck, True)

@@ -13,6 +13,7 @@ def warm() -> None:
     """Compile (or load from the cache) every compiled loop, with the argument types a build uses."""
     from .objects import instances, voxel_owners
     from .objects.instance import Instance, ray_voxel_keys
+    from .proxies.facing_pairs import FacingGrid
     from .proxies.free_space import FreeSpace
     from .reconstruction.adjacency import face_adjacency
     from .reconstruction.mesh_cleanup import clean_mesh
@@ -37,6 +38,7 @@ def warm() -> None:
     clean_mesh(square, np.array([[0, 1, 2], [0, 2, 3]]), square, 1)
     face_adjacency(np.array([[0, 1, 2], [0, 2, 3]]))
     instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
+    FacingGrid(points, points, 0.05).pairs(points, points, 0.05)
 
 
 if __name__ == "__main__":

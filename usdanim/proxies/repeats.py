@@ -17,6 +17,7 @@ from scipy.fft import irfftn, next_fast_len, rfftn
 from scipy.spatial import cKDTree
 
 from ..geometry import TriMesh
+from .facing_pairs import FacingGrid
 from .free_space import FreeSpace
 from .grid import _yaw_matrix
 from .object_proxy import Proxy, sample_faces, with_twin
@@ -34,7 +35,6 @@ JOG_ROUNDS = 3  # of ``unstuck``, at most
 PLANE_ITERATIONS = 30  # of its second stage, point-to-plane
 PLANE_REACH = 0.03  # m: the same for that stage
 NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
-NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
 # of the partial instance's points on the registered whole one, at least: a chair seen only between the table's
 # legs and over its top lays not much more than this on the chair seen whole; what keeps a wrong twin out is what
 # the frames saw through and SCORE_MARGIN, not a high share
@@ -62,12 +62,14 @@ class Placement:
 @dataclass(frozen=True)
 class Surface:
     """A proxy's surface as ``twin_placement`` registers onto it (``proxy_surface``): points (m, 3) thinned to
-    ``CELL``, their normals (m, 3), their k-d tree, and the height (m) of the lowest point before thinning. Made once
+    ``CELL``, their normals (m, 3), their k-d tree and their ``FacingGrid`` (for pairs within ``REACH``), and the
+    height (m) of the lowest point before thinning. Made once
     per proxy, not once per object it is tried on."""
 
     points: np.ndarray
     normals: np.ndarray
     tree: cKDTree
+    grid: FacingGrid
     lowest: float
 
 
@@ -138,33 +140,12 @@ def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool) -> li
     return chosen
 
 
-def _pairs(moved: np.ndarray, moved_normals: np.ndarray, target_normals: np.ndarray, tree: cKDTree,
-           reach: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """For each moved point (n, 3; normals (n, 3)), its nearest of the ``NEIGHBOURS`` nearest target points
-    (``tree``) within ``reach`` whose normal (``target_normals``) is within 60° of its own: ((n,) bool: it has one,
-    (n,) its index). A chair's back is 4 cm thick: by distance alone its front face lies on the other's back face."""
-    distance, nearest = tree.query(moved, distance_upper_bound=reach)  # most points face their nearest's way
-    ok = np.isfinite(distance)
-    nearest = np.where(ok, nearest, 0)
-    ok &= np.einsum("nc,nc->n", moved_normals, target_normals[nearest]) > 0.5
-    rest = np.flatnonzero(np.isfinite(distance) & ~ok)  # the others: the next nearest, up to NEIGHBOURS
-    if len(rest):
-        distance, j = tree.query(moved[rest], k=NEIGHBOURS, distance_upper_bound=reach)
-        found = np.isfinite(distance)
-        j = np.where(found, j, 0)
-        agree = found & (np.einsum("nc,nkc->nk", moved_normals[rest], target_normals[j]) > 0.5)
-        first = np.argmax(agree, axis=1)  # the neighbours come nearest first
-        rows = np.arange(len(rest))
-        ok[rest], nearest[rest] = agree[rows, first], j[rows, first]
-    return ok, nearest
-
-
 def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
-           tree: cKDTree, turn: float, shift: np.ndarray, level: bool) -> Placement:  # fmt: skip
+           grid: FacingGrid, turn: float, shift: np.ndarray, level: bool) -> Placement:  # fmt: skip
     """Point-to-point ICP from (``turn``, ``shift``): each step pairs the source points (n, 3) with target points
-    (``tree``) within ``REACH`` facing their way (``_pairs``) and takes the turn about +Y and the shift that best
-    lay the pairs on each other (no vertical shift change when ``level``); its share: of the source points with a
-    target point facing their way within ``NEAR``."""
+    (``grid``) within ``REACH`` facing their way (``FacingGrid.pairs``) and takes the turn about +Y and the shift
+    that best lay the pairs on each other (no vertical shift change when ``level``); its share: of the source points
+    with a target point facing their way within ``NEAR``."""
 
     def step(p: np.ndarray, q: np.ndarray, _: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         ca, cb = p.mean(axis=0), q.mean(axis=0)
@@ -175,19 +156,19 @@ def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, t
                                 np.sum(da[:, 0] * db[:, 0] + da[:, 2] * db[:, 2])))  # fmt: skip
         return turn, ca, cb - ca
 
-    turn, shift = _iterate(source, source_normals, target, target_normals, tree, turn, shift, REACH, ITERATIONS,
+    turn, shift = _iterate(source, source_normals, target, target_normals, grid, turn, shift, REACH, ITERATIONS,
                            step, 1e-5)  # fmt: skip
-    return _placement(source, source_normals, target_normals, tree, turn, shift)
+    return _placement(source, source_normals, grid, turn, shift)
 
 
 def unstuck(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
-            tree: cKDTree, placed: Placement, level: bool) -> Placement:  # fmt: skip
+            grid: FacingGrid, placed: Placement, level: bool) -> Placement:  # fmt: skip
     """A ``refine``d placement ``refine``d again from it moved ``JOG`` m each way along X and Z, while that lays
     more of the source's points on the target (at most ``JOG_ROUNDS`` times): a chair's back, 44 cm wide, slid
     10 cm along another's still lays most of its points on it, and point-to-point steps reaching ``REACH`` do not
     slide it back; a jog does, and then nearly all its points lie on the other."""
     for _ in range(JOG_ROUNDS):
-        tries = [refine(source, source_normals, target, target_normals, tree, placed.turn, placed.shift + jog, level)
+        tries = [refine(source, source_normals, target, target_normals, grid, placed.turn, placed.shift + jog, level)
                  for jog in JOGS]  # fmt: skip
         best = max(tries, key=lambda p: p.share)
         if best.share <= placed.share + 1e-9:
@@ -197,18 +178,18 @@ def unstuck(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, 
 
 
 def _iterate(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
-             tree: cKDTree, turn: float, shift: np.ndarray, reach: float, iterations: int,
+             grid: FacingGrid, turn: float, shift: np.ndarray, reach: float, iterations: int,
              step: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[float, np.ndarray, np.ndarray]],
              tolerance: float) -> tuple[float, np.ndarray]:  # fmt: skip
     """The ICP loop of ``refine`` and ``onto_planes``: each of at most ``iterations`` steps pairs the moved source
-    points with target points within ``reach`` facing their way (``_pairs``), and ``step`` (paired source points,
-    their target points, those points' normals → (turn, centre (3,), move (3,))) says how far to turn them about
-    +Y round ``centre`` and move them; done when both are under ``tolerance``. (turn, shift (3,))."""
+    points with target points within ``reach`` facing their way (``FacingGrid.pairs``), and ``step`` (paired source
+    points, their target points, those points' normals → (turn, centre (3,), move (3,))) says how far to turn them
+    about +Y round ``centre`` and move them; done when both are under ``tolerance``. (turn, shift (3,))."""
     shift = np.array(shift, dtype=np.float64)
     for _ in range(iterations):
         rotation = turn_matrix(turn)
         moved = source @ rotation.T + shift
-        ok, j = _pairs(moved, source_normals @ rotation.T, target_normals, tree, reach)
+        ok, j = grid.pairs(moved, source_normals @ rotation.T, reach)
         if ok.sum() < 10:
             break
         turned, centre, move = step(moved[ok], target[j[ok]], target_normals[j[ok]])
@@ -218,16 +199,16 @@ def _iterate(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray,
     return turn, shift
 
 
-def _placement(source: np.ndarray, source_normals: np.ndarray, target_normals: np.ndarray, tree: cKDTree,
-               turn: float, shift: np.ndarray) -> Placement:  # fmt: skip
+def _placement(source: np.ndarray, source_normals: np.ndarray, grid: FacingGrid, turn: float, shift: np.ndarray
+               ) -> Placement:  # fmt: skip
     """The ``Placement`` (turn, ``shift`` (3,)) with its share."""
     rotation = turn_matrix(turn)
-    ok, _ = _pairs(source @ rotation.T + shift, source_normals @ rotation.T, target_normals, tree, NEAR)
+    ok, _ = grid.pairs(source @ rotation.T + shift, source_normals @ rotation.T, NEAR)
     return Placement(float(np.angle(np.exp(1j * turn))), shift, float(np.mean(ok)))
 
 
 def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, target_normals: np.ndarray,
-                tree: cKDTree, placed: Placement, level: bool) -> Placement:  # fmt: skip
+                grid: FacingGrid, placed: Placement, level: bool) -> Placement:  # fmt: skip
     """A ``refine``d placement made exact: point-to-plane ICP from it, each step the linearised least-squares turn
     about +Y (about the pairs' centre) and shift (no vertical one when ``level``) that bring the source points,
     paired as ``refine`` pairs them within ``PLANE_REACH``, onto their target points' planes. A twin's proxy is
@@ -245,9 +226,9 @@ def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarr
         move[[0, 2] if level else [0, 1, 2]] = x[1:]
         return float(x[0]), centre, move
 
-    turn, shift = _iterate(source, source_normals, target, target_normals, tree, placed.turn, placed.shift,
+    turn, shift = _iterate(source, source_normals, target, target_normals, grid, placed.turn, placed.shift,
                            PLANE_REACH, PLANE_ITERATIONS, step, 1e-6)  # fmt: skip
-    return _placement(source, source_normals, target_normals, tree, turn, shift)
+    return _placement(source, source_normals, grid, turn, shift)
 
 
 def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface], free_space: FreeSpace,
@@ -290,16 +271,16 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
     for index, other in enumerate(others):
         if len(other.points) == 0:
             continue
-        target, target_normals, target_tree = other.points, other.normals, other.tree
+        target, target_normals, target_grid = other.points, other.normals, other.grid
         level = bool(other.lowest < ON_FLOOR)
         chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
         for turn, shift in coarse_placements(source, target, level):
-            placed = refine(source, source_normals, target, target_normals, target_tree, turn, shift, level)
+            placed = refine(source, source_normals, target, target_normals, target_grid, turn, shift, level)
             scored = score(placed, other)
             if scored is not None and (chosen is None or scored > chosen[0] + 1e-9):
                 chosen = (scored, placed)
         if chosen is not None:  # slid along a flat side and stuck there: tried again either way
-            moved = unstuck(source, source_normals, target, target_normals, target_tree, chosen[1], level)
+            moved = unstuck(source, source_normals, target, target_normals, target_grid, chosen[1], level)
             scored = score(moved, other) if moved is not chosen[1] else None
             if scored is not None and scored > chosen[0] + 1e-9:
                 chosen = (scored, moved)
@@ -310,7 +291,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
     _, _, index, placed = max((f for f in found if f[0] >= top - SCORE_MARGIN), key=lambda f: (f[1], -f[2]))
     other = others[index]
     level = bool(other.lowest < ON_FLOOR)
-    return index, onto_planes(source, source_normals, other.points, other.normals, other.tree, placed, level)
+    return index, onto_planes(source, source_normals, other.points, other.normals, other.grid, placed, level)
 
 
 def filled(probes: np.ndarray, placed: Placement, other: Surface) -> float:
@@ -329,7 +310,8 @@ def proxy_surface(proxy: Proxy, spacing: float = CELL) -> Surface:
     points, normals = sample_faces(proxy.mesh.vertices, proxy.mesh.faces, spacing)
     thin = thin_index(points, CELL)
     lowest = float(points[:, 1].min()) if len(points) else np.inf
-    return Surface(points[thin], normals[thin], cKDTree(points[thin]), lowest)
+    points, normals = points[thin], normals[thin]
+    return Surface(points, normals, cKDTree(points), FacingGrid(points, normals, REACH), lowest)
 
 
 def completed_by_twin(proxy: Proxy, points: np.ndarray, normals: np.ndarray, twins: list[Proxy],
