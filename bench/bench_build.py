@@ -2,12 +2,13 @@
 proxies, write) of one ``usdanim build`` beside the plain decode + integrate + extract loop over the same
 frames, in one run; and the instance step against a per-pair loop in the report's manner.
 
-    python bench/bench_build.py [SCAN] [--frames 240] [--pairs 40]
+    python bench/bench_build.py [SCAN] [--frames 240] [--pairs 40] [--repeat 3]
 
 Without SCAN a ``usdanim synth`` scan (seed 5: twelve objects) of ``--frames`` frames is made in a temporary
 folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop, which
 is run on the first ``--pairs`` frames and scaled to the scan's length (it grows with the instances it meets,
-so that scaling flatters it).
+so that scaling flatters it). The build and the bare loop run ``--repeat`` times in turn and their medians are
+compared (each step's share: its median); on a shared machine the speed drifts by 1.5× within minutes.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ def main() -> None:
     parser.add_argument("scan", nargs="?", type=Path)
     parser.add_argument("--frames", type=int, default=240)
     parser.add_argument("--pairs", type=int, default=40, help="frames the per-pair loop runs on")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of our build and the bare loop, taken in turn")
     args = parser.parse_args()
     from per_pair_loop import instances_per_pair
 
@@ -67,23 +69,30 @@ def main() -> None:
             scan = Path(tmp) / "scan"
             print(f"making a {args.frames}-frame synthetic scan (seed 5) ...", flush=True)
             synthesize(scan, SynthOptions(seed=5, frames=args.frames))
-        with PeakRss() as rss:
-            start = time.perf_counter()
-            model = reconstruct(scan, options)
-            t = time.perf_counter()
-            write_scene(Path(tmp) / "out", model, options, scan.name)
-            model.timings["write"] = time.perf_counter() - t
-            total = time.perf_counter() - start
-        bare, frames = bare_loop(scan, options.fusion_options())
+        builds, bares, runs = [], [], []
+        for _ in range(max(1, args.repeat)):  # in turn: a shared machine's speed drifts within minutes
+            with PeakRss() as rss:
+                start = time.perf_counter()
+                model = reconstruct(scan, options)
+                t = time.perf_counter()
+                write_scene(Path(tmp) / "out", model, options, scan.name)
+                model.timings["write"] = time.perf_counter() - t
+                builds.append(time.perf_counter() - start)
+            runs.append(model.timings)
+            bare, frames = bare_loop(scan, options.fusion_options())
+            bares.append(bare)
         pairs_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
-    timings = model.timings
+    total, bare = float(np.median(builds)), float(np.median(bares))
+    timings = {step: float(np.median([r[step] for r in runs])) for step in runs[0]}
     print(f"machine: {describe()}")
     objects = len(model.objects or [])
     print(f"scan: {scan if args.scan else 'synth seed 5'}, {frames} frames, {objects} objects, "
-          f"{len(model.mesh.faces)} faces")  # fmt: skip
+          f"{len(model.mesh.faces)} faces; medians of {len(builds)} runs of each, taken in turn")  # fmt: skip
     print(f"bare loop (decode + integrate + extract, Open3D's example): {bare:.1f} s "
-          f"({1000 * bare / frames:.0f} ms/frame)")  # fmt: skip
-    print(f"our build: {total:.1f} s = {total / bare:.2f}x the bare loop (goal <= 2); peak RSS {rss.peak:.0f} MiB")
+          f"({1000 * bare / frames:.0f} ms/frame; runs {', '.join(f'{b:.1f}' for b in bares)})")  # fmt: skip
+    print(f"our build: {total:.1f} s = {total / bare:.2f}x the bare loop (goal <= 2); runs "
+          f"{', '.join(f'{b:.1f} ({b / a:.2f}x)' for b, a in zip(builds, bares, strict=True))}; "
+          f"peak RSS {rss.peak:.0f} MiB")  # fmt: skip
     other = total - sum(timings.values())
     for step, seconds in [*timings.items(), ("the rest", other)]:
         print(f"  {step:<10} {seconds:7.1f} s  {100 * seconds / total:5.1f} %  {seconds / bare:5.2f}x the bare loop")
