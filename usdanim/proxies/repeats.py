@@ -110,21 +110,26 @@ def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool) -> li
     turned = [_occupancy(source @ turn_matrix(turn).T) for turn in TURNS]
     # one transform of the target for every turn: each correlation at a common size that none wraps round
     size = [next_fast_len(n + max(g.shape[a] for g, _ in turned) - 1, real=True) for a, n in enumerate(near.shape)]
-    near_f = rfftn(near, size)
+    # level: one height shift per turn, so the correlation is a sum over heights of 2-D ones (each source height
+    # onto the target's height it lands on), at half the cost of the 3-D one and the same counts
+    flat = (size[0], size[2])
+    near_f = rfftn(near, flat, axes=(0, 2)) if level else rfftn(near, size)
     scored = []
     for turn, (grid, lo) in zip(TURNS, turned, strict=True):
         full = tuple(np.array(near.shape) + grid.shape - 1)
-        product = near_f * rfftn(grid[::-1, ::-1, ::-1], size)  # [k]: source cell i onto target i + k - s + 1
-        if level:  # the vertical shift that keeps heights, cell i + lo onto i + lo: one plane of the correlation
+        if level:  # the vertical shift that keeps heights, cell i + lo onto i + lo
             k1 = lo[1] - near_lo[1] + grid.shape[1] - 1
-            if not 0 <= k1 < full[1]:
+            on = np.arange(grid.shape[1]) + k1 - grid.shape[1] + 1  # the target height of each source height
+            inside = (on >= 0) & (on < near.shape[1])
+            if not inside.any():
                 continue
-            phase = np.exp(2j * np.pi * np.arange(size[1]) * k1 / size[1]) / size[1]  # the inverse along Y, at k1
-            plane = irfftn(np.einsum("ajb,j->ab", product, phase.astype(np.complex64)), (size[0], size[2]))
-            flat = np.rint(plane[: full[0], : full[2]])  # counts, so ties fall to the first
-            k0, k2 = np.unravel_index(int(np.argmax(flat)), flat.shape)
-            k, best = np.array([k0, k1, k2]), flat[k0, k2]
+            grid_f = rfftn(grid[::-1, inside, ::-1], flat, axes=(0, 2))  # [k]: source cell i onto i + k - s + 1
+            plane = irfftn(np.einsum("ajb,ajb->ab", near_f[:, on[inside], :], grid_f), flat)
+            counts = np.rint(plane[: full[0], : full[2]])  # counts, so ties fall to the first
+            k0, k2 = np.unravel_index(int(np.argmax(counts)), counts.shape)
+            k, best = np.array([k0, k1, k2]), counts[k0, k2]
         else:
+            product = near_f * rfftn(grid[::-1, ::-1, ::-1], size)  # [k]: source cell i onto target i + k - s + 1
             hits = np.rint(irfftn(product, size)[tuple(slice(0, n) for n in full)])
             k = np.array(np.unravel_index(int(np.argmax(hits)), hits.shape))
             best = hits[tuple(k)]
