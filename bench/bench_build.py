@@ -93,7 +93,7 @@ def main() -> None:
     print(f"our build: {total:.1f} s = {total / bare:.2f}x the bare loop (goal <= 2); runs "
           f"{', '.join(f'{b:.1f} ({b / a:.2f}x)' for b, a in zip(builds, bares, strict=True))}; "
           f"peak RSS {rss.peak:.0f} MiB")  # fmt: skip
-    other = total - sum(timings.values())
+    other = float(np.median([b - sum(r.values()) for b, r in zip(builds, runs, strict=True)]))
     for step, seconds in [*timings.items(), ("the rest", other)]:
         print(f"  {step:<10} {seconds:7.1f} s  {100 * seconds / total:5.1f} %  {seconds / bare:5.2f}x the bare loop")
     scaled = pairs_s / pairs_frames * frames
