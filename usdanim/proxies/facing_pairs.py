@@ -63,16 +63,27 @@ def _facing_nearest(moved, moved_normals, points, normals, starts, lo, shape, ce
         )
         x0, x1, y0, y1 = max(cx - 1, 0), min(cx + 2, shape[0]), max(cy - 1, 0), min(cy + 2, shape[1])
         z0, z1 = max(cz - 1, 0), min(cz + 2, shape[2])
+        # the point's own cell first, then the others nearer than the nearest so far
+        ux, uy, uz = qx - lo[0] - cx * cell, qy - lo[1] - cy * cell, qz - lo[2] - cz * cell  # within its cell
         near_d, near_j = reach2, -1
-        for x in range(x0, x1):
-            for y in range(y0, y1):
-                for z in range(z0, z1):
-                    flat = (x * shape[1] + y) * shape[2] + z
-                    for j in range(starts[flat], starts[flat + 1]):
-                        dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
-                        d = dx * dx + dy * dy + dz * dz
-                        if d < near_d or (d == near_d and near_j >= 0 and j < near_j):
-                            near_d, near_j = d, j
+        for pass_ in range(2):
+            for x in range(x0, x1):
+                gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
+                for y in range(y0, y1):
+                    gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
+                    for z in range(z0, z1):
+                        own = x == cx and y == cy and z == cz
+                        if own != (pass_ == 0):
+                            continue
+                        gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
+                        if gx * gx + gy * gy + gz * gz > near_d:
+                            continue
+                        flat = (x * shape[1] + y) * shape[2] + z
+                        for j in range(starts[flat], starts[flat + 1]):
+                            dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
+                            d = dx * dx + dy * dy + dz * dz
+                            if d < near_d or (d == near_d and near_j >= 0 and j < near_j):
+                                near_d, near_j = d, j
         if near_j < 0:
             continue
         if _facing(moved_normals, i, normals, near_j):
