@@ -1,9 +1,12 @@
 """The pairing step of the twins' registration (``repeats``): for each moved point, the nearest of its
-``NEIGHBOURS`` nearest target points within a reach whose normal is within 60° of its own. A grid of cells as
-wide as the longest reach, built once per target surface, and a compiled loop over the 27 cells round each point.
-It gives the very pairs of scipy's k-d tree queried for the nearest and then the nearest eight (the twins' points
-are 2 cm apart, so a 5 cm cell holds a handful): on the 1,108 pairings of the 295-frame room's twins 1.8–2.3×
-faster, the twins 3.1 → 2.55 s on one core. Stage frame, metres."""
+``NEIGHBOURS`` nearest target points within a reach whose normal is within 60° of its own (a chair's back is 4 cm
+thick: by distance alone its front face lies on the other's back face).
+
+A grid of cells as wide as the longest reach, built once per target surface, and a compiled loop over the 27 cells
+round each point, its own cell first and then those nearer than the nearest found so far. It gives the very pairs of
+scipy's k-d tree queried for the nearest and then the nearest eight (the twins' points are 2 cm apart, so a cell
+holds a handful): on the 1,108 pairings of the 295-frame room's twins 2.2× faster, the twins 3.1 → 2.55 s on one
+core. Stage frame, metres."""
 
 from __future__ import annotations
 

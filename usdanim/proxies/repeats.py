@@ -63,8 +63,7 @@ class Placement:
 class Surface:
     """A proxy's surface as ``twin_placement`` registers onto it (``proxy_surface``): points (m, 3) thinned to
     ``CELL``, their normals (m, 3), their k-d tree and their ``FacingGrid`` (for pairs within ``REACH``), and the
-    height (m) of the lowest point before thinning. Made once
-    per proxy, not once per object it is tried on."""
+    height (m) of the lowest point before thinning. Made once per proxy, not once per object it is tried on."""
 
     points: np.ndarray
     normals: np.ndarray
