@@ -259,13 +259,13 @@ class ScanFolder:
                     ) -> Iterator[Frame]:  # fmt: skip
         """Decode frames ahead of the consumer, yielding them in order.
 
-        Longer scans decode in worker processes (``decoders``, default two where there are two cores) that write
+        Longer scans decode in worker processes (``decoders``: by default two, one on a single core) that write
         into a shared-memory ring: Open3D keeps Python's GIL while it integrates, so a decoding thread would wait
         for it instead of overlapping (measured: no overlap at all). Two decoders, not one: while the consumer
         integrates on every core, one decoder falls behind, and the consumer then waits for it with a core idle
-        (on two cores, 4.5–5 s of a 14–17 s fusion loop over 295 frames; with two decoders 2.2 s of 12–14 s, which is
-        the two cores' CPU time of the loop and its decoding). Short scans,
-        ``processes=False`` and platforms without ``fork`` decode on a worker thread.
+        (on two cores, 4.5–5 s of a 14–17 s fusion loop over 295 frames; with two decoders 2.2 s of 12–14 s, the
+        loop's and its decoding's CPU time over the two cores). Short scans, ``processes=False`` and platforms
+        without ``fork`` decode on a worker thread.
         Corrupt images raise ``InputError`` naming the file unless ``skip_corrupt`` is set; then they are skipped
         and counted in ``skipped``.
         """
@@ -324,7 +324,7 @@ class ScanFolder:
             context = multiprocessing.get_context("fork")
             with ProcessPoolExecutor(max_workers=decoders, mp_context=context, initializer=lower_priority) as pool:
 
-                def submit(k: int):
+                def submit(k: int):  # frame k's slot was last read as frame k - prefetch, before this is asked
                     return pool.submit(decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
 
                 jobs = [submit(k) for k in range(1, min(prefetch, len(self.frames)))]
