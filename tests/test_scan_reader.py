@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+import os
+import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -204,6 +208,62 @@ def test_process_and_thread_decoding_give_the_same_frames(synth_scan, decoders):
         if a.detections is not None:
             assert np.array_equal(a.detections.mask, b.detections.mask)
             assert a.detections.detections == b.detections.detections
+
+
+def _frames_in_a_daemon(scan_dir, out):
+    try:
+        frames = ScanFolder(scan_dir).iter_frames(processes=True, prefetch=3)
+        out.send(("first", next(frames).index))
+        out.send(("rest", [f.index for f in frames]))
+        frames = ScanFolder(scan_dir).iter_frames(processes=True, prefetch=3)
+        next(frames)
+        out.send(("decoders", [c.pid for c in multiprocessing.active_children()]))
+        os.kill(os.getpid(), signal.SIGKILL)  # its decoders are left without their parent
+    except BaseException as exc:  # noqa: BLE001 - reported to the test
+        out.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def test_decoding_processes_in_a_daemonic_process(synth_scan):
+    """A Dask worker is a daemonic process by default (``dask worker`` on another machine), which multiprocessing
+    refuses children: a long scan built there must still decode in worker processes. When such a process is
+    killed mid-scan, its decoders end too, not wait for ever."""
+    import time
+
+    context = multiprocessing.get_context("fork")
+    receive, send = context.Pipe(duplex=False)
+    child = context.Process(target=_frames_in_a_daemon, args=(synth_scan, send), daemon=True)
+    child.start()
+
+    def message():
+        assert receive.poll(120), "no word from the daemonic process"
+        got = receive.recv()
+        assert got[0] != "error", got[1]
+        return got
+
+    first, rest, decoders = message(), message(), message()
+    assert first[0] == "first" and rest[0] == "rest" and decoders[0] == "decoders", (first, rest, decoders)
+    assert [first[1], *rest[1]] == [f[0] for f in ScanFolder(synth_scan).frames]
+    assert len(decoders[1]) == 2
+    child.join(60)
+    deadline = time.monotonic() + 20
+    alive = decoders[1]
+    while alive and time.monotonic() < deadline:
+        alive = [pid for pid in alive if _running(pid)]
+        time.sleep(0.2)
+    for pid in alive:  # not to leave them behind when the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert not alive, f"decoders {alive} outlived their killed parent"
+
+
+def _running(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    status = Path(f"/proc/{pid}/stat")
+    return not (status.exists() and status.read_text().split()[2] == "Z")
 
 
 def test_process_decoding_reports_corrupt_files(small_scan):
