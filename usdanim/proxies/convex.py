@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import manifold3d as m3
 import numpy as np
 
+from ..forked import children_allowed, watch_parent
 from ..geometry import TriMesh
 from .facet_fit import manifold_to_mesh
 
@@ -114,7 +115,8 @@ def _isolated(vertices: np.ndarray, faces: np.ndarray, **options) -> list | None
     died; in this process where the platform cannot fork."""
     if "fork" not in multiprocessing.get_all_start_methods():
         return _coacd(vertices, faces, options)
-    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork")) as pool:
+    context = multiprocessing.get_context("fork")
+    with children_allowed(), ProcessPoolExecutor(max_workers=1, mp_context=context, initializer=watch_parent) as pool:
         try:
             return pool.submit(_in_child, vertices, faces, options).result()
         except BrokenProcessPool:

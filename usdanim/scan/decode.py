@@ -4,8 +4,6 @@ slots of the shared-memory ring that such a worker decodes into (``decode_into``
 from __future__ import annotations
 
 import os
-import threading
-import time
 from multiprocessing import shared_memory
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -13,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
+from ..forked import watch_parent
 from .detections import FrameDetections, read_detections
 from .images import read_color, read_image
 
@@ -24,18 +23,9 @@ _ATTACHED: dict[str, shared_memory.SharedMemory] = {}
 
 def start_decoder() -> None:
     """A decoding process's start: it yields the CPU to the integrating process's threads when both want it, and
-    ends when that process is gone. A process killed mid-scan (out of memory, a Dask worker stopped) leaves its
-    decoders waiting on a queue whose other end their siblings, forked from it, still hold open: without the
-    watch they would wait for ever."""
+    ends when that process is gone (``forked.watch_parent``)."""
     os.nice(5)
-    parent = os.getppid()
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="usdanim-parent-watch", daemon=True).start()
+    watch_parent()
 
 
 def _slot_views(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:

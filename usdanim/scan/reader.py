@@ -19,6 +19,7 @@ import numpy as np
 from PIL import Image
 
 from ..errors import InputError
+from ..forked import children_allowed
 from ..progress import cores
 from .decode import decode_frame, decode_into, read_depth, read_slot, start_decoder
 from .detections import FrameDetections, prediction_files
@@ -320,12 +321,10 @@ class ScanFolder:
         shapes = (first[0].shape, first[1].shape)  # depth and colour sizes of the ring's slots
         slot_bytes = first[0].nbytes + first[1].nbytes
         ring = shared_memory.SharedMemory(create=True, size=slot_bytes * prefetch)
-        me = multiprocessing.current_process()
-        daemonic = me.daemon  # a Dask worker is, by default; its decoders end with the pool, in ``finally`` below
         try:
-            me._config["daemon"] = False  # else multiprocessing refuses it children ("daemonic processes are not ...")
             context = multiprocessing.get_context("fork")
-            with ProcessPoolExecutor(max_workers=decoders, mp_context=context, initializer=start_decoder) as pool:
+            pool = ProcessPoolExecutor(max_workers=decoders, mp_context=context, initializer=start_decoder)
+            with children_allowed(), pool:
 
                 def submit(k: int):  # frame k's slot was last read as frame k - prefetch, before this is asked
                     return pool.submit(decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
@@ -346,6 +345,5 @@ class ScanFolder:
                     if frame is not None:
                         yield frame
         finally:
-            me._config["daemon"] = daemonic
             ring.close()
             ring.unlink()
