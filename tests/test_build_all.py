@@ -44,7 +44,9 @@ def test_build_all_builds_fails_resumes_and_survives_a_killed_worker(scans, tmp_
     outs = tmp_path / "outs"
     marker = tmp_path / "killed-once"
     monkeypatch.setenv("USDANIM_BUILD_ALL_KILL", f"scene0002_00:{marker}")  # its first worker dies in fusion
+    threads = os.environ.get("OMP_NUM_THREADS")
     assert main(["build-all", str(scans), "-o", str(outs), *OPTS]) == 1  # one scan failed
+    assert os.environ.get("OMP_NUM_THREADS") == threads  # not left at the nannies' 1 (restarted worker included)
     err = capsys.readouterr().err
     assert marker.exists()  # the kill happened ...
     rows = _summary(outs)
@@ -134,3 +136,30 @@ def test_build_all_on_a_running_dask_scheduler(scans, tmp_path, capsys):
             if p is not None:
                 p.terminate()
                 p.wait(timeout=30)
+
+
+def test_a_workers_builds_use_its_threads():
+    """Dask's nanny starts each worker with OMP_NUM_THREADS=1: a build on a worker must still use the worker's
+    threads, which the proxies' threads and the decoding processes are counted from."""
+    from usdanim.dataset.runner import THREAD_VARS, _cluster, _restore
+
+    kept = {var: os.environ.get(var) for var in THREAD_VARS}
+    client, cluster, _ = _cluster(None, 1)
+
+    def probe():
+        import os
+
+        from usdanim.dataset.worker import use_worker_threads
+        from usdanim.progress import cores
+
+        given = os.environ.get("OMP_NUM_THREADS")
+        return given, use_worker_threads(), cores()
+
+    try:
+        given, threads, seen = client.submit(probe, resources={"build": 1}).result(timeout=60)
+    finally:
+        client.close()
+        cluster.close()
+        _restore(kept)
+    assert given == "1"  # as the nanny starts it
+    assert threads == seen == (os.cpu_count() or 1)  # the one worker has every core

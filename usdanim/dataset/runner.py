@@ -22,6 +22,7 @@ from ..commands.build import BuildOptions
 from ..errors import InputError
 from ..progress import console, info
 from .manifest import find_scans, inputs_hash, options_hash, up_to_date, write_manifest
+from .worker import THREAD_VARS
 
 COLUMNS = ("scan", "frames", "faces", "objects", "proxies", "seconds", "peak_mib", "status", "reason")
 ALLOWED_FAILURES = 2  # a scan whose worker dies this many times more is failed, not retried forever
@@ -83,6 +84,7 @@ def build_all(scans_root: str | Path, outs: str | Path, options: BuildOptions | 
             todo.append((scan, h))
     info(f"build-all: {len(scans)} scans, {len(scans) - len(todo)} up to date, {len(todo)} to build")
     if todo:
+        kept = {var: os.environ.get(var) for var in THREAD_VARS}  # a nanny sets them to 1 here too
         client, cluster, able = _cluster(scheduler, workers)
         try:
             n_workers = len(able)
@@ -114,9 +116,20 @@ def build_all(scans_root: str | Path, outs: str | Path, options: BuildOptions | 
             client.close()
             if cluster is not None:
                 cluster.close()
+            _restore(kept)
     ordered = [rows[s.name] for s in scans]
     write_summary(outs, ordered)
     return ordered
+
+
+def _restore(kept: dict[str, str | None]) -> None:
+    """This process's thread settings as they were before the cluster: each nanny of a ``LocalCluster`` sets
+    them to 1 in the process that starts it as it starts (and restarts) its worker."""
+    for var, value in kept.items():
+        if value is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = value
 
 
 def _result(future, scan: Path) -> dict:

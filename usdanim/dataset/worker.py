@@ -48,12 +48,23 @@ def _threads() -> int:
         return os.cpu_count() or 1
 
 
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def use_worker_threads() -> int:
+    """This process's builds use the worker's threads (``progress.cores`` reads ``OMP_NUM_THREADS``): set, not
+    defaulted, since Dask's nanny starts every worker with them at 1, which left the proxies and the decoding on one
+    core of a worker given many. Returns that count."""
+    threads = max(1, _threads())
+    for var in THREAD_VARS:
+        os.environ[var] = str(threads)
+    return threads
+
+
 def build_one(scan: str, out: str, options: dict) -> dict:
     """Build ``scan`` into ``out`` with the worker's threads; returns the summary row (status ok, or failed with
     its reason)."""
-    threads = _threads()
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, str(max(1, threads)))
+    use_worker_threads()
     from ..atomic import output_lock
     from ..commands.build import BuildOptions, reconstruct, write_scene
     from ..errors import UsdanimError
