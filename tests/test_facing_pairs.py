@@ -57,5 +57,7 @@ def test_points_outside_the_grid_and_too_wide_a_reach():
     assert not ok.any()
     ok, j = grid.pairs(target, normals, 0.02)  # on it: each point's own
     assert ok.all() and (j == np.arange(len(target))).all()
+    ok, j = FacingGrid(np.zeros((0, 3)), np.zeros((0, 3)), 0.05).pairs(target, normals, 0.05)  # no surface
+    assert not ok.any() and (j == 0).all() and len(ok) == len(target)
     with pytest.raises(ValueError, match="wider"):
         grid.pairs(target, normals, 0.06)

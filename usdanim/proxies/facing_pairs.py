@@ -13,6 +13,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..geometry import row_keys
+
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
 FACING = 0.5  # cosine: normals within 60°
 
@@ -26,8 +28,8 @@ class FacingGrid:
         self.cell = float(cell)
         self.lo = points.min(axis=0) if len(points) else np.zeros(3)
         ijk = np.floor((points - self.lo) / self.cell).astype(np.int64)
-        self.shape = (ijk.max(axis=0) + 1) if len(points) else np.ones(3, dtype=np.int64)
-        flat = (ijk[:, 0] * self.shape[1] + ijk[:, 1]) * self.shape[2] + ijk[:, 2]
+        self.shape = (ijk.max(axis=0) + 1) if len(points) else np.ones(3, dtype=np.int64)  # int64 (3,)
+        flat = row_keys(ijk) if len(points) else np.zeros(0, dtype=np.int64)  # the cells from 0: keys are indices
         order = np.argsort(flat, kind="stable")
         self.index = order  # sorted position -> the point's index in ``points``
         self.points = np.ascontiguousarray(points[order])
@@ -41,9 +43,10 @@ class FacingGrid:
         if reach > self.cell + 1e-12:
             raise ValueError(f"reach {reach} m is wider than the grid's {self.cell} m cells")
         moved = np.ascontiguousarray(moved, dtype=np.float64)
+        if len(self.points) == 0:
+            return np.zeros(len(moved), dtype=bool), np.zeros(len(moved), dtype=np.int64)
         found = _facing_nearest(moved, np.ascontiguousarray(moved_normals, dtype=np.float64), self.points,
-                                self.normals, self.starts, self.lo, np.asarray(self.shape, dtype=np.int64),
-                                self.cell, reach * reach)  # fmt: skip
+                                self.normals, self.starts, self.lo, self.shape, self.cell, reach * reach)  # fmt: skip
         ok = found >= 0
         return ok, np.where(ok, self.index[np.maximum(found, 0)], 0)
 
