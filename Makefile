@@ -11,12 +11,12 @@ BLENDER_STAMP := $(BLENDER_VENV)/.installed
 SLOW_BUDGET ?= 2400
 SHELL := /bin/bash
 
-.PHONY: install browser demo test test-fast test-slow check bench golden fuzz clean
+.PHONY: install browser demo test test-fast test-slow check bench golden lock fuzz clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,video]"
+	$(PY) -m pip install --quiet -e ".[test,video]" -c constraints.txt
 	@echo "compiling usdanim's numba loops (once per install, about 20 s)"
 	$(PY) -m usdanim.compiled
 	touch $(STAMP)
@@ -76,6 +76,13 @@ check: $(STAMP)
 # change of output is meant, and commit them with it.
 golden: $(STAMP)
 	$(PY) tests/golden_stages.py stages
+
+# constraints.txt: the newest versions within pyproject.toml's ranges, from a scratch environment (then make install,
+# make golden and make test: the golden stages move with the libraries)
+lock:
+	rm -rf $(VENV)-lock && $(PYTHON) -m venv $(VENV)-lock && $(VENV)-lock/bin/python -m pip install --quiet -e ".[test,video]"
+	(sed -n '1,3p' constraints.txt && $(VENV)-lock/bin/python -m pip freeze --exclude-editable) > constraints.new
+	mv constraints.new constraints.txt && rm -rf $(VENV)-lock
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
