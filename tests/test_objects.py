@@ -388,10 +388,36 @@ def test_each_detection_keeps_its_largest_run_of_depths_not_what_its_mask_edge_s
     z = np.array([1.0, 2.0, 1.02, 2.0, 3.0, 1.05, 2.05, 1.01, 3.03, 3.1])  # 0: 4 at 1 m, 1 at 2; 1: 2 at 2, 3 at 3
     pixels = np.arange(10) * 7
     kept, kept_det, kept_z = _largest_depth_clusters(pixels, det, z, 0.15)
-    assert kept[kept_det == 0].tolist() == [0, 49, 14, 35]  # by depth: 1.0, 1.01, 1.02, 1.05
-    assert sorted(kept[kept_det == 1].tolist()) == [28, 56, 63]
+    assert kept_det.tolist() == [0, 0, 0, 0, 1, 1, 1]  # by detection, each one's pixels in their order
+    assert kept.tolist() == [0, 14, 35, 49, 28, 56, 63]
+    assert kept_z.tolist() == [1.0, 1.02, 1.05, 1.01, 3.0, 3.03, 3.1]
     tie_det, tie_z = np.array([0, 0, 0, 0]), np.array([2.0, 1.0, 2.05, 1.02])
     assert _largest_depth_clusters(np.arange(4), tie_det, tie_z, 0.15)[0].tolist() == [1, 3]
+    # split only where neighbours are more than 0.15 apart: 0.3 - 0.15 is 0.15, 0.45 - 0.3 is 0.15000000000000002
+    edges = np.array([2.0, 0.3, 0.15, 0.45])
+    assert _largest_depth_clusters(np.arange(4), np.zeros(4, dtype=np.int64), edges, 0.15)[0].tolist() == [1, 2]
+    # as the definition says on millimetre depths that sit on the 0.15 m bins' edges and runs that cross bins
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        det = rng.integers(0, 4, 200)
+        z = np.round(rng.choice([0.3, 0.45, 0.6, 0.75, 1.5, 3.0], 200) + rng.integers(-150, 151, 200) * 0.001, 3)
+        kept = _largest_depth_clusters(np.arange(200), det, z, 0.15)[0]
+        assert kept.tolist() == _largest_runs_by_sorting(det, z, 0.15)
+
+
+def _largest_runs_by_sorting(det: np.ndarray, z: np.ndarray, gap: float) -> list[int]:
+    """The definition: per detection, its entries sorted by depth split where neighbours are over ``gap`` apart, the
+    largest part (the nearest of the largest), in entry order."""
+    out = []
+    for d in range(det.max() + 1):
+        rows = sorted(np.flatnonzero(det == d).tolist(), key=lambda i: z[i])
+        runs, start = [], 0
+        for i in range(1, len(rows) + 1):
+            if i == len(rows) or z[rows[i]] - z[rows[i - 1]] > gap:
+                runs.append(rows[start:i])
+                start = i
+        out += sorted(max(runs, key=len, default=[]))
+    return out
 
 
 @pytest.mark.parametrize("voxel", [0.01, 0.02])

@@ -223,15 +223,20 @@ class InstanceMap:
 
 def _largest_depth_clusters(pixels: np.ndarray, det: np.ndarray, z: np.ndarray, gap: float) -> tuple:
     """Each detection's pixels in the largest run of its sorted depths without a gap wider than ``gap`` (the
-    nearest such run on a tie): (pixels, det, z) of those, sorted by detection, then depth (then pixel). All (n,);
-    ``det`` indices from 0."""
+    nearest such run on a tie): (pixels, det, z) of those, sorted by detection, each detection's in their order
+    here. All (n,); ``det`` indices from 0, ``z`` >= 0."""
     keep = _largest_runs(det, z, gap)
     return pixels[keep], det[keep], z[keep]
 
 
 @numba.njit(cache=True, nogil=True)
 def _largest_runs(det: np.ndarray, z: np.ndarray, gap: float) -> np.ndarray:
-    """``_largest_depth_clusters``' kept entries, as indices in its output order."""
+    """``_largest_depth_clusters``' kept entries, as indices in its output order.
+
+    Without sorting (0.2 ms a frame where sorting each detection's depths took 1.1): depths fall in bins ``gap``
+    wide, so a run never splits inside a bin, two bins with an empty one between are always split, and the split
+    between neighbouring non-empty bins is decided by the first depth of the one and the last of the other, as the
+    sorted depths decide it."""
     n_det = det.max() + 1 if len(det) else 0
     starts = np.zeros(n_det + 1, dtype=np.int64)  # a counting sort by detection, stable
     for d in det:
@@ -242,21 +247,43 @@ def _largest_runs(det: np.ndarray, z: np.ndarray, gap: float) -> np.ndarray:
     for i in range(len(det)):
         by_det[filled[det[i]]] = i
         filled[det[i]] += 1
+    bins = np.empty(len(z), dtype=np.int64)
+    for i in range(len(z)):
+        bins[i] = np.int64(z[i] / gap)
+    n_bins = bins.max() + 1 if len(z) else 0
+    count = np.zeros(n_bins, dtype=np.int64)
+    low = np.empty(n_bins)
+    high = np.empty(n_bins)
     keep = np.empty(len(det), dtype=np.int64)
     m = 0
     for d in range(n_det):
         rows = by_det[starts[d] : starts[d + 1]]
         if not len(rows):
             continue
-        rows = rows[np.argsort(z[rows], kind="mergesort")]
-        best_start, best_size, start = 0, 0, 0
-        for i in range(1, len(rows) + 1):
-            if i == len(rows) or z[rows[i]] - z[rows[i - 1]] > gap:
-                if i - start > best_size:
-                    best_start, best_size = start, i - start
-                start = i
-        keep[m : m + best_size] = rows[best_start : best_start + best_size]
-        m += best_size
+        count[:] = 0
+        for i in rows:
+            b = bins[i]
+            if count[b] == 0:
+                low[b], high[b] = z[i], z[i]
+            else:
+                low[b], high[b] = min(low[b], z[i]), max(high[b], z[i])
+            count[b] += 1
+        best_lo, best_hi, best_size, lo, size, last = 0, -1, 0, -1, 0, -1
+        for b in range(n_bins + 1):
+            if b < n_bins and count[b] == 0:
+                continue
+            if last >= 0 and (b == n_bins or low[b] - high[last] > gap):
+                if size > best_size:
+                    best_lo, best_hi, best_size = lo, last, size
+                lo, size = -1, 0
+            if b < n_bins:
+                lo = b if lo < 0 else lo
+                size += count[b]
+                last = b
+        for i in rows:
+            if best_lo <= bins[i] <= best_hi:
+                keep[m] = i
+                m += 1
     return keep[:m].copy()
 
 
@@ -271,8 +298,20 @@ def _box_iou(a, b) -> float:
 @numba.njit(cache=True, nogil=True)
 def _value_counts(image: np.ndarray) -> np.ndarray:
     """(256,) int64: how many pixels of a uint8 image (h, w) hold each value (``np.bincount`` without its copy of
-    the image into 64-bit integers: a 1296 x 968 mask, 1.7 ms)."""
+    the image into 64-bit integers). Eight pixels at a time where all eight hold one value, as most of a mask's
+    do: a 1296 x 968 mask, 0.15 ms (one at a time, 0.6 ms: each count waits for the last one of its value)."""
     out = np.zeros(256, dtype=np.int64)
-    for v in image.ravel():
+    flat = image.ravel()
+    whole = len(flat) // 8 * 8
+    words = flat[:whole].view(np.uint64)
+    spread = np.uint64(0x0101010101010101)
+    for w in words:
+        v = w & np.uint64(0xFF)
+        if w == v * spread:
+            out[v] += 8
+        else:
+            for k in range(8):
+                out[(w >> np.uint64(8 * k)) & np.uint64(0xFF)] += 1
+    for v in flat[whole:]:
         out[v] += 1
     return out
