@@ -17,6 +17,7 @@ def warm() -> None:
     from .proxies.free_space import FreeSpace
     from .reconstruction.adjacency import face_adjacency
     from .reconstruction.mesh_cleanup import clean_mesh
+    from .reconstruction.planes import PlaneOptions, _octree_leaves
 
     depths = np.full((2, 8, 16), 1500, dtype=np.uint16)
     depths[:, :, :4] = 0
@@ -39,6 +40,8 @@ def warm() -> None:
     face_adjacency(np.array([[0, 1, 2], [0, 2, 3]]))
     instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
     FacingGrid(points, points, 0.05).pairs(points, points, 0.05)
+    corners = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]])
+    _octree_leaves(corners, np.tile([0.0, 0, 1], (8, 1)), np.ones(8), PlaneOptions())
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ..geometry import TriMesh, distinct_rows, smoothed_face_normals
@@ -88,50 +89,113 @@ class _Accumulator:
         return normal, float(normal @ mu), mu
 
 
-def _fit(c: np.ndarray, n: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float, float, float]:
-    """Plane of area-weighted points: normal, offset, RMS distance, area share of faces agreeing in normal."""
-    w = a / max(a.sum(), 1e-20)
-    mu = w @ c
-    d = c - mu
-    cov = (d * w[:, None]).T @ d
-    _, vecs = np.linalg.eigh(cov)
-    normal = vecs[:, 0]
-    if normal @ (w @ n) < 0:
-        normal = -normal
-    rms = float(np.sqrt(w @ (d @ normal) ** 2))
-    return normal, float(normal @ mu), rms, float(w @ (n @ normal))
-
-
-def _octree_leaves(c, n, a, options: PlaneOptions) -> tuple[np.ndarray, list[tuple[np.ndarray, float]]]:
-    """Planar leaves: (m,) leaf id per face (-1 outside planar leaves) and each leaf's (normal, offset)."""
+def _octree_leaves(c: np.ndarray, n: np.ndarray, a: np.ndarray, options: PlaneOptions
+                   ) -> tuple[np.ndarray, list[tuple[np.ndarray, float]]]:  # fmt: skip
+    """Planar leaves of face centroids ``c`` (m, 3), unit normals ``n`` (m, 3) and areas ``a`` (m,): (m,) leaf id
+    per face (-1 outside planar leaves) and each leaf's (normal, offset), leaves in depth-first order."""
     fit_distance, _ = options.distances()
-    cos_fit = np.cos(np.deg2rad(options.fit_angle))
-    face_leaf = np.full(len(c), -1, dtype=np.int64)
-    leaves: list[tuple[np.ndarray, float]] = []
     lo = c.min(axis=0)
     size = float((c.max(axis=0) - lo).max()) + 1e-6
-    stack = [(np.arange(len(c)), lo, size)]
-    while stack:
-        idx, origin, s = stack.pop()
-        if len(idx) < options.min_cell_faces:
+    depth = int(np.ceil(np.log2(max(size / options.min_cell, 1.0)))) + 2  # deeper than any split goes
+    face_leaf, planes = _octree(np.ascontiguousarray(c, np.float64), np.ascontiguousarray(n, np.float64),
+                                np.ascontiguousarray(a, np.float64), lo.astype(np.float64), size, fit_distance,
+                                np.cos(np.deg2rad(options.fit_angle)), options.fit_agreement, options.min_cell,
+                                options.min_cell_faces, 8 * depth + 1)  # fmt: skip
+    return face_leaf, [(p[:3].copy(), float(p[3])) for p in planes]
+
+
+@numba.njit(cache=True, nogil=True)
+def _octree(c: np.ndarray, n: np.ndarray, a: np.ndarray, lo: np.ndarray, size: float, fit_distance: float,
+            cos_fit: float, fit_agreement: float, min_cell: float, min_cell_faces: int, capacity: int
+            ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``_octree_leaves``' split, depth first from the cube at ``lo`` of edge ``size``: a cell of at least
+    ``min_cell_faces`` faces is a leaf when the area-weighted plane of its centroids lies within ``fit_distance``
+    (RMS) and its faces agreeing with it in normal (within ``cos_fit``) hold ``fit_agreement`` of its area; else
+    it splits into octants no smaller than ``min_cell``, the highest-numbered octant (x, y, z bits) first.
+    (face_leaf (m,), (leaves, 4) normal and offset); the stack holds ``capacity`` cells."""
+    face_leaf = np.full(len(c), -1, dtype=np.int64)
+    planes = np.empty((len(c) // max(min_cell_faces, 1) + 1, 4))
+    leaves = 0
+    faces = np.arange(len(c))  # each cell on the stack is a run of it
+    scratch = np.empty(len(c), dtype=np.int64)
+    octant = np.empty(len(c), dtype=np.int64)
+    runs = np.empty((capacity, 2), dtype=np.int64)
+    cubes = np.empty((capacity, 4))  # origin, edge
+    runs[0] = 0, len(c)
+    cubes[0, :3], cubes[0, 3] = lo, size
+    top = 1
+    while top:
+        top -= 1
+        start, end = runs[top]
+        if end - start < min_cell_faces:
             continue
-        normal, offset, rms, _ = _fit(c[idx], n[idx], a[idx])
-        agree = n[idx] @ normal > cos_fit
-        share = float(a[idx][agree].sum() / max(a[idx].sum(), 1e-20))
-        if rms < fit_distance and share >= options.fit_agreement:
-            face_leaf[idx[agree]] = len(leaves)  # faces that disagree stay free for growing
-            leaves.append((normal, offset))
+        normal, offset, rms, share = _cell_plane(c, n, a, faces[start:end], cos_fit)
+        if rms < fit_distance and share >= fit_agreement:
+            for f in faces[start:end]:
+                if n[f, 0] * normal[0] + n[f, 1] * normal[1] + n[f, 2] * normal[2] > cos_fit:  # the others stay free
+                    face_leaf[f] = leaves
+            planes[leaves, :3], planes[leaves, 3] = normal, offset
+            leaves += 1
             continue
-        half = s / 2.0
-        if half < options.min_cell:
+        half = cubes[top, 3] / 2.0
+        if half < min_cell:
             continue
-        octant = ((c[idx] >= origin + half) * np.array([1, 2, 4])).sum(axis=1)
-        for k in range(8):
-            child = idx[octant == k]
-            if len(child):
-                bits = np.array([k & 1, (k >> 1) & 1, (k >> 2) & 1])
-                stack.append((child, origin + bits * half, half))
-    return face_leaf, leaves
+        middle = cubes[top, :3] + half
+        counts = np.zeros(9, dtype=np.int64)
+        for i in range(start, end):
+            f = faces[i]
+            octant[i] = (c[f, 0] >= middle[0]) + 2 * (c[f, 1] >= middle[1]) + 4 * (c[f, 2] >= middle[2])
+            counts[octant[i] + 1] += 1
+        counts = np.cumsum(counts)
+        filled = counts[:8].copy()
+        for i in range(start, end):  # a stable partition by octant
+            scratch[start + filled[octant[i]]] = faces[i]
+            filled[octant[i]] += 1
+        faces[start:end] = scratch[start:end]
+        origin = cubes[top, :3].copy()
+        for k in range(8):  # pushed in order, so popped from the last
+            if counts[k + 1] > counts[k]:
+                runs[top] = start + counts[k], start + counts[k + 1]
+                cubes[top, 0] = origin[0] + (k & 1) * half
+                cubes[top, 1] = origin[1] + ((k >> 1) & 1) * half
+                cubes[top, 2] = origin[2] + ((k >> 2) & 1) * half
+                cubes[top, 3] = half
+                top += 1
+    return face_leaf, planes[:leaves].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_plane(c: np.ndarray, n: np.ndarray, a: np.ndarray, faces: np.ndarray, cos_fit: float) -> tuple:
+    """The area-weighted plane of the centroids of ``faces``: unit normal (3,) (facing their mean normal's way),
+    offset, RMS distance of the centroids, area share of the faces whose normals lie within ``cos_fit`` of it.
+    Scalar loops: small arrays made per face would cost more than the sums."""
+    total = 0.0
+    for f in faces:
+        total += a[f]
+    scale = 1.0 / max(total, 1e-20)
+    mu, mean_normal = np.zeros(3), np.zeros(3)
+    for f in faces:
+        for j in range(3):
+            mu[j] += a[f] * scale * c[f, j]
+            mean_normal[j] += a[f] * scale * n[f, j]
+    cov = np.zeros((3, 3))
+    for f in faces:
+        for j in range(3):
+            for k in range(j, 3):
+                cov[j, k] += a[f] * scale * (c[f, j] - mu[j]) * (c[f, k] - mu[k])
+    for j in range(3):
+        for k in range(j):
+            cov[j, k] = cov[k, j]
+    normal = np.linalg.eigh(cov)[1][:, 0].copy()
+    if normal @ mean_normal < 0:
+        normal = -normal
+    square = agreeing = 0.0
+    for f in faces:
+        distance = (c[f, 0] - mu[0]) * normal[0] + (c[f, 1] - mu[1]) * normal[1] + (c[f, 2] - mu[2]) * normal[2]
+        square += a[f] * scale * distance * distance
+        if n[f, 0] * normal[0] + n[f, 1] * normal[1] + n[f, 2] * normal[2] > cos_fit:
+            agreeing += a[f]
+    return normal, normal @ mu, np.sqrt(square), agreeing * scale
 
 
 def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions()) -> PlaneSegmentation:
