@@ -159,6 +159,38 @@ def test_corrupt_png(capsys, small_scan, tmp_path):
     assert "depth/2.png" in line and ("corrupt" in line or "cannot read" in line)
 
 
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_pngs_read_as_openimageio_reads_them(tmp_path, channels, dtype):
+    """PNGs of 1-4 channels at 8 or 16 bits (depth, masks, 7-Scenes' colour) decode as through OpenImageIO: grey and
+    RGB by libpng, those with alpha (which OpenImageIO premultiplies) and palette PNGs still by OpenImageIO."""
+    from PIL import Image
+
+    from usdanim.scan.images import _read_image
+
+    rng = np.random.default_rng(channels)
+    pixels = rng.integers(0, np.iinfo(dtype).max, (37, 53, channels), dtype=np.int64).astype(dtype)
+    write_image(tmp_path / "image.png", pixels)
+    got = read_image(tmp_path / "image.png")
+    assert got.dtype == dtype and np.array_equal(got, _read_image(tmp_path / "image.png"))
+    if channels in (1, 3):
+        assert np.array_equal(got.reshape(pixels.shape), pixels)
+    Image.fromarray(rng.integers(0, 4, (9, 11), dtype=np.uint8), "P").save(tmp_path / "palette.png")
+    assert np.array_equal(read_image(tmp_path / "palette.png"), _read_image(tmp_path / "palette.png"))
+
+
+def test_a_png_corrupt_inside_names_the_file(tmp_path):
+    pixels = np.arange(64 * 48, dtype=np.uint16).reshape(48, 64)
+    write_image(tmp_path / "depth.png", pixels)
+    data = bytearray((tmp_path / "depth.png").read_bytes())
+    data[60:70] = b"0123456789"  # inside the compressed pixels: their checksum fails
+    (tmp_path / "depth.png").write_bytes(bytes(data))
+    with pytest.raises(InputError, match=r"depth\.png.*corrupt image"):
+        read_image(tmp_path / "depth.png")
+    with pytest.raises(InputError, match=r"missing\.png.*cannot read image"):
+        read_image(tmp_path / "missing.png")
+
+
 def test_corrupt_png_can_be_skipped(small_scan):
     bad = small_scan / "depth" / "2.png"
     bad.write_bytes(bad.read_bytes()[:300])
