@@ -53,6 +53,24 @@ def test_a_small_part_apart_from_the_rest_survives_in_a_large_room():
     assert np.mean(distances_to_mesh(seen, mesh) < 0.015) > 0.9
 
 
+def test_the_block_map_grows_past_its_first_size_to_the_same_mesh():
+    """A room whose surface needs more blocks than the hash map starts with (on the CPU it grows as it fills) gives
+    the very mesh a map large enough from the start gives."""
+    room = trimesh.creation.box(extents=(4.0, 2.6, 4.0))
+    room.apply_translation([0.0, 1.3, 0.0])
+    meshes, blocks = [], []
+    for count in (64, 20000):
+        fusion = TsdfFusion(K, FusionOptions(block_count=count))
+        for i, (depth, pose) in enumerate(ring_of_views([room], [0.0, 1.3, 0.0], 0.5, 1.5, 8)):
+            grey = np.full((*depth.shape, 3), 128, dtype=np.uint8)
+            fusion.integrate(Frame(i, str(i), depth, 1000.0, grey, K, K, pose))
+        meshes.append(fusion.extract())
+        blocks.append(fusion.grid.hashmap().size())
+    assert blocks[0] == blocks[1] > 64 * 10
+    for name in ("vertices", "faces", "colors"):
+        assert np.array_equal(getattr(meshes[0], name), getattr(meshes[1], name)), name
+
+
 def _cuda_devices() -> int:
     from usdanim.open3d_lib import open3d
 

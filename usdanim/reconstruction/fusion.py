@@ -20,7 +20,11 @@ class FusionOptions:
 
     voxel_size: float = 0.02
     block_resolution: int = 8
-    block_count: int = 60000
+    # Blocks (8³ voxels of 20 bytes: 10 KB each) the hash map holds from the start. On the CPU it grows as the scan
+    # needs (the 236-frame synth room fills 7,742; 60,000 cost 0.45 s and 600 MB to allocate, for the same mesh);
+    # on CUDA room for a large scan, as Open3D's CUDA map has overflowed rather than grown.
+    block_count: int = 12000
+    cuda_block_count: int = 60000
     depth_max: float = 5.0
     # TSDF truncation (voxels): 3 × 2 cm = 6 cm, over twice the depth noise at 4 m. Beyond a board's thickness,
     # the views of one side write 'behind the surface' into the space past its other side: a 4 cm board seen from
@@ -49,7 +53,9 @@ class TsdfFusion:
             attr_channels=((1), (1), (3)),
             voxel_size=options.voxel_size,
             block_resolution=options.block_resolution,
-            block_count=options.block_count,
+            block_count=options.cuda_block_count
+            if self.device.get_type() == o3d.core.Device.CUDA
+            else options.block_count,
             device=self.device,
         )
         self.frames = 0
