@@ -109,3 +109,23 @@ def test_build_on_cuda_matches_the_cpu_build(synth_scan, built_scene, tmp_path):
     assert len(mesh_gpu.faces) == pytest.approx(len(mesh_cpu.faces), rel=0.01)
     assert distances_to_mesh(mesh_gpu.vertices, mesh_cpu).max() < 0.01
     assert sorted(label for label, _ in objects(gpu).values()) == sorted(label for label, _ in objects(cpu).values())
+
+
+def test_open3d_comes_without_its_plotly_viewer_until_that_is_called():
+    """Importing Open3D (every build) leaves its plotly viewer, dash and Flask unimported, 0.4 s; the viewer still
+    works when called."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys\n"
+        "from usdanim.open3d_lib import open3d\n"
+        "o3d = open3d()\n"
+        "viewer = {'dash', 'flask', 'plotly'} & set(sys.modules)\n"
+        "assert not viewer, sorted(viewer)\n"
+        "cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]))\n"
+        "print(type(o3d.visualization.get_plotly_fig([cloud])).__name__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "Figure"

@@ -151,12 +151,29 @@ def _open3d_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]
 
 def _vtk_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
     """VTK's quadric decimation with its volume-preserving constraint (``vtkQuadricDecimation``) to ``target``
-    triangles."""
-    import pyvista as pv
+    triangles. Called on VTK itself, as pyvista's ``decimate`` calls it: importing pyvista cost a build 0.35 s."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray, vtk_to_numpy
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+    from vtkmodules.vtkFiltersCore import vtkQuadricDecimation
 
-    poly = pv.PolyData(mesh.vertices, np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel())
-    out = poly.decimate(1.0 - target / len(mesh.faces), volume_preservation=True)
-    return np.asarray(out.points, dtype=np.float64), out.faces.reshape(-1, 4)[:, 1:]
+    points = vtkPoints()
+    points.SetData(numpy_to_vtk(np.ascontiguousarray(mesh.vertices, dtype=np.float64), deep=True))
+    triangles = vtkCellArray()
+    triangles.SetData(3, numpy_to_vtkIdTypeArray(np.ascontiguousarray(mesh.faces, dtype=np.int64).ravel(), deep=True))
+    poly = vtkPolyData()
+    poly.SetPoints(points)
+    poly.SetPolys(triangles)
+    decimate = vtkQuadricDecimation()
+    decimate.SetVolumePreservation(True)
+    decimate.SetTargetReduction(1.0 - target / len(mesh.faces))
+    decimate.SetInputData(poly)
+    decimate.Update()
+    out = decimate.GetOutput()
+    if out.GetNumberOfPoints() == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+    vertices = vtk_to_numpy(out.GetPoints().GetData()).astype(np.float64)
+    return vertices, vtk_to_numpy(out.GetPolys().GetConnectivityArray()).astype(np.int64).reshape(-1, 3)
 
 
 def _fast_quadric(mesh: TriMesh, target: int) -> tuple[np.ndarray, np.ndarray]:
