@@ -7,8 +7,9 @@ frames, in one run; and the instance step against a per-pair loop in the report'
 Without SCAN a ``usdanim synth`` scan (seed 5: twelve objects) of ``--frames`` frames is made in a temporary
 folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop, which
 is run on the first ``--pairs`` frames and scaled to the scan's length (it grows with the instances it meets,
-so that scaling flatters it). The build and the bare loop run ``--repeat`` times in turn and their medians are
-compared (each step's share: its median); on a shared machine the speed drifts by 1.5× within minutes.
+so that scaling flatters it), and, like for like, against ours alone on the same decoded frames. The build and
+the bare loop run ``--repeat`` times in turn and their medians are compared (each step's share: its median); on
+a shared machine the speed drifts by 1.5× within minutes.
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def main() -> None:
             runs.append(model.timings)
             bare, frames = bare_loop(scan, options.fusion_options())
             bares.append(bare)
-        pairs_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
+        pairs_s, alone_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
     total, bare = float(np.median(builds)), float(np.median(bares))
     timings = {step: float(np.median([r[step] for r in runs])) for step in runs[0]}
     print(f"machine: {describe()}")
@@ -100,6 +101,9 @@ def main() -> None:
     print(f"instances: ours {timings['instances']:.1f} s ({1000 * timings['instances'] / frames:.0f} ms/frame); "
           f"per-pair loop {pairs_s:.1f} s on {pairs_frames} frames -> {scaled:.1f} s for {frames}: "
           f"{scaled / timings['instances']:.1f}x faster (goal >= 20)")  # fmt: skip
+    print(f"  like for like, both alone on the same {pairs_frames} decoded frames: ours {alone_s:.2f} s, the per-pair "
+          f"loop {pairs_s:.1f} s: {pairs_s / alone_s:.1f}x (in the build, ours shares the cores with the decoding "
+          "processes and Open3D's threads)")  # fmt: skip
 
 
 if __name__ == "__main__":

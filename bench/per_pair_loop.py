@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from usdanim.objects.instance import voxel_keys
+from usdanim.objects.instances import InstanceMap, InstanceOptions
 from usdanim.scan.reader import ReadOptions, ScanFolder
 
 
@@ -19,9 +20,10 @@ def _mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.logical_and(a, b).sum() / union) if union else 0.0
 
 
-def instances_per_pair(scan_dir: Path, voxel: float, max_frames: int) -> tuple[float, int]:
-    """(seconds, frames) of the per-pair loop over the scan's first ``max_frames`` frames with detections
-    (decoding not counted, as the build's own instance timing does not count it)."""
+def instances_per_pair(scan_dir: Path, voxel: float, max_frames: int) -> tuple[float, float, int]:
+    """(seconds of the per-pair loop, seconds of our ``InstanceMap`` with its finish, frames) over the scan's first
+    ``max_frames`` frames with detections, one after the other on the same decoded frames (decoding not counted, as
+    the build's own instance timing does not count it)."""
     scan = ScanFolder(scan_dir, ReadOptions(detections=True))
     frames = []
     for frame in scan.iter_frames():
@@ -74,4 +76,10 @@ def instances_per_pair(scan_dir: Path, voxel: float, max_frames: int) -> tuple[f
                 instances[match[i]] = np.union1d(instances[match[i]], keys)
             else:
                 instances.append(np.unique(keys))
-    return time.perf_counter() - start, len(frames)
+    per_pair = time.perf_counter() - start
+    start = time.perf_counter()
+    ours = InstanceMap(K, (h, w), InstanceOptions(voxel))
+    for frame in frames:
+        ours.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color_file)
+    ours.finish()
+    return per_pair, time.perf_counter() - start, len(frames)
