@@ -179,16 +179,39 @@ def test_pngs_read_as_openimageio_reads_them(tmp_path, channels, dtype):
     assert np.array_equal(read_image(tmp_path / "palette.png"), _read_image(tmp_path / "palette.png"))
 
 
-def test_a_png_corrupt_inside_names_the_file(tmp_path):
-    pixels = np.arange(64 * 48, dtype=np.uint16).reshape(48, 64)
-    write_image(tmp_path / "depth.png", pixels)
-    data = bytearray((tmp_path / "depth.png").read_bytes())
-    data[60:70] = b"0123456789"  # inside the compressed pixels: their checksum fails
-    (tmp_path / "depth.png").write_bytes(bytes(data))
-    with pytest.raises(InputError, match=r"depth\.png.*corrupt image"):
-        read_image(tmp_path / "depth.png")
-    with pytest.raises(InputError, match=r"missing\.png.*cannot read image"):
-        read_image(tmp_path / "missing.png")
+def test_a_corrupt_png_is_one_line_naming_the_file_and_libpng_says_nothing(tmp_path):
+    """Cut short, a byte changed inside its pixels or in its header, or a text chunk with a wrong checksum (which
+    libpng only warns of, on stderr): InputError naming the file, and nothing on the process's stderr (libpng, under
+    both decoders, prints there); a missing file too."""
+    import subprocess
+    import sys
+
+    write_image(tmp_path / "depth.png", np.arange(64 * 48, dtype=np.uint16).reshape(48, 64))
+    data = (tmp_path / "depth.png").read_bytes()
+    idat = data.index(b"IDAT")
+    text = (5).to_bytes(4, "big") + b"tEXtab\x00cd" + b"\x00\x00\x00\x00"  # a text chunk with a wrong checksum
+    broken = {"cut.png": data[: idat + 40], "pixels.png": data[: idat + 30] + b"0123" + data[idat + 34 :],
+              "colour-type.png": data[:25] + b"\x01" + data[26:], "text.png": data[:33] + text + data[33:]}  # fmt: skip
+    for name, content in broken.items():
+        (tmp_path / name).write_bytes(content)
+    script = (
+        "import sys\n"
+        "from usdanim.errors import InputError\n"
+        "from usdanim.scan.images import read_image\n"
+        "for path in sys.argv[1:]:\n"
+        "    try:\n"
+        "        read_image(path)\n"
+        "    except InputError as exc:\n"
+        "        print(exc)\n"
+    )
+    paths = [str(tmp_path / name) for name in [*broken, "missing.png"]]
+    out = subprocess.run([sys.executable, "-c", script, *paths], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    lines = out.stdout.splitlines()
+    assert len(lines) == 5
+    for line, path in zip(lines[:4], paths, strict=False):
+        assert line.startswith(path) and "corrupt image" in line, line
+    assert "missing.png" in lines[4] and "cannot read image" in lines[4]
 
 
 def test_corrupt_png_can_be_skipped(small_scan):

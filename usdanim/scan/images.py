@@ -5,6 +5,7 @@ OpenImageIO took 8.8. The rest goes through OpenImageIO, JPEG colour through Pil
 from __future__ import annotations
 
 import threading
+import zlib
 from pathlib import Path
 
 import imagecodecs
@@ -30,16 +31,36 @@ def read_image(path: str | Path) -> np.ndarray:
         data = path.read_bytes()
     except OSError as exc:
         raise InputError(path, f"cannot read image ({exc.strerror or type(exc).__name__})") from None
+    if data[:8] == _PNG and (problem := _png_problem(data)):
+        raise InputError(path, f"corrupt image ({problem})")
     if _plain_png(data):
         try:
             return imagecodecs.png_decode(data)
-        except Exception as exc:  # imagecodecs.PngError, ValueError: the library's own one-line reasons
+        except (RuntimeError, ValueError) as exc:  # imagecodecs.PngError (a RuntimeError): libpng's one-line reason
             raise InputError(path, f"corrupt image ({str(exc).strip() or type(exc).__name__})") from None
     with _OIIO_LOCK:
         return _read_image(path)
 
 
 _PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_problem(data: bytes) -> str | None:
+    """Why a PNG's chunks are broken (cut short, a checksum wrong, no end), None when they are whole: checked here,
+    as libpng (under both decoders) prints its own complaint to stderr beside the one line we give."""
+    view, at = memoryview(data), 8
+    while at + 12 <= len(data):
+        length, kind = int.from_bytes(view[at : at + 4], "big"), bytes(view[at + 4 : at + 8])
+        end = at + 12 + length
+        name = kind.decode("latin-1")
+        if end > len(data):
+            return f"cut short in its {name!r} chunk at byte {at}"
+        if zlib.crc32(view[at + 4 : end - 4]) != int.from_bytes(view[end - 4 : end], "big"):
+            return f"its {name!r} chunk at byte {at} fails its checksum"
+        if kind == b"IEND":
+            return None
+        at = end
+    return f"cut short at byte {len(data)}, before its end chunk"
 
 
 def _plain_png(data: bytes) -> bool:
