@@ -1,6 +1,6 @@
 """Image file I/O: colour JPEG/PNG, 16-bit depth PNG, 8-bit mask PNG. Plain PNGs (grey or RGB, 8 or 16 bits)
 are decoded by imagecodecs (libpng over zlib-ng): a 640 x 480 depth PNG of 340 KB in 4.4 ms where
-OpenImageIO took 8.8. The rest goes through OpenImageIO, JPEG colour through Pillow (``read_color``)."""
+OpenImageIO took 6-9. The rest goes through OpenImageIO, JPEG colour through Pillow (``read_color``)."""
 
 from __future__ import annotations
 
