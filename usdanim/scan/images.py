@@ -28,16 +28,18 @@ def read_image(path: str | Path) -> np.ndarray:
     """
     path = Path(path)
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as file:  # the rest of a PNG only: OpenImageIO reads other files itself
+            data = _PNG + file.read() if file.read(8) == _PNG else None
     except OSError as exc:
         raise InputError(path, f"cannot read image ({exc.strerror or type(exc).__name__})") from None
-    if data[:8] == _PNG and (problem := _png_problem(data)):
-        raise InputError(path, f"corrupt image ({problem})")
-    if _plain_png(data):
-        try:
-            return imagecodecs.png_decode(data)
-        except (RuntimeError, ValueError) as exc:  # imagecodecs.PngError (a RuntimeError): libpng's one-line reason
-            raise InputError(path, f"corrupt image ({str(exc).strip() or type(exc).__name__})") from None
+    if data is not None:
+        if problem := _png_problem(data):
+            raise InputError(path, f"corrupt image ({problem})")
+        if _plain_png(data):
+            try:
+                return imagecodecs.png_decode(data)
+            except (RuntimeError, ValueError) as exc:  # imagecodecs.PngError (a RuntimeError): libpng's reason
+                raise InputError(path, f"corrupt image ({str(exc).strip() or type(exc).__name__})") from None
     with _OIIO_LOCK:
         return _read_image(path)
 
@@ -64,10 +66,10 @@ def _png_problem(data: bytes) -> str | None:
 
 
 def _plain_png(data: bytes) -> bool:
-    """Whether ``data`` starts as a PNG of grey or RGB pixels of 8 or 16 bits (its header: bit depth at byte 24,
+    """Whether a whole PNG's ``data`` holds grey or RGB pixels of 8 or 16 bits (its header: bit depth at byte 24,
     colour type at 25), which libpng gives as they are stored. Not with alpha: OpenImageIO premultiplies colour by
     it, and the rest of the reader was written against that."""
-    return len(data) > 26 and data[:8] == _PNG and data[12:16] == b"IHDR" and data[24] in (8, 16) and data[25] in (0, 2)
+    return data[12:16] == b"IHDR" and len(data) > 26 and data[24] in (8, 16) and data[25] in (0, 2)
 
 
 def _read_image(path: Path) -> np.ndarray:
