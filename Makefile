@@ -81,7 +81,7 @@ golden: $(STAMP)
 # make golden and make test: the golden stages move with the libraries)
 lock:
 	rm -rf $(VENV)-lock && $(PYTHON) -m venv $(VENV)-lock && $(VENV)-lock/bin/python -m pip install --quiet -e ".[test,video]"
-	(sed -n '1,3p' constraints.txt && $(VENV)-lock/bin/python -m pip freeze --exclude-editable) > constraints.new
+	(grep '^#' constraints.txt && $(VENV)-lock/bin/python -m pip freeze --exclude-editable) > constraints.new
 	mv constraints.new constraints.txt && rm -rf $(VENV)-lock
 
 bench: $(STAMP)
