@@ -6,6 +6,7 @@ Each step is a plain-data function; this module only chains them and writes the 
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
@@ -15,11 +16,13 @@ import numpy as np
 from ..atomic import checkpoint, output_lock, staged_directory
 from ..errors import InputError
 from ..geometry import TriMesh
-from ..objects.instances import InstanceMap, InstanceOptions
+from ..objects.instance import Instance
+from ..objects.instances import FrameStats, InstanceMap, InstanceOptions
 from ..objects.labels import AGAINST_WALL, BOARDS, SOLID, normalize
 from ..objects.scene_objects import SceneObject, assign_faces, make_objects
 from ..progress import Task, info, status, track, track_tasks
 from ..proxies.convex import ConvexPieces, convex_pieces
+from ..proxies.free_space import depth_silhouettes
 from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, make_proxy, sample_faces
 from ..proxies.repeats import Surface, completed_by_twin, proxy_surface
 from ..proxies.room_proxies import RoomPart, room_parts
@@ -70,78 +73,51 @@ class SceneModel:
 
 
 def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) -> SceneModel:
-    """Read, fuse, segment planes, align to gravity and classify planes."""
+    """Read, fuse, segment planes, align to gravity and classify planes; objects and their proxies."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     scan = ScanFolder(scan_dir, options.read_options())
     scan.check_depth_units()
     if options.voxel_size <= 0.003 or options.voxel_size > 0.2:
         raise InputError(None, f"--voxel-size {options.voxel_size} m is outside 0.003..0.2")
-    fusion = TsdfFusion(scan.K_depth, options.fusion_options())
-    instances: InstanceMap | None = None
-    poses = []
-    t_instances = 0.0
-    free_every = max(1, len(scan) // 150)  # frames kept to tell empty space from unseen space for the proxies
-    free_depths = []
-    for k, frame in enumerate(track(scan.iter_frames(), "build: fusing frames", total=len(scan))):
-        fusion.integrate(frame)
-        if k == 1:
-            checkpoint("fusion")
-        poses.append(frame.pose)
-        if k % free_every == 0:
-            free_depths.append((frame.depth_raw, frame.pose))
-        if frame.detections is not None:
-            t = time.perf_counter()
-            if instances is None:
-                instances = InstanceMap(scan.K_depth, frame.depth_raw.shape, InstanceOptions(options.voxel_size))
-            instances.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color_file)
-            t_instances += time.perf_counter() - t
-    if not poses:
-        raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")
-    info(f"build: {scan.skipped.summary()}")
-    if scan.has_predictions:
-        info(f"build: detections: {scan.detection_problems.summary('detection files')}")
-    with status("build: extracting the mesh"):
-        mesh_scan = fusion.extract()
-    timings["fusion"] = time.perf_counter() - t0 - t_instances
-    timings["instances"] = t_instances
-
-    t = time.perf_counter()
-    with status("build: segmenting planes"):
-        seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
-    timings["planes"] = time.perf_counter() - t
-    t = time.perf_counter()
-    poses_scan = np.stack(poses)
-    alignment = align(mesh_scan, seg, poses_scan)
-    if not alignment.floor_found:
-        info("build: no floor plane found below the cameras; the floor height is the lowest 1% of the mesh")
-    m = alignment.scan_to_stage
-    mesh = mesh_scan.transformed(m)
-    poses_stage = np.einsum("ij,njk->nik", m, poses_scan)
-    seg.planes = [transform_plane(p, m) for p in seg.planes]
-    classify_planes(seg.planes, seg.face_plane, mesh.vertices, mesh.faces, poses_stage[:, 1, 3])
-    timings["align"] = time.perf_counter() - t
-    objects = None
-    if instances is not None:
+    fused = _fuse(scan, options)
+    # While this thread extracts the mesh and segments its planes (one core), the other core finds the kept
+    # frames' silhouettes for the proxies and merges the instances, then each face's nearest instance.
+    with ThreadPoolExecutor(max_workers=1) as side:
+        depths = np.stack([d for d, _ in fused.free_depths])
+        silhouettes = side.submit(depth_silhouettes, depths, options.depth_scale)
+        merged = side.submit(fused.instances.finish) if fused.instances is not None else None
+        with status("build: extracting the mesh"):
+            mesh_scan = fused.fusion.extract()
+        nearest = None
+        if merged is not None:
+            nearest = side.submit(lambda: assign_faces(mesh_scan.face_centroids(), merged.result(), options.voxel_size))
+        timings["fusion"] = time.perf_counter() - t0 - fused.instance_seconds
         t = time.perf_counter()
-        fused = instances.finish()
-        proud = 0.5 * PlaneOptions(voxel_size=options.voxel_size).distances()[1]  # half the planes' merge distance
-        excluded = structure_faces(seg.planes, seg.face_plane, mesh.face_centroids(), proud)
-        face_instance = assign_faces(mesh_scan.face_centroids(), fused, options.voxel_size, excluded)
-        objects = make_objects(fused, face_instance, options.voxel_size, m)
-        taken = np.concatenate([np.zeros(0, dtype=np.int64)] + [o.faces for o in objects])
-        structure = structure_planes(seg.planes)
-        seg.face_plane[taken[structure[seg.face_plane[taken]]]] = -1  # a picture's face is no longer the wall's
-        st = instances.stats
-        info(
-            f"build: {len(objects)} objects from {st.detections} detections ({st.small} tiny masks, "
-            f"{st.large_box} image-sized boxes, {st.structure} room structure, {st.suppressed} suppressed by NMS)"
-        )
-        timings["instances"] += time.perf_counter() - t
-    model = SceneModel(mesh, alignment, seg, poses_stage, objects, timings=timings, skipped=scan.skipped.summary())
-    t = time.perf_counter()
-    free = FreeSpace(np.stack([d for d, _ in free_depths]), np.stack([np.linalg.inv(m @ p) for _, p in free_depths]),
-                     scan.K_depth, options.depth_scale)  # fmt: skip
+        with status("build: segmenting planes"):
+            seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
+        timings["planes"] = time.perf_counter() - t
+        t = time.perf_counter()
+        poses_scan = np.stack(fused.poses)
+        alignment = align(mesh_scan, seg, poses_scan)
+        if not alignment.floor_found:
+            info("build: no floor plane found below the cameras; the floor height is the lowest 1% of the mesh")
+        m = alignment.scan_to_stage
+        mesh = mesh_scan.transformed(m)
+        poses_stage = np.einsum("ij,njk->nik", m, poses_scan)
+        seg.planes = [transform_plane(p, m) for p in seg.planes]
+        classify_planes(seg.planes, seg.face_plane, mesh.vertices, mesh.faces, poses_stage[:, 1, 3])
+        timings["align"] = time.perf_counter() - t
+        t = time.perf_counter()  # the instance step's time from here: its waits for the other core, and the objects
+        objects = None
+        if fused.instances is not None and merged is not None and nearest is not None:
+            objects = _objects(merged.result(), nearest.result(), fused.instances.stats, seg, mesh, m, options)
+        timings["instances"] = fused.instance_seconds + time.perf_counter() - t
+        model = SceneModel(mesh, alignment, seg, poses_stage, objects, timings=timings,
+                           skipped=scan.skipped.summary())  # fmt: skip
+        t = time.perf_counter()
+        world_to_cam = np.stack([np.linalg.inv(m @ p) for _, p in fused.free_depths])
+        free = FreeSpace(depths, world_to_cam, scan.K_depth, options.depth_scale, silhouettes.result())
     checkpoint("proxies")
     model.proxies = object_proxies(model, options, free)
     model.room = room_parts(seg.planes, seg.face_plane, mesh)
@@ -151,6 +127,63 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
         model.convex = convex_bodies(model.proxies)
         timings["convex"] = time.perf_counter() - t
     return model
+
+
+@dataclass
+class _Fused:
+    """The frames' loop's result: the TSDF, the instances seen (None: no detections), the frames' poses (scan
+    frame) and a bounded subset of their raw depth images with their poses (for ``FreeSpace``)."""
+
+    fusion: TsdfFusion
+    instances: InstanceMap | None
+    poses: list[np.ndarray]
+    free_depths: list[tuple[np.ndarray, np.ndarray]]
+    instance_seconds: float
+
+
+def _fuse(scan: ScanFolder, options: BuildOptions) -> _Fused:
+    """Every valid frame into the TSDF and, where it has detections, into the instances; one summary line of what
+    was skipped."""
+    fusion = TsdfFusion(scan.K_depth, options.fusion_options())
+    fused = _Fused(fusion, None, [], [], 0.0)
+    free_every = max(1, len(scan) // 150)  # frames kept to tell empty space from unseen space for the proxies
+    for k, frame in enumerate(track(scan.iter_frames(), "build: fusing frames", total=len(scan))):
+        fusion.integrate(frame)
+        if k == 1:
+            checkpoint("fusion")
+        fused.poses.append(frame.pose)
+        if k % free_every == 0:
+            fused.free_depths.append((frame.depth_raw, frame.pose))
+        if frame.detections is not None:
+            t = time.perf_counter()
+            if fused.instances is None:
+                fused.instances = InstanceMap(scan.K_depth, frame.depth_raw.shape, InstanceOptions(options.voxel_size))
+            fused.instances.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color_file)
+            fused.instance_seconds += time.perf_counter() - t
+    if not fused.poses:
+        raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")
+    info(f"build: {scan.skipped.summary()}")
+    if scan.has_predictions:
+        info(f"build: detections: {scan.detection_problems.summary('detection files')}")
+    return fused
+
+
+def _objects(instances: list[Instance], nearest: np.ndarray, stats: FrameStats, seg: PlaneSegmentation,
+             mesh: TriMesh, scan_to_stage: np.ndarray, options: BuildOptions) -> list[SceneObject]:  # fmt: skip
+    """The named objects of the merged instances, given each face's nearest instance (``assign_faces``, (m,),
+    changed here): faces of room structure are no object's, and an object's faces are no longer their plane's
+    where that is structure (a picture on a wall). Stage-frame ``mesh``; logs one line."""
+    proud = 0.5 * PlaneOptions(voxel_size=options.voxel_size).distances()[1]  # half the planes' merge distance
+    nearest[structure_faces(seg.planes, seg.face_plane, mesh.face_centroids(), proud)] = -1
+    objects = make_objects(instances, nearest, options.voxel_size, scan_to_stage)
+    taken = np.concatenate([np.zeros(0, dtype=np.int64)] + [o.faces for o in objects])
+    structure = structure_planes(seg.planes)
+    seg.face_plane[taken[structure[seg.face_plane[taken]]]] = -1
+    info(
+        f"build: {len(objects)} objects from {stats.detections} detections ({stats.small} tiny masks, "
+        f"{stats.large_box} image-sized boxes, {stats.structure} room structure, {stats.suppressed} suppressed by NMS)"
+    )
+    return objects
 
 
 def convex_bodies(proxies: dict[str, Proxy]) -> dict[str, ConvexPieces]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 
 SYNONYMS = {
     "couch": "sofa",
@@ -63,6 +64,7 @@ def singular(word: str) -> str:
     return word[:-1]
 
 
+@lru_cache(maxsize=4096)  # a scan says the same few phrases thousands of times (75 µs each, 0.2 s a scan)
 def normalize(phrase: str) -> str:
     """``"Chairs "`` → ``"chair"``, ``"Couch"`` → ``"sofa"``: lower case, single spaces, last word singular,
     synonyms to their canonical label."""

@@ -31,14 +31,16 @@ class SceneObject:
     points: np.ndarray
 
 
-def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float, excluded: np.ndarray) -> np.ndarray:
+def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float,
+                 excluded: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """(m,) instance index per face (-1 none): the instance of the nearest voxel centre within 1.5 voxels, unless
     another instance's voxel there was seen by ``OUTVOTED`` more of a share of its own detections (then the one with
     the largest share, the nearest of those): a nightstand's masks spill onto the edge of the bed beside it in a few
     of its frames, the bed's cover it in most of theirs. Between a vase and the table under it, seen about as often
     round the vase's foot, the nearest keeps it.
 
-    centroids: (m, 3) face centroids in the scan frame. excluded: (m,) bool, faces that are room structure.
+    centroids: (m, 3) face centroids in the scan frame. excluded: (m,) bool, faces that are room structure (None:
+    none).
     """
     face_instance = np.full(len(centroids), -1, dtype=np.int64)
     if not instances:
@@ -52,7 +54,7 @@ def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float,
     rows = np.arange(len(centroids))
     best = np.argmax(votes, axis=1)  # the first of the most seen: the nearest of them
     best = np.where(votes[rows, best] >= votes[:, 0] + OUTVOTED, best, 0)  # else the nearest voxel's
-    hit = found[rows, best] & ~excluded
+    hit = found[rows, best] if excluded is None else found[rows, best] & ~excluded
     face_instance[hit] = owner[idx[rows, best][hit]]
     return face_instance
 

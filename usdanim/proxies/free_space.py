@@ -26,6 +26,11 @@ THROUGH_SHARE = 0.5
 THROUGH_CELL = 0.02  # m
 
 
+def depth_silhouettes(depths: np.ndarray, depth_scale: float) -> np.ndarray:
+    """``FreeSpace.silhouettes`` of depth images (n, h, w) in 1/depth_scale metres (``frame_tests.silhouettes``)."""
+    return frame_tests.silhouettes(depths, float(depth_scale), SILHOUETTE_JUMP, SILHOUETTE_GROWTH)
+
+
 @dataclass
 class FreeSpace:
     """What the depth camera saw through: a subset of the scan's frames, to tell empty space from unseen space.
@@ -44,8 +49,7 @@ class FreeSpace:
 
     def __post_init__(self) -> None:
         if self.silhouettes is None:
-            self.silhouettes = frame_tests.silhouettes(self.depths, float(self.depth_scale), SILHOUETTE_JUMP,
-                                                       SILHOUETTE_GROWTH)  # fmt: skip
+            self.silhouettes = depth_silhouettes(self.depths, self.depth_scale)
 
     def _arrays(self) -> tuple:
         """(depths, world_to_cam, K, scale, silhouettes) as the compiled loops (``frame_tests``) take them."""
