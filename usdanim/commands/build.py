@@ -85,6 +85,8 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     # frames' silhouettes for the proxies and merges the instances, then each face's nearest instance.
     with ThreadPoolExecutor(max_workers=1) as side:
         depths = np.stack([d for d, _ in fused.free_depths])
+        free_poses = [p for _, p in fused.free_depths]
+        fused.free_depths.clear()  # the frames' own depth images: not kept beside their stack while extracting
         silhouettes = side.submit(depth_silhouettes, depths, options.depth_scale)
         merged = side.submit(fused.instances.finish) if fused.instances is not None else None
         with status("build: extracting the mesh"):
@@ -116,7 +118,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
         model = SceneModel(mesh, alignment, seg, poses_stage, objects, timings=timings,
                            skipped=scan.skipped.summary())  # fmt: skip
         t = time.perf_counter()
-        world_to_cam = np.stack([np.linalg.inv(m @ p) for _, p in fused.free_depths])
+        world_to_cam = np.stack([np.linalg.inv(m @ p) for p in free_poses])
         free = FreeSpace(depths, world_to_cam, scan.K_depth, options.depth_scale, silhouettes.result())
     checkpoint("proxies")
     model.proxies = object_proxies(model, options, free)
