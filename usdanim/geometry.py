@@ -65,13 +65,15 @@ class TriMesh:
         return normals, 0.5 * norm
 
 
-def smoothed_face_normals(mesh: TriMesh, iterations: int = 2) -> np.ndarray:
-    """(m, 3) unit face normals averaged over the neighbourhood (face → vertex → face, ``iterations`` times).
+def smoothed_face_normals(mesh: TriMesh, iterations: int = 2,
+                          normals_areas: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:  # fmt: skip
+    """(m, 3) unit face normals averaged over the neighbourhood (face → vertex → face, ``iterations`` times);
+    ``normals_areas``: the mesh's ``face_normals_areas()`` where the caller has them already.
 
     Marching-cubes faces of a noisy TSDF point every which way; their neighbourhood average is what a plane
     test should compare.
     """
-    normals, areas = mesh.face_normals_areas()
+    normals, areas = mesh.face_normals_areas() if normals_areas is None else normals_areas
     n_vertices = len(mesh.vertices)
     flat = mesh.faces.ravel()
     for _ in range(iterations):

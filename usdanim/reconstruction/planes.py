@@ -201,8 +201,9 @@ def _cell_plane(c: np.ndarray, n: np.ndarray, a: np.ndarray, faces: np.ndarray, 
 def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions()) -> PlaneSegmentation:
     """Octree split, neighbour merge and growth; returns a plane id per face and the planes (largest first)."""
     c = mesh.face_centroids()
-    _, a = mesh.face_normals_areas()
-    n = smoothed_face_normals(mesh, options.normal_smoothing)
+    normals_areas = mesh.face_normals_areas()
+    a = normals_areas[1]
+    n = smoothed_face_normals(mesh, options.normal_smoothing, normals_areas)
     m = len(c)
     if m == 0:
         return PlaneSegmentation(np.zeros(0, dtype=np.int32))
