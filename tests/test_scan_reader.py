@@ -110,6 +110,19 @@ def test_frame_dash_names_and_frame_step(small_scan):
     assert [f[0] for f in ScanFolder(small_scan, ReadOptions(frame_step=2)).frames] == [0, 2]
 
 
+@pytest.mark.parametrize("lo, hi", [(100.0, 5000.0), (99.5, 4999.5), (0.0, 70000.0), (-3.0, 65535.0), (300.0, 200.0)])
+def test_depth_outside_the_range_is_no_depth(lo, hi):
+    """Depths under depth_min or over depth_max (fractional bounds in the file's units too), and 65535, read as 0;
+    every other value as it is: the compiled pass against numpy's comparisons."""
+    from usdanim.scan.decode import in_range
+
+    raw = np.arange(65536, dtype=np.uint16).reshape(256, 256)
+    raw[::7] = raw[::7][:, ::-1]  # not in order
+    expected = np.where((raw == 65535) | (raw > hi) | (raw < lo), 0, raw)
+    got = in_range(raw, lo, hi)
+    assert got.dtype == np.uint16 and np.array_equal(got, expected)
+
+
 def test_invalid_and_missing_frames_are_skipped_and_counted(small_scan):
     (small_scan / "pose" / "1.txt").write_text("\n".join(["-inf -inf -inf -inf"] * 4))
     (small_scan / "depth" / "2.png").unlink()

@@ -18,6 +18,7 @@ def warm() -> None:
     from .reconstruction.adjacency import face_adjacency
     from .reconstruction.mesh_cleanup import clean_mesh
     from .reconstruction.planes import PlaneOptions, _octree_leaves
+    from .scan.decode import in_range
 
     depths = np.full((2, 8, 16), 1500, dtype=np.uint16)
     depths[:, :, :4] = 0
@@ -35,6 +36,7 @@ def warm() -> None:
     owners.first_held(np.stack([keys, keys + 1]))
     owners.owners(keys)
     instances._value_counts(np.zeros((4, 4), dtype=np.uint8))
+    in_range(np.zeros((2, 2), dtype=np.uint16), 100.0, 5000.0)
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
     clean_mesh(square, np.array([[0, 1, 2], [0, 2, 3]]), square, 1)
     face_adjacency(np.array([[0, 1, 2], [0, 2, 3]]))
