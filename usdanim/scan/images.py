@@ -1,5 +1,5 @@
 """Image file I/O: colour JPEG/PNG, 16-bit depth PNG, 8-bit mask PNG. Plain PNGs (grey or RGB, 8 or 16 bits)
-are decoded by imagecodecs (libpng over zlib-ng): a 640 x 480 depth PNG of 340 KB in 4.4 ms where
+are decoded by imagecodecs (its libpng, over the system zlib): a 640 x 480 depth PNG of 340 KB in 4.4 ms where
 OpenImageIO took 6-9. The rest goes through OpenImageIO, JPEG colour through Pillow (``read_color``)."""
 
 from __future__ import annotations
