@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 from multiprocessing import shared_memory
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,33 +31,61 @@ def start_decoder() -> None:
     watch_parent()
 
 
-def _slot_views(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
-    (dh, dw), color_shape = shapes
-    depth = np.ndarray((dh, dw), dtype=np.uint16, buffer=buf, offset=offset)
-    color = np.ndarray(color_shape, dtype=np.uint8, buffer=buf, offset=offset + dh * dw * 2)
-    return depth, color
+Shapes = tuple  # a ring slot's (depth (h, w), colour (hc, wc, 3), detection mask (hm, wm) or None) shapes
 
 
-def read_slot(buf, offset: int, shapes) -> tuple[np.ndarray, np.ndarray]:
-    depth, color = _slot_views(buf, offset, shapes)
-    return depth.copy(), color.copy()
+def slot_bytes(shapes: Shapes) -> int:
+    """The bytes of one ring slot: uint16 depth, uint8 colour and, where the scan has detections, uint8 mask."""
+    depth, color, mask = shapes
+    return 2 * int(np.prod(depth)) + int(np.prod(color)) + (int(np.prod(mask)) if mask is not None else 0)
 
 
-def decode_into(name: str, offset: int, shapes, *job):
+def _slot_views(buf, offset: int, shapes: Shapes) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    depth_shape, color_shape, mask_shape = shapes
+    depth = np.ndarray(depth_shape, dtype=np.uint16, buffer=buf, offset=offset)
+    color = np.ndarray(color_shape, dtype=np.uint8, buffer=buf, offset=offset + depth.nbytes)
+    mask = None
+    if mask_shape is not None:
+        mask = np.ndarray(mask_shape, dtype=np.uint8, buffer=buf, offset=offset + depth.nbytes + color.nbytes)
+    return depth, color, mask
+
+
+def read_slot(buf, offset: int, shapes: Shapes, file_size, dets) -> tuple:
+    """The parent's side: a frame decoded into its slot, as ``decode_frame`` returns it, copied out of the ring
+    (its slot is decoded into again ``prefetch`` frames on). ``dets``: as the worker sent them, the mask left in
+    the slot where ``decode_into`` put it there."""
+    depth, color, mask = _slot_views(buf, offset, shapes)
+    if isinstance(dets, _MaskInSlot):
+        dets = FrameDetections(mask.copy(), dets.detections)  # type: ignore[union-attr]
+    return depth.copy(), color.copy(), file_size, dets
+
+
+@dataclass(frozen=True)
+class _MaskInSlot:
+    """A frame's detections sent without their mask, which is in the frame's ring slot (pickling the 1296 × 968
+    mask through the pool's pipe took 1 ms a frame, and as much again to send)."""
+
+    detections: tuple
+
+
+def decode_into(name: str, offset: int, shapes: Shapes, *job):
     """Worker-process side: decode one frame into its ring slot; returns ``("slot", file size, detections)``, a
     corrupt marker, or everything itself when the images' shapes differ from the ring's."""
     decoded = decode_frame(*job)
     if isinstance(decoded, str):
         return decoded
     depth, color, file_size, dets = decoded
-    if (depth.shape, color.shape) != shapes:
+    if (depth.shape, color.shape) != shapes[:2]:
         return decoded
     shm = _ATTACHED.get(name)
     if shm is None:  # the parent owns and unlinks the block (a forked child shares its resource tracker)
         shm = _ATTACHED[name] = shared_memory.SharedMemory(name=name)
-    d, c = _slot_views(shm.buf, offset, shapes)
+    d, c, m = _slot_views(shm.buf, offset, shapes)
     d[...] = depth
     c[...] = color
+    if m is not None and isinstance(dets, FrameDetections) and dets.mask.shape == m.shape:
+        m[...] = dets.mask
+        dets = _MaskInSlot(dets.detections)
     return ("slot", file_size, dets)
 
 

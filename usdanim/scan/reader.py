@@ -21,7 +21,7 @@ from PIL import Image
 from ..errors import InputError
 from ..forked import children_allowed
 from ..progress import cores
-from .decode import decode_frame, decode_into, read_depth, read_slot, start_decoder
+from .decode import decode_frame, decode_into, read_depth, read_slot, slot_bytes, start_decoder
 from .detections import FrameDetections, prediction_files
 from .images import scale_intrinsics
 
@@ -318,16 +318,17 @@ class ScanFolder:
         if isinstance(first, str):  # corrupt first frame: size unknown, keep it simple
             yield from self.iter_frames(prefetch, processes=False)
             return
-        shapes = (first[0].shape, first[1].shape)  # depth and colour sizes of the ring's slots
-        slot_bytes = first[0].nbytes + first[1].nbytes
-        ring = shared_memory.SharedMemory(create=True, size=slot_bytes * prefetch)
+        mask = first[3].mask.shape if isinstance(first[3], FrameDetections) else None
+        shapes = (first[0].shape, first[1].shape, mask)  # depth, colour and mask sizes of the ring's slots
+        size = slot_bytes(shapes)
+        ring = shared_memory.SharedMemory(create=True, size=size * prefetch)
         try:
             context = multiprocessing.get_context("fork")
             pool = ProcessPoolExecutor(max_workers=decoders, mp_context=context, initializer=start_decoder)
             with children_allowed(), pool:
 
                 def submit(k: int):  # frame k's slot was last read as frame k - prefetch, before this is asked
-                    return pool.submit(decode_into, ring.name, (k % prefetch) * slot_bytes, shapes, *self._job(k))
+                    return pool.submit(decode_into, ring.name, (k % prefetch) * size, shapes, *self._job(k))
 
                 jobs = [submit(k) for k in range(1, min(prefetch, len(self.frames)))]
                 frame = self._frame(0, first)
@@ -336,8 +337,7 @@ class ScanFolder:
                 for k in range(1, len(self.frames)):
                     decoded = jobs.pop(0).result()
                     if isinstance(decoded, tuple) and decoded[0] == "slot":
-                        offset = (k % prefetch) * slot_bytes
-                        decoded = (*read_slot(ring.buf, offset, shapes), *decoded[1:])
+                        decoded = read_slot(ring.buf, (k % prefetch) * size, shapes, *decoded[1:])
                     nxt = k + len(jobs) + 1
                     if nxt < len(self.frames):
                         jobs.append(submit(nxt))
