@@ -84,10 +84,7 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
     # While this thread extracts the mesh and segments its planes (one core), the other core finds the kept
     # frames' silhouettes for the proxies and merges the instances, then each face's nearest instance.
     with ThreadPoolExecutor(max_workers=1) as side:
-        depths = np.stack([d for d, _ in fused.free_depths])
-        free_poses = [p for _, p in fused.free_depths]
-        fused.free_depths.clear()  # the frames' own depth images: not kept beside their stack while extracting
-        silhouettes = side.submit(depth_silhouettes, depths, options.depth_scale)
+        silhouettes = side.submit(depth_silhouettes, fused.free_depths, options.depth_scale)
         merged = side.submit(fused.instances.finish) if fused.instances is not None else None
         with status("build: extracting the mesh"):
             mesh_scan = fused.fusion.extract()
@@ -118,8 +115,8 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
         model = SceneModel(mesh, alignment, seg, poses_stage, objects, timings=timings,
                            skipped=scan.skipped.summary())  # fmt: skip
         t = time.perf_counter()
-        world_to_cam = np.stack([np.linalg.inv(m @ p) for p in free_poses])
-        free = FreeSpace(depths, world_to_cam, scan.K_depth, options.depth_scale, silhouettes.result())
+        world_to_cam = np.stack([np.linalg.inv(m @ p) for p in fused.free_poses])
+        free = FreeSpace(fused.free_depths, world_to_cam, scan.K_depth, options.depth_scale, silhouettes.result())
     checkpoint("proxies")
     model.proxies = object_proxies(model, options, free)
     model.room = room_parts(seg.planes, seg.face_plane, mesh)
@@ -134,12 +131,13 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
 @dataclass
 class _Fused:
     """The frames' loop's result: the TSDF, the instances seen (None: no detections), the frames' poses (scan
-    frame) and a bounded subset of their raw depth images with their poses (for ``FreeSpace``)."""
+    frame), and a bounded subset of their raw depth images ((n, h, w) uint16) with their poses (for ``FreeSpace``)."""
 
     fusion: TsdfFusion
     instances: InstanceMap | None
     poses: list[np.ndarray]
-    free_depths: list[tuple[np.ndarray, np.ndarray]]
+    free_depths: np.ndarray
+    free_poses: list[np.ndarray]
     instance_seconds: float
 
 
@@ -147,7 +145,8 @@ def _fuse(scan: ScanFolder, options: BuildOptions) -> _Fused:
     """Every valid frame into the TSDF and, where it has detections, into the instances; one summary line of what
     was skipped."""
     fusion = TsdfFusion(scan.K_depth, options.fusion_options())
-    fused = _Fused(fusion, None, [], [], 0.0)
+    fused = _Fused(fusion, None, [], np.zeros(0), [], 0.0)
+    free_depths = []
     free_every = max(1, len(scan) // 150)  # frames kept to tell empty space from unseen space for the proxies
     for k, frame in enumerate(track(scan.iter_frames(), "build: fusing frames", total=len(scan))):
         fusion.integrate(frame)
@@ -155,7 +154,8 @@ def _fuse(scan: ScanFolder, options: BuildOptions) -> _Fused:
             checkpoint("fusion")
         fused.poses.append(frame.pose)
         if k % free_every == 0:
-            fused.free_depths.append((frame.depth_raw, frame.pose))
+            free_depths.append(frame.depth_raw)
+            fused.free_poses.append(frame.pose)
         if frame.detections is not None:
             t = time.perf_counter()
             if fused.instances is None:
@@ -164,6 +164,7 @@ def _fuse(scan: ScanFolder, options: BuildOptions) -> _Fused:
             fused.instance_seconds += time.perf_counter() - t
     if not fused.poses:
         raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")
+    fused.free_depths = np.stack(free_depths)
     info(f"build: {scan.skipped.summary()}")
     if scan.has_predictions:
         info(f"build: detections: {scan.detection_problems.summary('detection files')}")
