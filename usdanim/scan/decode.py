@@ -62,8 +62,8 @@ def read_slot(buf, offset: int, shapes: Shapes, file_size, dets) -> tuple:
 
 @dataclass(frozen=True)
 class _MaskInSlot:
-    """A frame's detections sent without their mask, which is in the frame's ring slot (pickling the 1296 × 968
-    mask through the pool's pipe took 1 ms a frame, and as much again to send)."""
+    """A frame's detections sent without their mask, which is in the frame's ring slot: pickling a 1296 × 968 mask
+    took the decoder 1 ms a frame, before the pipe carried its 1.25 MB to the integrating process."""
 
     detections: tuple
 
