@@ -82,15 +82,13 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
         raise InputError(None, f"--voxel-size {options.voxel_size} m is outside 0.003..0.2")
     fused = _fuse(scan, options)
     # While this thread extracts the mesh and segments its planes (one core), the other core finds the kept
-    # frames' silhouettes for the proxies and merges the instances, then each face's nearest instance.
+    # frames' silhouettes for the proxies, then merges the instances and finds each face's nearest one.
     with ThreadPoolExecutor(max_workers=1) as side:
         silhouettes = side.submit(depth_silhouettes, fused.free_depths, options.depth_scale)
-        merged = side.submit(fused.instances.finish) if fused.instances is not None else None
         with status("build: extracting the mesh"):
             mesh_scan = fused.fusion.extract()
-        nearest = None
-        if merged is not None:
-            nearest = side.submit(lambda: assign_faces(mesh_scan.face_centroids(), merged.result(), options.voxel_size))
+        instances = fused.instances
+        matched = None if instances is None else side.submit(_matched, instances, mesh_scan, options.voxel_size)
         timings["fusion"] = time.perf_counter() - t0 - fused.instance_seconds
         t = time.perf_counter()
         with status("build: segmenting planes"):
@@ -109,8 +107,8 @@ def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) ->
         timings["align"] = time.perf_counter() - t
         t = time.perf_counter()  # the instance step's time from here: its waits for the other core, and the objects
         objects = None
-        if fused.instances is not None and merged is not None and nearest is not None:
-            objects = _objects(merged.result(), nearest.result(), fused.instances.stats, seg, mesh, m, options)
+        if instances is not None and matched is not None:
+            objects = _objects(*matched.result(), instances.stats, seg, mesh, m, options)
         timings["instances"] = fused.instance_seconds + time.perf_counter() - t
         model = SceneModel(mesh, alignment, seg, poses_stage, objects, timings=timings,
                            skipped=scan.skipped.summary())  # fmt: skip
@@ -169,6 +167,13 @@ def _fuse(scan: ScanFolder, options: BuildOptions) -> _Fused:
     if scan.has_predictions:
         info(f"build: detections: {scan.detection_problems.summary('detection files')}")
     return fused
+
+
+def _matched(instances: InstanceMap, mesh_scan: TriMesh, voxel: float) -> tuple[list[Instance], np.ndarray]:
+    """The merged instances (``InstanceMap.finish``) and each face of the scan-frame mesh's nearest of them
+    (``assign_faces``, (m,), -1 none)."""
+    merged = instances.finish()
+    return merged, assign_faces(mesh_scan.face_centroids(), merged, voxel)
 
 
 def _objects(instances: list[Instance], nearest: np.ndarray, stats: FrameStats, seg: PlaneSegmentation,
