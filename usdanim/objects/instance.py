@@ -114,19 +114,25 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def ray_key(ray_x: float, ray_y: float, z: float, pose: np.ndarray, voxel: float) -> int:
+    """The ``voxel_keys`` key of the point at depth ``z`` (metres, the camera's z) along the camera's ray
+    (``ray_x``, ``ray_y``; x/z and y/z), brought to the world by ``pose`` (4, 4, camera to world)."""
+    x, y = ray_x * z, ray_y * z
+    i0 = np.int64(np.floor((pose[0, 0] * x + pose[0, 1] * y + pose[0, 2] * z + pose[0, 3]) / voxel))
+    i1 = np.int64(np.floor((pose[1, 0] * x + pose[1, 1] * y + pose[1, 2] * z + pose[1, 3]) / voxel))
+    i2 = np.int64(np.floor((pose[2, 0] * x + pose[2, 1] * y + pose[2, 2] * z + pose[2, 3]) / voxel))
+    return ((i0 + _OFFSET) << 42) | ((i1 + _OFFSET) << 21) | (i2 + _OFFSET)
+
+
 @numba.njit(cache=True, nogil=True)
 def ray_voxel_keys(rays: np.ndarray, depths: np.ndarray, pose: np.ndarray, voxel: float) -> np.ndarray:
-    """(r, n) int64 ``voxel_keys`` of the points at ``depths`` (r, n; z in the camera, metres) along the camera's
+    """(r, n) int64 ``ray_key`` of the points at ``depths`` (r, n; z in the camera, metres) along the camera's
     ``rays`` (n, 2; x/z and y/z), brought to the world by ``pose`` (4, 4, camera to world)."""
     out = np.empty(depths.shape, dtype=np.int64)
     for r in range(depths.shape[0]):
         for i in range(depths.shape[1]):
-            z = depths[r, i]
-            x, y = rays[i, 0] * z, rays[i, 1] * z
-            i0 = np.int64(np.floor((pose[0, 0] * x + pose[0, 1] * y + pose[0, 2] * z + pose[0, 3]) / voxel))
-            i1 = np.int64(np.floor((pose[1, 0] * x + pose[1, 1] * y + pose[1, 2] * z + pose[1, 3]) / voxel))
-            i2 = np.int64(np.floor((pose[2, 0] * x + pose[2, 1] * y + pose[2, 2] * z + pose[2, 3]) / voxel))
-            out[r, i] = ((i0 + _OFFSET) << 42) | ((i1 + _OFFSET) << 21) | (i2 + _OFFSET)
+            out[r, i] = ray_key(rays[i, 0], rays[i, 1], depths[r, i], pose, voxel)
     return out
 
 

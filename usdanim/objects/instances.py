@@ -19,7 +19,7 @@ import numpy as np
 
 from ..scan.detections import FrameDetections
 from .association import assign, iou_with_overlaps
-from .instance import Instance, key_centres, ray_voxel_keys
+from .instance import Instance, key_centres, ray_key
 from .labels import is_structure, normalize
 from .merging import merge
 from .voxel_owners import VoxelOwners
@@ -123,22 +123,19 @@ class InstanceMap:
         lut = np.full(256, -1, dtype=np.int64)  # mask value -> its survivor's place
         for k in kept:
             lut[dets.detections[k].value] = place[goes_to.get(k, k)]
-        inside, colour_pixel = self._depth_to_colour(K_color, hc, wc)
-        ids = np.full(self._rays.shape[:2], -1, dtype=np.int64)
-        ids[inside] = lut[mask.ravel()[colour_pixel]]
-        return survivors, ids
+        return survivors, _looked_up(mask.ravel(), self._depth_to_colour(K_color, hc, wc), lut)
 
-    def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> tuple[np.ndarray, np.ndarray]:
-        """(h/p, w/p) bool: depth pixels (of the ``pixel_step`` grid) that fall in the colour image, and the flat
-        colour pixel of each of them (the cameras share the pose; only intrinsics differ). Kept for the next frame
-        with the same camera."""
+    def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> np.ndarray:
+        """(h/p, w/p) int64: the flat colour pixel of each depth pixel of the ``pixel_step`` grid, -1 where it falls
+        outside the colour image (the cameras share the pose; only intrinsics differ). Kept for the next frame with
+        the same camera."""
         key = (K_color.tobytes(), hc, wc)
         if self._colour_map is None or self._colour_map[0] != key:
             uu = np.round(K_color[0, 0] * self._rays[..., 0] + K_color[0, 2]).astype(np.int64)
             vv = np.round(K_color[1, 1] * self._rays[..., 1] + K_color[1, 2]).astype(np.int64)
             inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
-            self._colour_map = (key, inside, vv[inside] * wc + uu[inside])
-        return self._colour_map[1], self._colour_map[2]
+            self._colour_map = (key, np.where(inside, vv * wc + uu, -1))
+        return self._colour_map[1]
 
     def _visible_instances(self, depth: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The instances seen at the cells of the (h/s, w/s) grid: (cells, instances), (m,) pairs, flat row-major
@@ -148,15 +145,11 @@ class InstanceMap:
         whatever the instances hold."""
         o = self.options
         s = o.grid_step
-        z = depth[::s, ::s].astype(np.float64).ravel()
-        seen = np.flatnonzero(z > 0)
-        if not len(self.owners) or not len(seen):
+        if not len(self.owners):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        rays, inverse_length = (a[seen] for a in self._grid_rays)
         offsets = np.array([0.0, -o.voxel_size, o.voxel_size])  # along the ray, in this order of preference
-        along = z[seen][None] + offsets[:, None] * inverse_length[None]  # (3, cells) depths
-        place, instance = self.owners.first_held(ray_voxel_keys(rays, along, pose, o.voxel_size))
-        return seen[place], instance
+        z = depth[::s, ::s].astype(np.float64).ravel()
+        return self.owners.seen_along(z, *self._grid_rays, offsets, pose, o.voxel_size)
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
                   K_color: np.ndarray) -> None:  # fmt: skip
@@ -173,13 +166,8 @@ class InstanceMap:
         iou = iou_with_overlaps(det_grid, *seen, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
         p = self.pixel_step
-        flat_ids, flat_depth = det_ids.ravel(), depth[::p, ::p].ravel()
-        measured = np.nonzero((flat_ids >= 0) & (flat_depth > 0))[0]
-        det = flat_ids[measured]
-        z = flat_depth[measured].astype(np.float64)
-        measured, det, z = _largest_depth_clusters(measured, det, z, o.depth_gap)  # sorted by detection
-        keys_all = ray_voxel_keys(self._rays.reshape(-1, 2)[measured], z[None], pose, o.voxel_size)[0]
-        bounds = np.searchsorted(det, np.arange(len(kept) + 1))
+        keys_all, bounds = _detection_keys(det_ids, depth, p, self._rays, len(kept), o.depth_gap,
+                                           np.ascontiguousarray(pose, np.float64), o.voxel_size)  # fmt: skip
         for i, k in enumerate(kept):
             keys = keys_all[bounds[i] : bounds[i + 1]]
             if len(keys) * p * p < o.min_depth_pixels:
@@ -219,6 +207,38 @@ class InstanceMap:
             kept.append(inst)
         kept.sort(key=lambda i: (i.label, tuple(key_centres(i.voxels[:1], 1.0)[0]), len(i.voxels)))
         return kept
+
+
+@numba.njit(cache=True, nogil=True)
+def _detection_keys(ids: np.ndarray, depth: np.ndarray, p: int, rays: np.ndarray, n_det: int, gap: float,
+                    pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
+    """Each detection's voxel keys: of the pixels of the ``p`` grid, ``ids`` (h/p, w/p) its index (-1 none), with a
+    depth in ``depth`` (h, w) float32 metres (0 none) in its largest run (``_largest_depth_clusters``), brought to
+    the world along ``rays`` (h/p, w/p, 2) by ``pose``: (keys (n,) int64 by detection, in image order within one;
+    (n_det + 1,) bounds of each detection's)."""
+    rows, cols = ids.shape
+    n = 0
+    for v in range(rows):
+        for u in range(cols):
+            n += ids[v, u] >= 0 and depth[v * p, u * p] > 0
+    pixels = np.empty(n, dtype=np.int64)
+    det = np.empty(n, dtype=np.int64)
+    z = np.empty(n)
+    n = 0
+    for v in range(rows):
+        for u in range(cols):
+            if ids[v, u] >= 0 and depth[v * p, u * p] > 0:
+                pixels[n], det[n], z[n] = v * cols + u, ids[v, u], depth[v * p, u * p]
+                n += 1
+    keep = _largest_runs(det, z, gap)
+    keys = np.empty(len(keep), dtype=np.int64)
+    bounds = np.zeros(n_det + 1, dtype=np.int64)
+    for j in range(len(keep)):
+        i = keep[j]
+        v, u = pixels[i] // cols, pixels[i] % cols
+        keys[j] = ray_key(rays[v, u, 0], rays[v, u, 1], z[i], pose, voxel)
+        bounds[det[i] + 1] += 1
+    return keys, np.cumsum(bounds)
 
 
 def _largest_depth_clusters(pixels: np.ndarray, det: np.ndarray, z: np.ndarray, gap: float) -> tuple:
@@ -285,6 +305,16 @@ def _largest_runs(det: np.ndarray, z: np.ndarray, gap: float) -> np.ndarray:
                 keep[m] = i
                 m += 1
     return keep[:m].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def _looked_up(mask: np.ndarray, pixel: np.ndarray, lut: np.ndarray) -> np.ndarray:
+    """(h, w) int64 ``lut[mask[pixel]]`` of a flat uint8 ``mask`` at (h, w) int64 ``pixel`` (-1 where it is -1)."""
+    out = np.empty(pixel.shape, dtype=np.int64)
+    for v in range(pixel.shape[0]):
+        for u in range(pixel.shape[1]):
+            out[v, u] = lut[mask[pixel[v, u]]] if pixel[v, u] >= 0 else -1
+    return out
 
 
 def _box_iou(a, b) -> float:

@@ -1,12 +1,15 @@
 """Which instances hold a voxel: the instance map's look-up from voxel key to instances, so that a frame's view of
 the instances comes from its own depth (a few lookups per cell) and not from projecting every voxel they hold.
 
-An open-addressing hash table (linear probing, at most half full, keys spread by splitmix64's finaliser) in numpy
-arrays, probed by compiled loops (numba): a lookup is O(1) whatever the scan holds (a 3,000-frame scan holds
-hundreds of thousands of voxels). A sorted array searched for one frame's 57,000 lookups took 3x longer at 300,000
-voxels and grows with the scan; Open3D's ``core.HashMap`` took 2-7 ms for the same lookups, varying from call to
-call; the same table probed in vectorised numpy rounds, 2.5 ms and as much again to pick each cell's owners;
-compiled, both in one pass, 1.7 ms.
+Voxels are kept in bricks of 4 x 4 x 4: an open-addressing hash table (linear probing, at most half full, brick
+keys spread by splitmix64's finaliser) gives each brick present its row block in numpy arrays of owners, and a
+compiled loop (numba) walks a frame's cells in image order, so that neighbouring cells' voxels fall in the brick
+just looked up (kept, not probed again) and a cell on the walls, in no instance's brick, costs one probe at most.
+A lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels). Earlier
+ways, on one frame's 57,000 lookups: a sorted array searched, 3x longer at 300,000 voxels and growing with the
+scan; Open3D's ``core.HashMap``, 2-7 ms; a table of single voxels probed in vectorised numpy rounds, 2.5 ms and as
+much again to pick each cell's owners; that table compiled, 1.7-2.1 ms (its keys spread by the hash, so each
+lookup missed the cache).
 
 Each voxel keeps up to ``OWNERS`` instances, those whose detections saw it most often. One owner is not enough:
 a table's masks bleed onto the vase on it in a few frames; with the vase's voxels the table's alone, each later
@@ -18,17 +21,23 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .instance import ray_key
+
 OWNERS = 4
-_EMPTY = -1  # voxel keys are non-negative (packed offset indices); no owner is -1 too
+BRICK = 64  # voxels in a brick: 4 along each axis of the packed key (``instance.voxel_keys``)
+_LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its bits are the brick's key
+_EMPTY = -1  # keys are non-negative; no owner is -1 too
 
 
 class VoxelOwners:
     """Voxel key → up to ``OWNERS`` (instance, detections of it that saw the voxel)."""
 
-    def __init__(self, bits: int = 16) -> None:
-        self._bits = bits
-        self._keys = np.full(1 << bits, _EMPTY, dtype=np.int64)
-        self._owners, self._counts = _columns(bits)
+    def __init__(self, bits: int = 12) -> None:
+        self._bits = bits  # the brick table has 2^bits slots
+        self._keys = np.full(1 << bits, _EMPTY, dtype=np.int64)  # brick key per slot
+        self._blocks = np.full(1 << bits, _EMPTY, dtype=np.int64)  # its first row in the owners' columns
+        self._owners, self._counts = _columns(0)
+        self._bricks = 0
         self._n = 0
 
     def __len__(self) -> int:
@@ -37,34 +46,50 @@ class VoxelOwners:
     def update(self, keys: np.ndarray, counts: np.ndarray, owner: int) -> None:
         """Instance ``owner`` has now seen each of ``keys`` (n,) int64, unique, in ``counts`` (n,) detections: it
         takes its own column, else an empty one, else that of the least seen owner if it has seen the voxel more."""
-        if 2 * (self._n + len(keys)) > len(self._keys):
-            self._grow(self._n + len(keys))
-        self._n += _update(self._keys, self._owners, self._counts, self._bits, np.ascontiguousarray(keys, np.int64),
-                           np.ascontiguousarray(counts, np.int32), owner)  # fmt: skip
+        keys = np.ascontiguousarray(keys, np.int64)
+        if 2 * (self._bricks + len(keys)) > len(self._keys):
+            self._grow(self._bricks + len(keys))
+        rows, self._bricks = _rows_adding(self._keys, self._blocks, self._bits, keys, self._bricks)
+        if self._bricks * BRICK >= len(self._owners):
+            owners, counts_ = _columns(max(self._bricks, 2 * (len(self._owners) - 1) // BRICK))
+            owners[: len(self._owners) - 1], counts_[: len(self._owners) - 1] = self._owners[:-1], self._counts[:-1]
+            self._owners, self._counts = owners, counts_
+        self._n += _update(self._owners, self._counts, rows, np.ascontiguousarray(counts, np.int32), owner)
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
         """(n, OWNERS) int32: the instances holding each query key, -1 in the columns of none."""
-        slots = _find(self._keys, self._bits, np.ascontiguousarray(queries, np.int64))
-        return self._owners[slots]  # an absent key's slot -1 is the last row, always empty
+        rows = _find(self._keys, self._blocks, self._bits, np.ascontiguousarray(queries, np.int64))
+        return self._owners[rows]  # an absent key's row -1 is the last row, always empty
 
     def first_held(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For (r, n) query keys, n places with r keys each in order of preference: the owners of each place's
         first key that has any, as (place, instance) pairs ((m,) int64 each, by place, then column)."""
-        return _first_held(self._keys, self._owners, self._bits, np.ascontiguousarray(queries, np.int64))
+        queries = np.ascontiguousarray(queries, np.int64)
+        return _first_held(self._keys, self._blocks, self._owners, self._bits, queries)
+
+    def seen_along(self, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray,
+                   pose: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """``first_held`` of the keys of the points at depth ``z`` (n,) float64 (0: none, skipped) along camera
+        ``rays`` (n, 2; x/z, y/z) moved by each of ``offsets`` (r,) metres along the ray (``inverse_length`` (n,):
+        1 / the ray's length at z = 1), brought to the world by ``pose`` (4, 4) as ``instance.ray_voxel_keys``
+        does: (place, instance) pairs, places indexing z."""
+        return _seen_along(self._keys, self._blocks, self._owners, self._bits, z, rays, inverse_length, offsets,
+                           np.ascontiguousarray(pose, np.float64), voxel)  # fmt: skip
 
     def _grow(self, n: int) -> None:
         full = self._keys != _EMPTY
-        keys, owners, counts = self._keys[full], self._owners[:-1][full], self._counts[:-1][full]
+        keys, blocks = self._keys[full], self._blocks[full]
         while 2 * n > 1 << self._bits:
             self._bits += 1
         self._keys = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
-        self._owners, self._counts = _columns(self._bits)
-        _place(self._keys, self._owners, self._counts, self._bits, keys, owners, counts)
+        self._blocks = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
+        _place(self._keys, self._blocks, self._bits, keys, blocks)
 
 
-def _columns(bits: int) -> tuple[np.ndarray, np.ndarray]:
-    """(owners, counts), (2^bits + 1, OWNERS) int32 each: one row per slot and an empty last row."""
-    return np.full((1 + (1 << bits), OWNERS), _EMPTY, dtype=np.int32), np.zeros((1 + (1 << bits), OWNERS), np.int32)
+def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray]:
+    """(owners, counts), (bricks * BRICK + 1, OWNERS) int32 each: one row per voxel and an empty last row."""
+    rows = bricks * BRICK + 1
+    return np.full((rows, OWNERS), _EMPTY, dtype=np.int32), np.zeros((rows, OWNERS), np.int32)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -87,70 +112,137 @@ def _probe(table: np.ndarray, bits: int, key: int) -> int:
     return slot
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _local(key: int) -> int:
+    """A key's row within its brick, 0..63."""
+    return ((key >> 38) & 48) | ((key >> 19) & 12) | (key & 3)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _block(table: np.ndarray, blocks: np.ndarray, bits: int, brick: int) -> int:
+    """The first row of the brick with key ``brick``, -1 where it is absent."""
+    slot = _probe(table, bits, brick)
+    return blocks[slot] if table[slot] != _EMPTY else -1
+
+
 @numba.njit(cache=True, nogil=True)
-def _find(table: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
-    """(n,) int64 slot of each query key, -1 where absent."""
+def _find(table: np.ndarray, blocks: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
+    """(n,) int64 row of each query key, -1 where its brick is absent."""
     out = np.full(len(queries), -1, dtype=np.int64)
     for i in range(len(queries)):
-        slot = _probe(table, bits, queries[i])
-        if table[slot] != _EMPTY:
-            out[i] = slot
+        block = _block(table, blocks, bits, queries[i] & ~_LOW)
+        if block >= 0:
+            out[i] = block + _local(queries[i])
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _emit(owners: np.ndarray, row: int, place: int, places: np.ndarray, held: np.ndarray, m: int) -> int:
+    """Append the owners of ``row`` as (place, owner) pairs at ``m``; returns the new ``m``, unchanged where the
+    voxel has none (owners fill their columns in order)."""
+    for c in range(owners.shape[1]):
+        if owners[row, c] == _EMPTY:
+            break
+        places[m], held[m] = place, owners[row, c]
+        m += 1
+    return m
+
+
 @numba.njit(cache=True, nogil=True)
-def _first_held(table: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
+def _first_held(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
     """``VoxelOwners.first_held``."""
     places = np.empty(queries.shape[1] * owners.shape[1], dtype=np.int64)
     held = np.empty_like(places)
-    m = 0
+    m, last, block = 0, -1, -1
     for i in range(queries.shape[1]):
         for r in range(queries.shape[0]):
-            slot = _probe(table, bits, queries[r, i])
-            if table[slot] == _EMPTY or owners[slot, 0] == _EMPTY:  # owners fill their columns in order
+            key = queries[r, i]
+            if key & ~_LOW != last:
+                last = key & ~_LOW
+                block = _block(table, blocks, bits, last)
+            if block < 0:
                 continue
-            for c in range(owners.shape[1]):
-                if owners[slot, c] != _EMPTY:
-                    places[m], held[m] = i, owners[slot, c]
-                    m += 1
-            break
+            before = m
+            m = _emit(owners, block + _local(key), i, places, held, m)
+            if m > before:
+                break
     return places[:m], held[:m]
 
 
 @numba.njit(cache=True, nogil=True)
-def _update(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int, keys: np.ndarray,
-            counts: np.ndarray, owner: int) -> int:  # fmt: skip
-    """``VoxelOwners.update`` on a table with room for ``keys``; returns how many keys were new."""
-    new = 0
+def _seen_along(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, z: np.ndarray,
+                rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray, pose: np.ndarray,
+                voxel: float) -> tuple:  # fmt: skip
+    """``VoxelOwners.seen_along``."""
+    places = np.empty(len(z) * owners.shape[1], dtype=np.int64)
+    held = np.empty_like(places)
+    last = np.full(len(offsets), -1, dtype=np.int64)  # the brick each offset's key fell in at the last cell
+    block = np.full(len(offsets), -1, dtype=np.int64)
+    m = 0
+    for i in range(len(z)):
+        if not z[i] > 0:
+            continue
+        for r in range(len(offsets)):
+            key = ray_key(rays[i, 0], rays[i, 1], z[i] + offsets[r] * inverse_length[i], pose, voxel)
+            if key & ~_LOW != last[r]:
+                last[r] = key & ~_LOW
+                block[r] = _block(table, blocks, bits, last[r])
+            if block[r] < 0:
+                continue
+            before = m
+            m = _emit(owners, block[r] + _local(key), i, places, held, m)
+            if m > before:
+                break
+    return places[:m], held[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, bricks: int) -> tuple:
+    """(n,) int64 row of each key, its brick added where absent (the table has room); and the bricks now."""
+    rows = np.empty(len(keys), dtype=np.int64)
+    last, block = -1, -1
     for i in range(len(keys)):
-        slot = _probe(table, bits, keys[i])
-        if table[slot] == _EMPTY:
-            table[slot] = keys[i]
-            new += 1
+        brick = keys[i] & ~_LOW
+        if brick != last:
+            last = brick
+            slot = _probe(table, bits, brick)
+            if table[slot] == _EMPTY:
+                table[slot], blocks[slot] = brick, bricks * BRICK
+                bricks += 1
+            block = blocks[slot]
+        rows[i] = block + _local(keys[i])
+    return rows, bricks
+
+
+@numba.njit(cache=True, nogil=True)
+def _update(owners: np.ndarray, known: np.ndarray, rows: np.ndarray, counts: np.ndarray, owner: int) -> int:
+    """``VoxelOwners.update`` at each key's row; returns how many keys were new."""
+    new = 0
+    for i in range(len(rows)):
+        row = rows[i]
+        new += owners[row, 0] == _EMPTY
         column = -1
         for c in range(owners.shape[1]):  # its own column
-            if owners[slot, c] == owner:
+            if owners[row, c] == owner:
                 column = c
                 break
         if column < 0:  # else the first empty one, else the least seen (the first of those)
             column, least = 0, np.iinfo(np.int64).max
             for c in range(owners.shape[1]):
-                score = -1 if owners[slot, c] == _EMPTY else known[slot, c]
+                score = -1 if owners[row, c] == _EMPTY else known[row, c]
                 if score < least:
                     column, least = c, score
-            if owners[slot, column] != _EMPTY and counts[i] <= known[slot, column]:
+            if owners[row, column] != _EMPTY and counts[i] <= known[row, column]:
                 continue
-        owners[slot, column] = owner
-        known[slot, column] = counts[i]
+        owners[row, column] = owner
+        known[row, column] = counts[i]
     return new
 
 
 @numba.njit(cache=True, nogil=True)
-def _place(table: np.ndarray, owners: np.ndarray, known: np.ndarray, bits: int, keys: np.ndarray,
-           rows: np.ndarray, counts: np.ndarray) -> None:  # fmt: skip
-    """Put ``keys`` (n,), unique and absent, into an empty table with their owners' rows (n, OWNERS) each."""
+def _place(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, rows: np.ndarray) -> None:
+    """Put brick ``keys`` (n,), unique and absent, into an empty table with their first rows."""
     for i in range(len(keys)):
         slot = _probe(table, bits, keys[i])  # absent: the empty slot its probe ends at
         table[slot] = keys[i]
-        owners[slot] = rows[i]
-        known[slot] = counts[i]
+        blocks[slot] = rows[i]
