@@ -12,6 +12,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..atomic import checkpoint, output_lock, staged_directory
 from ..errors import InputError
@@ -74,6 +75,14 @@ class SceneModel:
 
 def reconstruct(scan_dir: str | Path, options: BuildOptions = BuildOptions()) -> SceneModel:
     """Read, fuse, segment planes, align to gravity and classify planes; objects and their proxies."""
+    # The build shares the cores out itself (decoding processes, Open3D's threads, a thread per object); OpenBLAS's
+    # own threads, woken by each matrix product, spin on after it beside them (the proxies on two cores: 8.4-10.0
+    # CPU-s with them, 7.3-8.0 without; the same proxies)
+    with threadpool_limits(1, user_api="blas"):
+        return _reconstruct(scan_dir, options)
+
+
+def _reconstruct(scan_dir: str | Path, options: BuildOptions) -> SceneModel:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     scan = ScanFolder(scan_dir, options.read_options())
