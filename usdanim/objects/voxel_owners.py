@@ -4,12 +4,14 @@ the instances comes from its own depth (a few lookups per cell) and not from pro
 Voxels are kept in bricks of 4 x 4 x 4: an open-addressing hash table (linear probing, at most half full, brick
 keys spread by splitmix64's finaliser) gives each brick present its row block in numpy arrays of owners, and a
 compiled loop (numba) walks a frame's cells in image order, so that neighbouring cells' voxels fall in the brick
-just looked up (kept, not probed again) and a cell on the walls, in no instance's brick, costs one probe at most.
+just looked up (kept, not probed again), and a cell on the walls, in no instance's brick, costs at most a probe for
+each of its three voxels. The bricks take twice the memory of a table of single voxels (22 against 10.5 MB for
+the 122,000 voxels of a 236-frame room).
 A lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels). Earlier
 ways, on one frame's 57,000 lookups: a sorted array searched, 3x longer at 300,000 voxels and growing with the
 scan; Open3D's ``core.HashMap``, 2-7 ms; a table of single voxels probed in vectorised numpy rounds, 2.5 ms and as
 much again to pick each cell's owners; that table compiled, 1.7-2.1 ms (its keys spread by the hash, so each
-lookup missed the cache).
+lookup missed the cache); these bricks, 1.1-1.6 ms with the keys' computation.
 
 Each voxel keeps up to ``OWNERS`` instances, those whose detections saw it most often. One owner is not enough:
 a table's masks bleed onto the vase on it in a few frames; with the vase's voxels the table's alone, each later
