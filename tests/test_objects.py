@@ -119,6 +119,41 @@ def test_voxel_owners_keep_the_instances_that_saw_each_voxel_most_as_a_dictionar
     assert 0 < len(set(place.tolist())) < rows.shape[1]  # some places have none held
 
 
+def test_a_frames_cells_see_the_owners_of_the_first_voxel_held_along_their_ray():
+    """``VoxelOwners.seen_along`` (a frame's cell keys computed and looked up in one compiled pass, each offset's
+    brick kept from cell to cell) gives cell for cell what ``first_held`` gives for the keys ``ray_voxel_keys``
+    computes for the same cells and offsets, where a dozen overlapping instances hold voxels in front of, on and
+    behind the surface seen, and some cells have no depth."""
+    from usdanim.objects.instance import ray_voxel_keys, voxel_keys
+    from usdanim.objects.voxel_owners import VoxelOwners
+
+    rng = np.random.default_rng(11)
+    v, u = np.mgrid[0:480:4, 0:640:4]
+    rays = np.column_stack([((u - 320) / 577.0).ravel(), ((v - 240) / 577.0).ravel()])
+    inverse_length = 1 / np.linalg.norm(np.column_stack([rays, np.ones(len(rays))]), axis=1)
+    z = 2.0 + 0.3 * np.sin(5 * rays[:, 0]) + rng.normal(0, 0.01, len(rays))
+    z[rng.random(len(z)) < 0.1] = 0.0  # no depth
+    pose = np.eye(4)
+    pose[:3, :3] = [[np.cos(0.4), 0, np.sin(0.4)], [0, 1, 0], [-np.sin(0.4), 0, np.cos(0.4)]]
+    pose[:3, 3] = [1.3, 0.8, -2.1]
+    owners = VoxelOwners(bits=4)
+    for instance in range(12):  # patches of the surface seen, some a voxel nearer or farther
+        centre = rng.uniform(-0.4, 0.4, 2)
+        near = np.linalg.norm(rays - centre, axis=1) < rng.uniform(0.05, 0.25)
+        depth = z[near] + rng.choice([-0.02, 0.0, 0.0, 0.02])
+        cam = np.column_stack([rays[near] * depth[:, None], depth])
+        keys = np.unique(voxel_keys(cam @ pose[:3, :3].T + pose[:3, 3], 0.02))
+        owners.update(keys, rng.integers(1, 6, len(keys)), instance)
+    offsets = np.array([0.0, -0.02, 0.02])
+    seen = np.flatnonzero(z > 0)
+    along = z[seen][None] + offsets[:, None] * inverse_length[seen][None]
+    place, held = owners.first_held(ray_voxel_keys(rays[seen], along, pose, 0.02))
+    cells, instances = owners.seen_along(z, rays, inverse_length, offsets, pose, 0.02)
+    assert cells.tolist() == seen[place].tolist() and instances.tolist() == held.tolist()
+    assert 1_000 < len(set(cells.tolist())) < len(seen) and len(set(instances.tolist())) == 12
+    assert (np.bincount(cells) > 1).any()  # cells where instances overlap
+
+
 def test_voxel_keys_of_depth_pixels_are_those_of_their_points():
     """``ray_voxel_keys`` (compiled, from a camera's rays and depths) gives the ``voxel_keys`` of the same points
     brought to the world, key for key, also for points on voxel boundaries and behind the origin."""
