@@ -75,8 +75,10 @@ class VoxelOwners:
         ``rays`` (n, 2; x/z, y/z) moved by each of ``offsets`` (r,) metres along the ray (``inverse_length`` (n,):
         1 / the ray's length at z = 1), brought to the world by ``pose`` (4, 4) as ``instance.ray_voxel_keys``
         does: (place, instance) pairs, places indexing z."""
-        return _seen_along(self._keys, self._blocks, self._owners, self._bits, z, rays, inverse_length, offsets,
-                           np.ascontiguousarray(pose, np.float64), voxel)  # fmt: skip
+        z, rays, inverse_length, offsets, pose = (np.ascontiguousarray(a, np.float64)
+                                                  for a in (z, rays, inverse_length, offsets, pose))  # fmt: skip
+        return _seen_along(self._keys, self._blocks, self._owners, self._bits, z, rays, inverse_length, offsets, pose,
+                           float(voxel))  # fmt: skip
 
     def _grow(self, n: int) -> None:
         full = self._keys != _EMPTY
