@@ -82,7 +82,9 @@ def main() -> None:
             runs.append(model.timings)
             bare, frames = bare_loop(scan, options.fusion_options())
             bares.append(bare)
-        pairs_s, alone_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
+        with_detections = model.objects is not None  # a scan without prediction/ has no instance step
+        if with_detections:
+            pairs_s, alone_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
     total, bare = float(np.median(builds)), float(np.median(bares))
     timings = {step: float(np.median([r[step] for r in runs])) for step in runs[0]}
     print(f"machine: {describe()}")
@@ -97,6 +99,9 @@ def main() -> None:
     other = float(np.median([b - sum(r.values()) for b, r in zip(builds, runs, strict=True)]))
     for step, seconds in [*timings.items(), ("the rest", other)]:
         print(f"  {step:<10} {seconds:7.1f} s  {100 * seconds / total:5.1f} %  {seconds / bare:5.2f}x the bare loop")
+    if not with_detections:
+        print("instances: the scan has no detections (prediction/), so no instance step to compare")
+        return
     scaled = pairs_s / pairs_frames * frames
     print(f"instances: ours {timings['instances']:.1f} s ({1000 * timings['instances'] / frames:.0f} ms/frame); "
           f"per-pair loop {pairs_s:.1f} s on {pairs_frames} frames -> {scaled:.1f} s for {frames}: "
