@@ -68,6 +68,8 @@ def main() -> None:
 
             synthesize(scan, SynthOptions(seed=3, frames=120))
         model, options, free = _reconstruct(scan)
+        if not model.objects:
+            raise SystemExit(f"{scan}: no objects to make proxies of (the scan has no detections in prediction/)")
         truth = _true_objects(scan, model) if (scan / "ground_truth").is_dir() else {}
     blockers = build_module.proxy_blockers(model.segmentation.planes)
     ours = build_module.proxy_options(options, "")  # the build's voxel size and budget; the fill per label below
