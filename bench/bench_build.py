@@ -62,6 +62,7 @@ def main() -> None:
     from per_pair_loop import instances_per_pair
 
     options = BuildOptions()
+    open3d()  # imported (0.7-0.8 s) before either is timed: the first build would otherwise pay it for both
     with tempfile.TemporaryDirectory() as tmp:
         scan = args.scan
         if scan is None:

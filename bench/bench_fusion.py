@@ -127,8 +127,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=0, help="Open3D worker threads (default: all cores)")
     parser.add_argument("--repeat", type=int, default=3, help="runs of ours and the bare loop, taken in turn")
     args = parser.parse_args()
+    o3d = open3d()  # imported (0.7-0.8 s) before either is timed: our first run would otherwise pay it for both
     if args.threads:
-        open3d().utility.set_max_threads(args.threads)
+        o3d.utility.set_max_threads(args.threads)
     options = FusionOptions(voxel_size=args.voxel_size)
     with tempfile.TemporaryDirectory() as tmp:
         scan = args.scan
