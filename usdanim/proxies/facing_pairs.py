@@ -72,24 +72,34 @@ def _facing_nearest(moved, moved_normals, points, normals, starts, lo, shape, ce
         # the point's own cell first, then the others nearer than the nearest so far
         ux, uy, uz = qx - lo[0] - cx * cell, qy - lo[1] - cy * cell, qz - lo[2] - cz * cell  # within its cell
         near_d, near_j = reach2, -1
-        for pass_ in range(2):
-            for x in range(x0, x1):
-                gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
-                for y in range(y0, y1):
-                    gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
-                    for z in range(z0, z1):
-                        own = x == cx and y == cy and z == cz
-                        if own != (pass_ == 0):
-                            continue
-                        gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
-                        if gx * gx + gy * gy + gz * gz > near_d:
-                            continue
-                        flat = (x * shape[1] + y) * shape[2] + z
-                        for j in range(starts[flat], starts[flat + 1]):
-                            dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
-                            d = dx * dx + dy * dy + dz * dz
-                            if d < near_d or (d == near_d and near_j >= 0 and j < near_j):
-                                near_d, near_j = d, j
+        flat = (cx * shape[1] + cy) * shape[2] + cz
+        if 0 <= cx < shape[0] and 0 <= cy < shape[1] and 0 <= cz < shape[2]:  # its own cell first
+            for j in range(starts[flat], starts[flat + 1]):
+                dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
+                d = dx * dx + dy * dy + dz * dz
+                if d < near_d or (d == near_d and near_j >= 0 and j < near_j):
+                    near_d, near_j = d, j
+        # then the others nearer than the nearest so far, in the same order; along each axis only the neighbours
+        # whose gap alone is within the nearest found in its own cell (the others fail the test below anyway)
+        xa, xb = _span(cx, ux, cell, near_d, x0, x1)
+        ya, yb = _span(cy, uy, cell, near_d, y0, y1)
+        za, zb = _span(cz, uz, cell, near_d, z0, z1)
+        for x in range(xa, xb):
+            gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
+            for y in range(ya, yb):
+                gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
+                for z in range(za, zb):
+                    if x == cx and y == cy and z == cz:
+                        continue
+                    gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
+                    if gx * gx + gy * gy + gz * gz > near_d:
+                        continue
+                    flat = (x * shape[1] + y) * shape[2] + z
+                    for j in range(starts[flat], starts[flat + 1]):
+                        dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
+                        d = dx * dx + dy * dy + dz * dz
+                        if d < near_d or (d == near_d and near_j >= 0 and j < near_j):
+                            near_d, near_j = d, j
         if near_j < 0:
             continue
         if _facing(moved_normals, i, normals, near_j):
@@ -97,8 +107,16 @@ def _facing_nearest(moved, moved_normals, points, normals, starts, lo, shape, ce
             continue
         count = 0
         for x in range(x0, x1):
+            gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
             for y in range(y0, y1):
+                gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
                 for z in range(z0, z1):
+                    gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
+                    # a cell farther than the reach, or than the eighth nearest so far, holds none of them (by a
+                    # margin of 1e-12 m², far above the rounding of the gaps and distances)
+                    bound = reach2 if count < NEIGHBOURS else min(reach2, best_d[count - 1])
+                    if gx * gx + gy * gy + gz * gz > bound + 1e-12:
+                        continue
                     flat = (x * shape[1] + y) * shape[2] + z
                     for j in range(starts[flat], starts[flat + 1]):
                         dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
@@ -119,6 +137,14 @@ def _facing_nearest(moved, moved_normals, points, normals, starts, lo, shape, ce
                 out[i] = best_j[k]
                 break
     return out
+
+
+@numba.njit(cache=True, inline="always")
+def _span(c, u, cell, near_d, lo, hi):  # pragma: no cover
+    """The cells along one axis (range lo..hi of c - 1 .. c + 1) whose gap to the point (``u`` into cell ``c``),
+    as the loop computes it, is within ``near_d``: c itself, and each neighbour only then."""
+    above = cell - u  # the gap to the cell above, as the loop computes it
+    return max(lo, c - 1 if u * u <= near_d else c), min(hi, c + 2 if above * above <= near_d else c + 1)
 
 
 @numba.njit(cache=True, inline="always")
