@@ -90,7 +90,10 @@ def turn_matrix(turn: float) -> np.ndarray:
     return _yaw_matrix(-turn)
 
 
-def _occupancy(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+Occupancy = tuple[np.ndarray, np.ndarray]  # ``_occupancy``: (counts per cell, the lowest cell's index (3,))
+
+
+def _occupancy(points: np.ndarray) -> Occupancy:
     """(the ``CELL`` grid's count of points per cell, float32; its lowest cell's index (3,))."""
     ijk = np.floor(points / CELL).astype(np.int64)
     lo = ijk.min(axis=0)
@@ -99,14 +102,22 @@ def _occupancy(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return grid, lo
 
 
-def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool) -> list[tuple[float, np.ndarray]]:
+def turned_occupancies(source: np.ndarray) -> list[Occupancy]:
+    """``_occupancy`` of the points ``source`` (n, 3) turned by each of ``TURNS``: what ``coarse_placements``
+    correlates, the same for every target it is tried on."""
+    return [_occupancy(source @ turn_matrix(turn).T) for turn in TURNS]
+
+
+def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool,
+                      turned: list[Occupancy] | None = None) -> list[tuple[float, np.ndarray]]:  # fmt: skip
     """The best placements (turn, shift (3,)) of ``source`` (n, 3) on ``target`` (m, 3), one per ``DISTINCT``
     turn, at most ``CANDIDATES``, best first: for each of ``TURNS``, the shift on the ``CELL`` grid that lands the
     most of the source's points in or beside (26-neighbourhood) a target cell (a correlation, by FFT). ``level``:
-    no shift up or down (both stand on the floor)."""
+    no shift up or down (both stand on the floor). ``turned``: ``turned_occupancies(source)``, where the caller
+    has them."""
     near, near_lo = _occupancy(target)
     near = ndimage.binary_dilation(near > 0, np.ones((3, 3, 3))).astype(np.float32)
-    turned = [_occupancy(source @ turn_matrix(turn).T) for turn in TURNS]
+    turned = turned_occupancies(source) if turned is None else turned
     # one transform of the target for every turn: each correlation at a common size that none wraps round
     size = [next_fast_len(n + max(g.shape[a] for g, _ in turned) - 1, real=True) for a, n in enumerate(near.shape)]
     # level: one height shift per turn, so the correlation is a sum over heights of 2-D ones (each source height
@@ -257,6 +268,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
     probes = np.vstack([p[free_space.seen_free(p, 0.4 * out)]  # seen empty, just off its surface
                         for out in PROBES for p in [source + out * source_normals]])  # fmt: skip
     found: list[tuple[float, int, int, Placement]] = []  # per twin with a placement: (score, size, which, where)
+    turned = turned_occupancies(source)  # once, not once per twin
 
     def score(placed: Placement, other: Surface) -> float | None:
         """Its share less what the frames saw through of the twin brought over; None where it is no placement or
@@ -278,7 +290,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
         target, target_normals, target_grid = other.points, other.normals, other.grid
         level = bool(other.lowest < ON_FLOOR)
         chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
-        for turn, shift in coarse_placements(source, target, level):
+        for turn, shift in coarse_placements(source, target, level, turned):
             placed = refine(source, source_normals, target, target_normals, target_grid, turn, shift, level)
             scored = score(placed, other)
             if scored is not None and (chosen is None or scored > chosen[0] + 1e-9):
