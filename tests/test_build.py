@@ -11,7 +11,7 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom
 import usdanim.commands.build as build_module
 from usdanim.commands.build import BuildOptions, build
 from usdanim.commands.evaluation import evaluate
-from usdanim.geometry import TriMesh
+from usdanim.geometry import TriMesh, smoothed_face_normals
 from usdanim.proxies.object_proxy import ProxyOptions, make_proxy, sample_faces
 from usdanim.reconstruction.mesh_cleanup import face_components
 from usdanim.reconstruction.plane_classes import classify_planes
@@ -157,6 +157,30 @@ def test_plane_segmentation_handles_empty_and_tiny_meshes():
     tri = TriMesh(np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1.0]]), np.array([[0, 1, 2]]))
     seg = segment_planes(tri)
     assert seg.face_plane.shape == (1,)
+
+
+def _grid_mesh(heights: np.ndarray) -> TriMesh:
+    """A 1 cm grid of vertices at ``heights`` (h, w) m above y = 0, two triangles per square, facing +Y."""
+    h, w = heights.shape
+    x, z = np.meshgrid(np.arange(w) * 0.01, np.arange(h) * 0.01)
+    vertices = np.column_stack([x.ravel(), heights.ravel(), z.ravel()])
+    i = (np.arange(h - 1)[:, None] * w + np.arange(w - 1)[None, :]).ravel()
+    faces = np.concatenate([np.stack([i, i + w, i + 1], 1), np.stack([i + 1, i + w, i + w + 1], 1)])
+    return TriMesh(vertices, faces.astype(np.int64))
+
+
+def test_smoothed_face_normals_calm_a_noisy_floor_and_leave_a_flat_one_exact():
+    rng = np.random.default_rng(4)
+    flat = _grid_mesh(np.zeros((30, 40)))
+    assert np.array_equal(smoothed_face_normals(flat), np.tile([0.0, 1.0, 0.0], (len(flat.faces), 1)))
+    noisy = _grid_mesh(rng.normal(0.0, 0.002, (30, 40)))  # 2 mm of depth noise on 1 cm faces
+    raw = noisy.face_normals_areas()[0]
+    assert np.array_equal(smoothed_face_normals(noisy, 0), raw)
+    angle = {k: np.degrees(np.arccos(np.clip(smoothed_face_normals(noisy, k)[:, 1], -1, 1))) for k in (0, 1, 2)}
+    assert np.median(angle[0]) > 12.0  # the raw faces point every which way
+    assert np.median(angle[1]) < 0.5 * np.median(angle[0])
+    assert np.median(angle[2]) < 0.75 * np.median(angle[1])  # each round calms them further
+    assert np.allclose(np.linalg.norm(smoothed_face_normals(noisy), axis=1), 1.0)
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ import numpy as np
 
 def warm() -> None:
     """Compile (or load from the cache) every compiled loop, with the argument types a build uses."""
+    from .geometry import TriMesh, smoothed_face_normals
     from .objects import instances, voxel_owners
     from .objects.instance import Instance, ray_voxel_keys
     from .proxies.facing_pairs import FacingGrid
@@ -45,6 +46,7 @@ def warm() -> None:
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
     clean_mesh(square, np.array([[0, 1, 2], [0, 2, 3]]), square, 1)
     face_adjacency(np.array([[0, 1, 2], [0, 2, 3]]))
+    smoothed_face_normals(TriMesh(square.astype(np.float64), np.array([[0, 1, 2], [0, 2, 3]])))
     instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
     FacingGrid(points, points, 0.05).pairs(points, points, 0.05)
     corners = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]])
