@@ -28,6 +28,7 @@ from ..proxies.object_proxy import FreeSpace, Proxy, ProxyError, ProxyOptions, m
 from ..proxies.repeats import Surface, completed_by_twin, proxy_surface
 from ..proxies.room_proxies import RoomPart, room_parts
 from ..proxies.stacking import foot, standing_on_it
+from ..reconstruction.adjacency import face_adjacency
 from ..reconstruction.fusion import FusionOptions, TsdfFusion
 from ..reconstruction.gravity import Alignment, align
 from ..reconstruction.plane_classes import classify_planes, structure_faces, structure_planes, transform_plane
@@ -91,17 +92,19 @@ def _reconstruct(scan_dir: str | Path, options: BuildOptions) -> SceneModel:
         raise InputError(None, f"--voxel-size {options.voxel_size} m is outside 0.003..0.2")
     fused = _fuse(scan, options)
     # While this thread extracts the mesh and segments its planes (one core), the other core finds the kept
-    # frames' silhouettes for the proxies, then merges the instances and finds each face's nearest one.
+    # frames' silhouettes for the proxies, the mesh's face adjacency for the planes, then merges the instances and
+    # finds each face's nearest one.
     with ThreadPoolExecutor(max_workers=1) as side:
         silhouettes = side.submit(depth_silhouettes, fused.free_depths, options.depth_scale)
         with status("build: extracting the mesh"):
             mesh_scan = fused.fusion.extract()
+        adjacency = side.submit(face_adjacency, mesh_scan.faces)  # before the instances: the planes need it sooner
         instances = fused.instances
         matched = None if instances is None else side.submit(_matched, instances, mesh_scan, options.voxel_size)
         timings["fusion"] = time.perf_counter() - t0 - fused.instance_seconds
         t = time.perf_counter()
         with status("build: segmenting planes"):
-            seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size))
+            seg = segment_planes(mesh_scan, PlaneOptions(voxel_size=options.voxel_size), adjacency.result)
         timings["planes"] = time.perf_counter() - t
         t = time.perf_counter()
         poses_scan = np.stack(fused.poses)

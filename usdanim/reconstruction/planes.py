@@ -12,6 +12,7 @@ Every face gets a plane id or -1. Coordinates are whatever frame the mesh is in 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numba
@@ -198,8 +199,11 @@ def _cell_plane(c: np.ndarray, n: np.ndarray, a: np.ndarray, faces: np.ndarray, 
     return normal, normal @ mu, np.sqrt(square), agreeing * scale
 
 
-def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions()) -> PlaneSegmentation:
-    """Octree split, neighbour merge and growth; returns a plane id per face and the planes (largest first)."""
+def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions(),
+                   adjacent: Callable[[], np.ndarray] | None = None) -> PlaneSegmentation:  # fmt: skip
+    """Octree split, neighbour merge and growth; returns a plane id per face and the planes (largest first).
+    ``adjacent``: where the caller computes the mesh's ``face_adjacency`` meanwhile (the build, on its other core),
+    what gives it when it is needed (a future's ``result``)."""
     c = mesh.face_centroids()
     normals_areas = mesh.face_normals_areas()
     a = normals_areas[1]
@@ -211,7 +215,7 @@ def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions()) -> Pla
     cos_merge = np.cos(np.deg2rad(options.merge_angle))
     cos_fit = np.cos(np.deg2rad(options.fit_angle))
     face_leaf, leaves = _octree_leaves(c, n, a, options)
-    adjacency = face_adjacency(mesh.faces)
+    adjacency = face_adjacency(mesh.faces) if adjacent is None else adjacent()
 
     # Leaf graph: leaves joined by a mesh edge.
     la, lb = face_leaf[adjacency[:, 0]], face_leaf[adjacency[:, 1]]
