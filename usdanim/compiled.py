@@ -46,7 +46,9 @@ def warm() -> None:
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
     clean_mesh(square, np.array([[0, 1, 2], [0, 2, 3]]), square, 1)
     face_adjacency(np.array([[0, 1, 2], [0, 2, 3]]))
-    smoothed_face_normals(TriMesh(square.astype(np.float64), np.array([[0, 1, 2], [0, 2, 3]])))
+    square_mesh = TriMesh(square.astype(np.float64), np.array([[0, 1, 2], [0, 2, 3]]))
+    smoothed_face_normals(square_mesh)  # and the face normals and areas
+    square_mesh.face_centroids()
     instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
     FacingGrid(points, points, 0.05).pairs(points, points, 0.05)
     corners = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]])

@@ -55,15 +55,49 @@ class TriMesh:
 
     def face_centroids(self) -> np.ndarray:
         """(m, 3) float64."""
-        return self.vertices[self.faces].mean(axis=1)
+        if self.vertices.dtype != np.float64:
+            return self.vertices[self.faces].mean(axis=1)
+        return _centroids(np.ascontiguousarray(self.vertices), np.ascontiguousarray(self.faces, dtype=np.int64))
 
     def face_normals_areas(self) -> tuple[np.ndarray, np.ndarray]:
         """(m, 3) unit face normals (right-hand rule) and (m,) areas in m²."""
+        if self.vertices.dtype == np.float64:
+            return _normals_areas(np.ascontiguousarray(self.vertices), np.ascontiguousarray(self.faces, dtype=np.int64))
         tri = self.vertices[self.faces]
         cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(cross, axis=1)
         normals = cross / np.maximum(norm, 1e-20)[:, None]
         return normals, 0.5 * norm
+
+
+# A face's centroid, normal and area in one compiled pass over the faces, where numpy gathered every face's corners
+# into an (m, 3, 3) array first, twice (0.09 + 0.16 s on the 236-frame room's 565,000 faces; 0.005 + 0.02 s here):
+# the same operations in the same order as numpy's mean over the corners, cross product and norm, so the same bits.
+
+
+@numba.njit(cache=True, nogil=True)
+def _centroids(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:  # pragma: no cover
+    out = np.empty((faces.shape[0], 3))
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        for k in range(3):
+            out[f, k] = (vertices[a, k] + vertices[b, k] + vertices[c, k]) / 3.0
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _normals_areas(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    normals, areas = np.empty((faces.shape[0], 3)), np.empty(faces.shape[0])
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        vx, vy, vz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        x, y, z = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        norm = np.sqrt(x * x + y * y + z * z)
+        d = max(norm, 1e-20)
+        normals[f, 0], normals[f, 1], normals[f, 2] = x / d, y / d, z / d
+        areas[f] = 0.5 * norm
+    return normals, areas
 
 
 def smoothed_face_normals(mesh: TriMesh, iterations: int = 2,
