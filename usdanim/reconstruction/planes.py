@@ -262,11 +262,15 @@ def segment_planes(mesh: TriMesh, options: PlaneOptions = PlaneOptions(),
     if planes:
         normals = np.array([p[0] for p in planes])
         offsets = np.array([p[1] for p in planes])
-        # Grow into free faces across mesh edges when they fit the region's plane.
+        # Grow into free faces across mesh edges when they fit the region's plane. A face once in a region stays
+        # there, so each round looks only at the pairs that still have a free face (in their order).
+        pairs = adjacency
         for _ in range(options.grow_iterations):
-            ra, rb = face_region[adjacency[:, 0]], face_region[adjacency[:, 1]]
-            src = np.concatenate([adjacency[:, 0][(ra >= 0) & (rb < 0)], adjacency[:, 1][(rb >= 0) & (ra < 0)]])
-            dst = np.concatenate([adjacency[:, 1][(ra >= 0) & (rb < 0)], adjacency[:, 0][(rb >= 0) & (ra < 0)]])
+            ra, rb = face_region[pairs[:, 0]], face_region[pairs[:, 1]]
+            free = (ra < 0) | (rb < 0)
+            pairs, ra, rb = pairs[free], ra[free], rb[free]
+            src = np.concatenate([pairs[:, 0][(ra >= 0) & (rb < 0)], pairs[:, 1][(rb >= 0) & (ra < 0)]])
+            dst = np.concatenate([pairs[:, 1][(ra >= 0) & (rb < 0)], pairs[:, 0][(rb >= 0) & (ra < 0)]])
             if len(dst) == 0:
                 break
             r = face_region[src]
