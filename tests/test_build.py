@@ -169,6 +169,27 @@ def _grid_mesh(heights: np.ndarray) -> TriMesh:
     return TriMesh(vertices, faces.astype(np.int64))
 
 
+def test_face_centroids_normals_areas_and_smoothing_are_numpys_to_the_bit():
+    rng = np.random.default_rng(9)
+    vertices = rng.normal(0.0, 1.0, (500, 3))
+    faces = rng.integers(0, 500, (2000, 3))
+    faces[:5, 1] = faces[:5, 0]  # degenerate faces: zero area, zero normal
+    mesh = TriMesh(vertices, faces)
+    tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(cross, axis=1)
+    normals, areas = mesh.face_normals_areas()
+    assert np.array_equal(mesh.face_centroids(), tri.mean(axis=1))
+    assert np.array_equal(normals, cross / np.maximum(norm, 1e-20)[:, None]) and np.array_equal(areas, 0.5 * norm)
+    smooth = normals
+    for _ in range(2):  # the neighbourhood average as numpy's bincount and corner sum give it
+        weighted = np.repeat(smooth * areas[:, None], 3, axis=0)
+        vertex = np.stack([np.bincount(faces.ravel(), weighted[:, k], minlength=500) for k in range(3)], axis=1)
+        smooth = vertex[faces].sum(axis=1)
+        smooth /= np.maximum(np.linalg.norm(smooth, axis=1), 1e-20)[:, None]
+    assert np.array_equal(smoothed_face_normals(mesh), smooth)
+
+
 def test_smoothed_face_normals_calm_a_noisy_floor_and_leave_a_flat_one_exact():
     rng = np.random.default_rng(4)
     flat = _grid_mesh(np.zeros((30, 40)))
