@@ -188,6 +188,10 @@ def test_face_centroids_normals_areas_and_smoothing_are_numpys_to_the_bit():
         smooth = vertex[faces].sum(axis=1)
         smooth /= np.maximum(np.linalg.norm(smooth, axis=1), 1e-20)[:, None]
     assert np.array_equal(smoothed_face_normals(mesh), smooth)
+    broken = TriMesh(vertices, np.vstack([faces, [[0, 1, 500]]]))  # a vertex the mesh lacks: numpy's IndexError
+    for call in (broken.face_centroids, broken.face_normals_areas, lambda: smoothed_face_normals(broken)):
+        with pytest.raises(IndexError, match="vertex 500 of a mesh of 500"):
+            call()
 
 
 def test_smoothed_face_normals_calm_a_noisy_floor_and_leave_a_flat_one_exact():

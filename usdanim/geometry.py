@@ -57,17 +57,26 @@ class TriMesh:
         """(m, 3) float64."""
         if self.vertices.dtype != np.float64:
             return self.vertices[self.faces].mean(axis=1)
-        return _centroids(np.ascontiguousarray(self.vertices), np.ascontiguousarray(self.faces, dtype=np.int64))
+        return _centroids(np.ascontiguousarray(self.vertices), self._checked_faces())
 
     def face_normals_areas(self) -> tuple[np.ndarray, np.ndarray]:
         """(m, 3) unit face normals (right-hand rule) and (m,) areas in m²."""
         if self.vertices.dtype == np.float64:
-            return _normals_areas(np.ascontiguousarray(self.vertices), np.ascontiguousarray(self.faces, dtype=np.int64))
+            return _normals_areas(np.ascontiguousarray(self.vertices), self._checked_faces())
         tri = self.vertices[self.faces]
         cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         norm = np.linalg.norm(cross, axis=1)
         normals = cross / np.maximum(norm, 1e-20)[:, None]
         return normals, 0.5 * norm
+
+    def _checked_faces(self) -> np.ndarray:
+        """The faces as the compiled passes take them ((m, 3) int64, C order), ``IndexError`` where one names a
+        vertex the mesh lacks (the compiled loops do not check)."""
+        faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(self.vertices)):
+            raise IndexError(f"a face names vertex {faces.min() if faces.min() < 0 else faces.max()} of a mesh of "
+                             f"{len(self.vertices)} vertices")  # fmt: skip
+        return faces
 
 
 # A face's centroid, normal and area in one compiled pass over the faces, where numpy gathered every face's corners
@@ -109,7 +118,7 @@ def smoothed_face_normals(mesh: TriMesh, iterations: int = 2,
     test should compare.
     """
     normals, areas = mesh.face_normals_areas() if normals_areas is None else normals_areas
-    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    faces = mesh._checked_faces()
     return _smoothed(np.ascontiguousarray(normals, dtype=np.float64), np.ascontiguousarray(areas, dtype=np.float64),
                      faces, len(mesh.vertices), iterations)  # fmt: skip
 
