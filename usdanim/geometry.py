@@ -55,9 +55,9 @@ class TriMesh:
 
     def face_centroids(self) -> np.ndarray:
         """(m, 3) float64."""
-        if self.vertices.dtype != np.float64:
-            return self.vertices[self.faces].mean(axis=1)
-        return _centroids(np.ascontiguousarray(self.vertices), self._checked_faces())
+        if self.vertices.dtype == np.float64:
+            return _centroids(np.ascontiguousarray(self.vertices), self._checked_faces())
+        return self.vertices[self.faces].mean(axis=1)
 
     def face_normals_areas(self) -> tuple[np.ndarray, np.ndarray]:
         """(m, 3) unit face normals (right-hand rule) and (m,) areas in m²."""

@@ -108,16 +108,14 @@ def turned_occupancies(source: np.ndarray) -> list[Occupancy]:
     return [_occupancy(source @ turn_matrix(turn).T) for turn in TURNS]
 
 
-def coarse_placements(source: np.ndarray, target: np.ndarray, level: bool,
-                      turned: list[Occupancy] | None = None) -> list[tuple[float, np.ndarray]]:  # fmt: skip
-    """The best placements (turn, shift (3,)) of ``source`` (n, 3) on ``target`` (m, 3), one per ``DISTINCT``
-    turn, at most ``CANDIDATES``, best first: for each of ``TURNS``, the shift on the ``CELL`` grid that lands the
-    most of the source's points in or beside (26-neighbourhood) a target cell (a correlation, by FFT). ``level``:
-    no shift up or down (both stand on the floor). ``turned``: ``turned_occupancies(source)``, where the caller
-    has them."""
+def coarse_placements(turned: list[Occupancy], target: np.ndarray, level: bool) -> list[tuple[float, np.ndarray]]:
+    """The best placements (turn, shift (3,)) of a source, given as ``turned_occupancies(source)`` (once per source,
+    whatever target it is tried on), on ``target`` (m, 3), one per ``DISTINCT`` turn, at most ``CANDIDATES``, best
+    first: for each of ``TURNS``, the shift on the ``CELL`` grid that lands the most of the source's points in or
+    beside (26-neighbourhood) a target cell (a correlation, by FFT). ``level``: no shift up or down (both stand on
+    the floor)."""
     near, near_lo = _occupancy(target)
     near = ndimage.binary_dilation(near > 0, np.ones((3, 3, 3))).astype(np.float32)
-    turned = turned_occupancies(source) if turned is None else turned
     # one transform of the target for every turn: each correlation at a common size that none wraps round
     size = [next_fast_len(n + max(g.shape[a] for g, _ in turned) - 1, real=True) for a, n in enumerate(near.shape)]
     # level: one height shift per turn, so the correlation is a sum over heights of 2-D ones (each source height
@@ -290,7 +288,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
         target, target_normals, target_grid = other.points, other.normals, other.grid
         level = bool(other.lowest < ON_FLOOR)
         chosen: tuple[float, Placement] | None = None  # (score, where) on this twin
-        for turn, shift in coarse_placements(source, target, level, turned):
+        for turn, shift in coarse_placements(turned, target, level):
             placed = refine(source, source_normals, target, target_normals, target_grid, turn, shift, level)
             scored = score(placed, other)
             if scored is not None and (chosen is None or scored > chosen[0] + 1e-9):
