@@ -141,6 +141,47 @@ def test_material_behind_a_thin_part_stops_at_its_far_side():
     assert np.all(thickness[points[:, 0] < -0.5] == 0.04)
 
 
+def _far_side_by_kd_tree(points: np.ndarray, normals: np.ndarray, thickness: np.ndarray) -> np.ndarray:
+    """``to_far_side`` as it was before its compiled loop: a k-d tree of the thinned points queried depth by depth
+    for the nearest eight within ``FAR_SIDE_ACROSS`` (the reference the compiled loop must equal)."""
+    from scipy.spatial import cKDTree
+
+    import usdanim.proxies.boards as b
+
+    sub = b.thin_index(points, b.FAR_SIDE_SPACING)
+    near, near_normals = points[sub], normals[sub]
+    tree = cKDTree(near)
+    k = list(range(1, min(8, len(near)) + 1))
+    far = np.full(len(points), np.inf)
+    for depth in np.arange(b.FAR_SIDE_STEP, float(thickness.max()) + 1e-9, b.FAR_SIDE_STEP):
+        open_ = np.isinf(far) & (depth <= thickness + 1e-9)
+        p, n = points[open_], normals[open_]
+        distance, j = tree.query(p - depth * n, k=k, distance_upper_bound=b.FAR_SIDE_ACROSS)
+        found = np.isfinite(distance)
+        j = np.where(found, j, 0)
+        along = -np.einsum("nkc,nc->nk", near[j] - p[:, None, :], n)
+        back = found & (np.einsum("nkc,nc->nk", near_normals[j], n) < b.FAR_SIDE_FACING) & (along > 0.005)
+        far[open_] = np.where(back, along, np.inf).min(axis=1)
+    return np.where(far <= thickness - b.FAR_SIDE_THINNER, far, thickness)
+
+
+def test_the_far_side_loop_is_the_k_d_tree_search():
+    """The compiled far-side search gives what the k-d tree's nearest eight gave, point for point, on a scanned
+    chair-like object (noisy samples, turned off the axes, thicknesses of 2-6 cm): where more than eight thinned
+    points lie within reach of the line, only the nearest eight count (looking through twelve fails this test)."""
+    from usdanim.proxies.boards import to_far_side
+
+    rng = np.random.default_rng(7)
+    parts = _seat(0.05, turn_deg=23.0) + [trimesh.creation.box(extents=(0.03, 0.6, 0.2))]
+    mesh = trimesh.util.concatenate(parts)
+    points, normals = sample_faces(np.asarray(mesh.vertices), np.asarray(mesh.faces), 0.008)
+    points = points + rng.normal(0.0, 0.002, points.shape)
+    thickness = rng.choice([0.02, 0.04, 0.06], len(points))
+    got, want = to_far_side(points, normals, thickness), _far_side_by_kd_tree(points, normals, thickness)
+    assert np.mean(got < thickness) > 0.2  # the far side found behind many points, not only the prior kept
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
 def test_a_lamps_pole_is_as_thin_as_scanned(monkeypatch):
     """The proxy of a 3 cm pole on a base, seen all round: its cross-section is the pole's (9 cm², measured 9),
     where with 4 cm of material behind each side it was 25 cm²."""

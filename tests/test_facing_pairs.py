@@ -1,11 +1,13 @@
-"""The twins' pairing grid gives the pairs that scipy's k-d tree gives: the nearest of the eight nearest target
-points within the reach whose normal faces the moved point's way."""
+"""The proxies' point grids answer what scipy's k-d tree answers: the twins' pairs (the nearest of the eight nearest
+target points within the reach whose normal faces the moved point's way), and which points have another within a
+reach (``PointGrid.within``)."""
 
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
 from usdanim.proxies.facing_pairs import NEIGHBOURS, FacingGrid
+from usdanim.proxies.point_grid import PointGrid
 
 
 def _kd_pairs(moved, moved_normals, target_normals, tree, reach):
@@ -61,3 +63,22 @@ def test_points_outside_the_grid_and_too_wide_a_reach():
     assert not ok.any() and (j == 0).all() and len(ok) == len(target)
     with pytest.raises(ValueError, match="wider"):
         grid.pairs(target, normals, 0.06)
+
+
+@pytest.mark.parametrize(("cell", "reach"), [(0.05, 0.05), (0.05, 0.02), (0.02, 0.02)])
+def test_within_a_reach_is_the_kd_trees_distance_under_it(cell, reach):
+    """On query points scattered round a box's surface, some in reach and some not, and some just off a
+    cell's edge: the grid's answer is the k-d tree's ``distance < reach``, point for point, including queries
+    outside the grid's box and a grid of no points."""
+    rng = np.random.default_rng(3)
+    target, _ = _surface(rng, 4000)
+    grid, tree = PointGrid(target, cell), cKDTree(target)
+    queries = np.vstack([_surface(rng, 3000)[0] + rng.normal(0.0, 0.03, (3000, 3)),
+                         target[:200] + np.array([0.0, 1.2, 0.0])])  # fmt: skip
+    got = grid.within(queries, reach)
+    want = tree.query(queries, distance_upper_bound=reach)[0] < reach
+    assert 0.2 < want.mean() < 0.9
+    np.testing.assert_array_equal(got, want)
+    assert not PointGrid(np.zeros((0, 3)), cell).within(queries, reach).any()
+    with pytest.raises(ValueError, match="wider"):
+        grid.within(queries, cell + 0.01)

@@ -14,8 +14,10 @@ def warm() -> None:
     from .geometry import TriMesh, smoothed_face_normals
     from .objects import instances, voxel_owners
     from .objects.instance import Instance, ray_voxel_keys
+    from .proxies.boards import to_far_side
     from .proxies.facing_pairs import FacingGrid
     from .proxies.free_space import FreeSpace
+    from .proxies.point_grid import PointGrid
     from .reconstruction.adjacency import face_adjacency
     from .reconstruction.mesh_cleanup import clean_mesh
     from .reconstruction.planes import PlaneOptions, _octree_leaves
@@ -51,6 +53,8 @@ def warm() -> None:
     square_mesh.face_centroids()
     instances._largest_runs(np.zeros(3, dtype=np.int64), np.array([1.0, 1.1, 2.0]), 0.15)
     FacingGrid(points, points, 0.05).pairs(points, points, 0.05)
+    to_far_side(points, points, np.full(2, 0.04))
+    PointGrid(points, 0.05).within(points, 0.05)
     corners = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]])
     _octree_leaves(corners, np.tile([0.0, 0, 1], (8, 1)), np.ones(8), PlaneOptions())
 

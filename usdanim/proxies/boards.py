@@ -4,10 +4,11 @@ Object's own frame (its sides along x and z, ``+Y`` up), metres."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
+from .facing_pairs import FacingGrid
 from .free_space import FreeSpace
 from .voxel_fill import thin_index
 
@@ -34,6 +35,7 @@ FAR_SIDE_STEP = 0.01  # m: along that line
 FAR_SIDE_FACING = -0.5  # cos between the normals of a point and of the far side behind it, at most
 FAR_SIDE_THINNER = 0.01  # m: the far side is taken where it is this much nearer than the part's thickness
 FAR_SIDE_SPACING = 0.01  # m: the points looked through, thinned to this
+FAR_SIDE_NEAREST = 8  # of those points nearest the line at each step, looked through
 # where the depth frames saw a face (``seen_plane``)
 PLANE_SPACING = 0.02  # m: sample grid over the face
 PLANE_SAMPLES = 600  # samples, at most
@@ -224,23 +226,73 @@ def to_far_side(points: np.ndarray, normals: np.ndarray, thickness: np.ndarray) 
     if len(points) == 0:
         return thickness
     sub = thin_index(points, FAR_SIDE_SPACING)
-    near, near_normals = points[sub], normals[sub]
-    tree = cKDTree(near)
-    k = list(range(1, min(8, len(near)) + 1))  # a list: (n, k) however few points
-    far = np.full(len(points), np.inf)
-    for depth in np.arange(FAR_SIDE_STEP, float(thickness.max()) + 1e-9, FAR_SIDE_STEP):
-        open_ = np.isinf(far) & (depth <= thickness + 1e-9)
-        if not open_.any():
-            break
-        p, n = points[open_], normals[open_]
-        distance, j = tree.query(p - depth * n, k=k, distance_upper_bound=FAR_SIDE_ACROSS)
-        found = np.isfinite(distance)
-        j = np.where(found, j, 0)
-        step = near[j] - p[:, None, :]
-        along = -np.einsum("nkc,nc->nk", step, n)  # how far behind the point, along its inward normal
-        back = found & (np.einsum("nkc,nc->nk", near_normals[j], n) < FAR_SIDE_FACING) & (along > 0.005)
-        far[open_] = np.where(back, along, np.inf).min(axis=1)
+    grid = FacingGrid(points[sub], normals[sub], FAR_SIDE_ACROSS)
+    depths = np.arange(FAR_SIDE_STEP, float(thickness.max()) + 1e-9, FAR_SIDE_STEP)
+    far = _far_behind(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(normals, dtype=np.float64),
+                      thickness, depths, grid.points, grid.normals, grid.starts, grid.lo, grid.shape, grid.cell,
+                      FAR_SIDE_ACROSS * FAR_SIDE_ACROSS)  # fmt: skip
     return np.where(far <= thickness - FAR_SIDE_THINNER, far, thickness)
+
+
+@numba.njit(cache=True, nogil=True)
+def _far_behind(points, normals, thickness, depths, near, near_normals, starts, lo, shape, cell, reach2
+                ):  # pragma: no cover  # fmt: skip
+    """(n,) m per point: at the first of ``depths`` (up to its ``thickness`` + 1e-9) straight behind it where any of
+    the ``FAR_SIDE_NEAREST`` nearest ``near`` points (sorted into ``cell`` m cells, ``FacingGrid``; squared distance
+    under ``reach2``) faces the other way (``FAR_SIDE_FACING``) more than 5 mm behind it, the nearest such one's
+    depth along its inward normal; inf where none. As a k-d tree queried depth by depth for the nearest eight."""
+    n = points.shape[0]
+    far = np.full(n, np.inf)
+    best_d = np.empty(FAR_SIDE_NEAREST)
+    best_j = np.empty(FAR_SIDE_NEAREST, dtype=np.int64)
+    for i in range(n):
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        for depth in depths:
+            if not depth <= thickness[i] + 1e-9:
+                break
+            qx, qy, qz = points[i, 0] - depth * nx, points[i, 1] - depth * ny, points[i, 2] - depth * nz
+            cx = int(np.floor((qx - lo[0]) / cell))
+            cy = int(np.floor((qy - lo[1]) / cell))
+            cz = int(np.floor((qz - lo[2]) / cell))
+            ux, uy, uz = qx - lo[0] - cx * cell, qy - lo[1] - cy * cell, qz - lo[2] - cz * cell
+            count = 0
+            for x in range(max(cx - 1, 0), min(cx + 2, shape[0])):
+                gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
+                for y in range(max(cy - 1, 0), min(cy + 2, shape[1])):
+                    gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
+                    for z in range(max(cz - 1, 0), min(cz + 2, shape[2])):
+                        gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
+                        bound = reach2 if count < FAR_SIDE_NEAREST else min(reach2, best_d[count - 1])
+                        if gx * gx + gy * gy + gz * gz > bound + 1e-12:  # no point of this cell is among them
+                            continue
+                        flat = (x * shape[1] + y) * shape[2] + z
+                        for j in range(starts[flat], starts[flat + 1]):
+                            dx, dy, dz = qx - near[j, 0], qy - near[j, 1], qz - near[j, 2]
+                            d = dx * dx + dy * dy + dz * dz
+                            if d >= reach2 or (count == FAR_SIDE_NEAREST and d >= best_d[count - 1]):
+                                continue
+                            k = count if count < FAR_SIDE_NEAREST else FAR_SIDE_NEAREST - 1
+                            while k > 0 and (best_d[k - 1] > d or (best_d[k - 1] == d and best_j[k - 1] > j)):
+                                best_d[k] = best_d[k - 1]
+                                best_j[k] = best_j[k - 1]
+                                k -= 1
+                            best_d[k] = d
+                            best_j[k] = j
+                            if count < FAR_SIDE_NEAREST:
+                                count += 1
+            found = np.inf
+            for k in range(count):
+                j = best_j[k]
+                sx, sy, sz = near[j, 0] - points[i, 0], near[j, 1] - points[i, 1], near[j, 2] - points[i, 2]
+                # numpy's einsum order over the three components: (x + z) + y
+                along = -((sx * nx + sz * nz) + sy * ny)
+                facing = (near_normals[j, 0] * nx + near_normals[j, 2] * nz) + near_normals[j, 1] * ny
+                if facing < FAR_SIDE_FACING and along > 0.005 and along < found:
+                    found = along
+            if found < np.inf:
+                far[i] = found
+                break
+    return far
 
 
 def measured_boards(points: np.ndarray, normals: np.ndarray, prior: float, free_space: FreeSpace,

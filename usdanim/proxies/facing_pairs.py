@@ -13,35 +13,25 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..geometry import row_keys
+from .point_grid import PointGrid
 
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
 FACING = 0.5  # cosine: normals within 60°
 
 
-class FacingGrid:
-    """A target surface's points (m, 3) and unit normals (m, 3), sorted into cubic cells ``cell`` m wide over their
-    bounding box (cell order: x slowest, then y, then z); ``pairs`` answers for any reach up to ``cell``."""
+class FacingGrid(PointGrid):
+    """A target surface's points (m, 3) and unit normals (m, 3), sorted into cubic cells ``cell`` m wide
+    (``PointGrid``); ``pairs`` answers for any reach up to ``cell``."""
 
     def __init__(self, points: np.ndarray, normals: np.ndarray, cell: float) -> None:
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        self.cell = float(cell)
-        self.lo = points.min(axis=0) if len(points) else np.zeros(3)
-        ijk = np.floor((points - self.lo) / self.cell).astype(np.int64)
-        self.shape = (ijk.max(axis=0) + 1) if len(points) else np.ones(3, dtype=np.int64)  # int64 (3,)
-        flat = row_keys(ijk) if len(points) else np.zeros(0, dtype=np.int64)  # the cells from 0: keys are indices
-        order = np.argsort(flat, kind="stable")
-        self.index = order  # sorted position -> the point's index in ``points``
-        self.points = np.ascontiguousarray(points[order])
-        self.normals = np.ascontiguousarray(np.asarray(normals, dtype=np.float64).reshape(-1, 3)[order])
-        self.starts = np.searchsorted(flat[order], np.arange(int(np.prod(self.shape)) + 1)).astype(np.int64)
+        super().__init__(points, cell)
+        self.normals = np.ascontiguousarray(np.asarray(normals, dtype=np.float64).reshape(-1, 3)[self.index])
 
     def pairs(self, moved: np.ndarray, moved_normals: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         """For each moved point (n, 3; normals (n, 3)): ((n,) bool: it has a target point within ``reach`` (closer
         than it, as a k-d tree's ``distance_upper_bound``) facing its way among its ``NEIGHBOURS`` nearest, (n,)
         that point's index, 0 where none)."""
-        if reach > self.cell + 1e-12:
-            raise ValueError(f"reach {reach} m is wider than the grid's {self.cell} m cells")
+        self._check(reach)
         moved = np.ascontiguousarray(moved, dtype=np.float64)
         if len(self.points) == 0:
             return np.zeros(len(moved), dtype=bool), np.zeros(len(moved), dtype=np.int64)

@@ -21,6 +21,7 @@ from .facing_pairs import FacingGrid
 from .free_space import FreeSpace
 from .grid import _yaw_matrix
 from .object_proxy import Proxy, sample_faces, with_twin
+from .point_grid import PointGrid
 from .voxel_fill import main_cluster, resting_on, thin_index
 
 CELL = 0.02  # m: the registration's grid, and the spacing the points are thinned to
@@ -260,7 +261,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
     far below another's is placed wrong (a chair turned 180° on the larger twin). None where no twin has one."""
     if len(points) == 0:
         return None
-    tree = cKDTree(points)
+    grid = PointGrid(points, voxel)
     thin = thin_index(points, CELL)
     source, source_normals = points[thin], normals[thin]
     probes = np.vstack([p[free_space.seen_free(p, 0.4 * out)]  # seen empty, just off its surface
@@ -275,8 +276,7 @@ def twin_placement(points: np.ndarray, normals: np.ndarray, others: list[Surface
         if placed.share < MIN_SHARE or filled(probes, placed, other) > MAX_PROBES_FILLED:
             return None
         images = (target - placed.shift) @ turn_matrix(placed.turn)  # the other's surface on the object
-        distance, _ = tree.query(images, distance_upper_bound=voxel)
-        new = distance >= voxel
+        new = ~grid.within(images, voxel)
         if not new.any():
             return None
         seen_through = float(np.mean(free_space.seen_free(images[new], max(0.5 * voxel, 0.03))))

@@ -5,10 +5,10 @@ see. Object's own frame (its sides along x and z, ``+Y`` up), metres."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..geometry import distinct_rows
 from .free_space import FreeSpace
+from .point_grid import PointGrid
 from .voxel_fill import main_cluster, thin_out
 
 NEAR = 0.02  # m: a mirrored point this close to a scanned one agrees with it
@@ -31,12 +31,12 @@ REFINE_MIN = 20  # images that some frame saw a surface near, at least
 REFINE_GAIN = 0.08
 
 
-def mirror_plane(sample: np.ndarray, tree: cKDTree, axis: int) -> tuple[float, float]:
+def mirror_plane(sample: np.ndarray, grid: PointGrid, axis: int) -> tuple[float, float]:
     """The vertical plane of symmetry across ``axis`` (0: x, 2: z) of an object's points thinned to ``SPACING``
-    (``sample`` (n, 3), and its ``tree``): (its offset along the axis (m), the share of the points whose mirror
-    image lies within ``NEAR`` of a point), the best of the planes within ``SEARCH`` of the middle of the points'
-    1-99 % extent: ``COARSE`` apart, then ``STEP`` apart round the best; at most ``PROBES`` of the points mirrored
-    (evenly through them)."""
+    (``sample`` (n, 3), and their ``grid``, cells ``NEAR`` wide): (its offset along the axis (m), the share of the
+    points whose mirror image lies within ``NEAR`` of a point), the best of the planes within ``SEARCH`` of the
+    middle of the points' 1-99 % extent: ``COARSE`` apart, then ``STEP`` apart round the best; at most ``PROBES`` of
+    the points mirrored (evenly through them)."""
     probes = sample[:: max(1, len(sample) // PROBES)]
     lo, hi = np.percentile(sample[:, axis], [1, 99])
     middle, reach = 0.5 * (lo + hi), SEARCH * (hi - lo)
@@ -45,8 +45,7 @@ def mirror_plane(sample: np.ndarray, tree: cKDTree, axis: int) -> tuple[float, f
         for offset in offsets:
             mirrored = probes.copy()
             mirrored[:, axis] = 2 * offset - probes[:, axis]
-            distance, _ = tree.query(mirrored, distance_upper_bound=NEAR)
-            agreement = float(np.mean(distance < NEAR))
+            agreement = float(np.mean(grid.within(mirrored, NEAR)))
             if agreement > best[1] + 1e-9:
                 best = (float(offset), agreement)
         return best
@@ -86,19 +85,18 @@ def mirrored_unseen(points: np.ndarray, normals: np.ndarray, free_space: FreeSpa
     points, normals = points[main], normals[main]
     if len(points) == 0:
         return added_points[0], added_normals[0]
-    tree = cKDTree(points)
+    grid = PointGrid(points, voxel)
     sample = thin_out(points, SPACING)
-    sample_tree = cKDTree(sample)
+    sample_grid = PointGrid(sample, NEAR)
     for axis in (0, 2):
-        offset, agreement = mirror_plane(sample, sample_tree, axis)
+        offset, agreement = mirror_plane(sample, sample_grid, axis)
         if agreement < MIN_AGREEMENT:
             continue
         mirrored = points.copy()
         mirrored[:, axis] = 2 * offset - points[:, axis]
         turned = normals.copy()
         turned[:, axis] = -normals[:, axis]
-        distance, _ = tree.query(mirrored, distance_upper_bound=voxel)
-        new = distance >= voxel
+        new = ~grid.within(mirrored, voxel)
         margin = max(0.5 * voxel, 0.03)
         images = mirrored[new]  # a copy
         kept = ~free_space.seen_free(images, margin)
