@@ -2,11 +2,17 @@
 six strokes sketched over it. ``make golden`` writes them; ``tests/test_golden.py`` rebuilds them and diffs.
 
     python tests/golden_stages.py [OUT]      (default: stages/ of the repository)
+
+On x86-64 they are made with numpy's AVX-512 loops off and OpenBLAS held to its AVX2 kernels (``portable_env``):
+numpy's float sin, power and the like, and the matrix products, differ in the last bit between those paths, so that
+stages made on an AVX-512 machine differed from the same code's on an AVX2 one (colours and joint rotations).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import platform
 import shutil
 import sys
 import tempfile
@@ -15,6 +21,25 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 NAME = "room40"
 SEED, FRAMES, VOXEL = 3, 40, 0.04  # 4 cm voxels: the whole stage stays under 5 MB in git
+
+
+NUMPY_OFF = "X86_V4 AVX512_ICL AVX512_SPR"  # numpy's dispatch targets beyond AVX2; naming absent ones is harmless
+
+
+def portable_env(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with the variables that make the stages the same on every x86-64 machine with AVX2: numpy's AVX-512
+    loops off, OpenBLAS's kernels the Haswell ones (only where the CPU has AVX2: on one without, they would not
+    run). Elsewhere (arm64) ``env`` as it is: the stages are those of that architecture."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return dict(env)
+    out = dict(env, NPY_DISABLE_CPU_FEATURES=NUMPY_OFF)
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        flags = ""
+    if " avx2" in flags:
+        out["OPENBLAS_CORETYPE"] = "Haswell"
+    return out
 
 
 def synth_scan(out: Path) -> Path:
@@ -57,4 +82,7 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
+    wanted = portable_env(dict(os.environ))
+    if wanted != dict(os.environ):  # numpy reads it at import: run again with it set
+        os.execve(sys.executable, [sys.executable, __file__, *sys.argv[1:]], wanted)
     main(sys.argv[1:])

@@ -4,11 +4,13 @@ new stages and the pull request shows the change in ``stages/`` (see the README,
 
 from __future__ import annotations
 
-import shutil
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
-from golden_stages import NAME, ROOT, make_stage
+from golden_stages import NAME, ROOT, portable_env
 
 from usdanim.cli import main
 
@@ -27,9 +29,13 @@ def test_golden_stages_are_small_enough_for_git():
     assert size < 5 * 2**20
 
 
-def test_a_rebuild_matches_the_golden_stages(synth_scan, tmp_path, capsys):
-    scan = shutil.copytree(synth_scan, tmp_path / "scan")  # the build records the scan folder's name
-    made = make_stage(scan, tmp_path / NAME)
+def test_a_rebuild_matches_the_golden_stages(tmp_path, capsys):
+    """Rebuilt as ``make golden`` builds them: in a process of its own, in ``portable_env`` (numpy reads it at
+    import), so that an AVX-512 machine rebuilds what an AVX2 one made."""
+    run = subprocess.run([sys.executable, str(ROOT / "tests" / "golden_stages.py"), str(tmp_path)],
+                         capture_output=True, text=True, env=portable_env(dict(os.environ)))  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    made = tmp_path / NAME
     for root in ("scene.usda", "shots/demo.usda"):
         code, out = _diff(capsys, GOLDEN / root, made / root)
         lines = out.splitlines()

@@ -31,8 +31,9 @@ if TYPE_CHECKING:  # the steps' data types, for annotations only: usd/ imports n
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded 0..1 values to linear 0..1."""
-    c = np.clip(c, 0.0, 1.0)
+    """sRGB-encoded 0..1 values to linear 0..1, float64. In float64 whatever the input: numpy's float32 power takes
+    SIMD paths by the CPU's features (AVX-512 or not), and they differ in the last bit, which the layer would show."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
