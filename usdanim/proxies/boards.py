@@ -10,6 +10,7 @@ from scipy import ndimage
 
 from .facing_pairs import FacingGrid
 from .free_space import FreeSpace
+from .point_grid import nearest_k
 from .voxel_fill import thin_index
 
 MIN_POINTS = 40  # upward points of a board top, at least
@@ -251,35 +252,7 @@ def _far_behind(points, normals, thickness, depths, near, near_normals, starts, 
             if not depth <= thickness[i] + 1e-9:
                 break
             qx, qy, qz = points[i, 0] - depth * nx, points[i, 1] - depth * ny, points[i, 2] - depth * nz
-            cx = int(np.floor((qx - lo[0]) / cell))
-            cy = int(np.floor((qy - lo[1]) / cell))
-            cz = int(np.floor((qz - lo[2]) / cell))
-            ux, uy, uz = qx - lo[0] - cx * cell, qy - lo[1] - cy * cell, qz - lo[2] - cz * cell
-            count = 0
-            for x in range(max(cx - 1, 0), min(cx + 2, shape[0])):
-                gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
-                for y in range(max(cy - 1, 0), min(cy + 2, shape[1])):
-                    gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
-                    for z in range(max(cz - 1, 0), min(cz + 2, shape[2])):
-                        gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
-                        bound = reach2 if count < FAR_SIDE_NEAREST else min(reach2, best_d[count - 1])
-                        if gx * gx + gy * gy + gz * gz > bound + 1e-12:  # no point of this cell is among them
-                            continue
-                        flat = (x * shape[1] + y) * shape[2] + z
-                        for j in range(starts[flat], starts[flat + 1]):
-                            dx, dy, dz = qx - near[j, 0], qy - near[j, 1], qz - near[j, 2]
-                            d = dx * dx + dy * dy + dz * dz
-                            if d >= reach2 or (count == FAR_SIDE_NEAREST and d >= best_d[count - 1]):
-                                continue
-                            k = count if count < FAR_SIDE_NEAREST else FAR_SIDE_NEAREST - 1
-                            while k > 0 and (best_d[k - 1] > d or (best_d[k - 1] == d and best_j[k - 1] > j)):
-                                best_d[k] = best_d[k - 1]
-                                best_j[k] = best_j[k - 1]
-                                k -= 1
-                            best_d[k] = d
-                            best_j[k] = j
-                            if count < FAR_SIDE_NEAREST:
-                                count += 1
+            count = nearest_k(qx, qy, qz, near, starts, lo, shape, cell, reach2, best_d, best_j)
             found = np.inf
             for k in range(count):
                 j = best_j[k]

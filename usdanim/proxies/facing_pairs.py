@@ -13,7 +13,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .point_grid import PointGrid
+from .point_grid import PointGrid, nearest_k
 
 NEIGHBOURS = 8  # nearest target points looked through for one facing a source point's way
 FACING = 0.5  # cosine: normals within 60°
@@ -95,33 +95,7 @@ def _facing_nearest(moved, moved_normals, points, normals, starts, lo, shape, ce
         if _facing(moved_normals, i, normals, near_j):
             out[i] = near_j
             continue
-        count = 0
-        for x in range(x0, x1):
-            gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
-            for y in range(y0, y1):
-                gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
-                for z in range(z0, z1):
-                    gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
-                    # a cell farther than the reach, or than the eighth nearest so far, holds none of them (by a
-                    # margin of 1e-12 m², far above the rounding of the gaps and distances)
-                    bound = reach2 if count < NEIGHBOURS else min(reach2, best_d[count - 1])
-                    if gx * gx + gy * gy + gz * gz > bound + 1e-12:
-                        continue
-                    flat = (x * shape[1] + y) * shape[2] + z
-                    for j in range(starts[flat], starts[flat + 1]):
-                        dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
-                        d = dx * dx + dy * dy + dz * dz
-                        if d >= reach2 or (count == NEIGHBOURS and d >= best_d[count - 1]):
-                            continue
-                        k = count if count < NEIGHBOURS else NEIGHBOURS - 1
-                        while k > 0 and (best_d[k - 1] > d or (best_d[k - 1] == d and best_j[k - 1] > j)):
-                            best_d[k] = best_d[k - 1]  # the last is dropped when the list is full
-                            best_j[k] = best_j[k - 1]
-                            k -= 1
-                        best_d[k] = d
-                        best_j[k] = j
-                        if count < NEIGHBOURS:
-                            count += 1
+        count = nearest_k(qx, qy, qz, points, starts, lo, shape, cell, reach2, best_d, best_j)
         for k in range(1, count):  # the first is the nearest, which does not face its way
             if _facing(moved_normals, i, normals, best_j[k]):
                 out[i] = best_j[k]

@@ -1,6 +1,7 @@
 """Points sorted into cubic cells, for the proxies' searches within a short reach: which query points have a point
-within it (``PointGrid.within``: what scipy's k-d tree answers with ``distance_upper_bound``, point for point), and
-the twins' facing pairs (``facing_pairs.FacingGrid``). Built in one sort; a query looks through the 27 cells round
+within it (``PointGrid.within``: what scipy's k-d tree answers with ``distance_upper_bound``, point for point), the
+k nearest within it (``nearest_k``, in the compiled loops of the twins' facing pairs, ``facing_pairs.FacingGrid``,
+and of the boards' far side, ``boards.to_far_side``). Built in one sort; a query looks through the 27 cells round
 its point, its own cell first, and stops at the first point in reach. Stage frame, metres."""
 
 from __future__ import annotations
@@ -85,3 +86,44 @@ def _within(queries, points, starts, lo, shape, cell, reach):  # pragma: no cove
                 break
         out[i] = hit
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def nearest_k(qx, qy, qz, points, starts, lo, shape, cell, reach2, best_d, best_j):  # pragma: no cover
+    """The grid's points nearest to (qx, qy, qz), as many as ``best_d`` holds (its length k), at squared distances
+    (summed x, y, z) under ``reach2``, nearest first, ties to the lower sorted position: written into ``best_d``
+    (squared distances) and ``best_j`` (sorted positions); returns how many there are. A k-d tree's k nearest
+    within the reach, for a reach up to the cell."""
+    k_max = best_d.shape[0]
+    cx = int(np.floor((qx - lo[0]) / cell))
+    cy = int(np.floor((qy - lo[1]) / cell))
+    cz = int(np.floor((qz - lo[2]) / cell))
+    ux, uy, uz = qx - lo[0] - cx * cell, qy - lo[1] - cy * cell, qz - lo[2] - cz * cell  # within its cell
+    count = 0
+    for x in range(max(cx - 1, 0), min(cx + 2, shape[0])):
+        gx = 0.0 if x == cx else (ux if x < cx else cell - ux)
+        for y in range(max(cy - 1, 0), min(cy + 2, shape[1])):
+            gy = 0.0 if y == cy else (uy if y < cy else cell - uy)
+            for z in range(max(cz - 1, 0), min(cz + 2, shape[2])):
+                gz = 0.0 if z == cz else (uz if z < cz else cell - uz)
+                # a cell farther than the reach, or than the k-th nearest so far, holds none of them (by a margin
+                # of 1e-12 m², far above the rounding of the gaps and distances)
+                bound = reach2 if count < k_max else min(reach2, best_d[count - 1])
+                if gx * gx + gy * gy + gz * gz > bound + 1e-12:
+                    continue
+                flat = (x * shape[1] + y) * shape[2] + z
+                for j in range(starts[flat], starts[flat + 1]):
+                    dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
+                    d = dx * dx + dy * dy + dz * dz
+                    if d >= reach2 or (count == k_max and d >= best_d[count - 1]):
+                        continue
+                    k = count if count < k_max else k_max - 1
+                    while k > 0 and (best_d[k - 1] > d or (best_d[k - 1] == d and best_j[k - 1] > j)):
+                        best_d[k] = best_d[k - 1]  # the last is dropped when the list is full
+                        best_j[k] = best_j[k - 1]
+                        k -= 1
+                    best_d[k] = d
+                    best_j[k] = j
+                    if count < k_max:
+                        count += 1
+    return count
