@@ -392,6 +392,27 @@ def test_a_face_both_instances_reach_goes_to_the_one_whose_detections_saw_it_mos
     assert assign_faces(near_each, [table, vase], voxel, np.zeros(2, dtype=bool)).tolist() == [0, 1]
 
 
+def test_faces_far_from_every_instance_are_not_asked_of_the_tree_and_none_within_reach_is_missed():
+    """``assign_faces`` asks its k-d tree only of the faces a coarse grid says may have a voxel centre within
+    reach (most of a room's faces, on walls and floor, have none): every face with a centre within reach is among
+    them, whatever the scale, and most far ones are not."""
+    from scipy.spatial import cKDTree
+
+    from usdanim.objects.scene_objects import _maybe_within
+
+    rng = np.random.default_rng(7)
+    for reach, spread in [(0.03, 3.0), (0.0075, 1.0), (0.03, 20.0), (0.3, 40.0)]:
+        centres = rng.uniform(0, spread, (300, 3))  # far apart for their reach
+        way = rng.normal(size=(3000, 3))
+        way *= rng.uniform(0, 0.99 * reach, (3000, 1)) / np.linalg.norm(way, axis=1)[:, None]  # any way, in reach
+        near = centres[rng.integers(0, 300, 3000)] + way
+        points = np.vstack([rng.uniform(-1, spread + 1, (20000, 3)), near])
+        within = np.isfinite(cKDTree(centres).query(points, distance_upper_bound=reach)[0])
+        asked = _maybe_within(points, centres, reach)
+        assert within.sum() >= 3000 and not (within & ~asked).any()
+        assert (asked & ~within).sum() < 0.5 * (~within).sum()
+
+
 def test_a_face_proud_of_its_wall_plane_is_not_room_structure():
     """A wall's plane takes in faces within its merge distance (3 cm): a picture's face 2.5 cm proud of the wall is
     no longer excluded from the objects, the wall's own faces (0-8 mm off, either side) still are, and so are the

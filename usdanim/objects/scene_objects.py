@@ -48,15 +48,37 @@ def assign_faces(centroids: np.ndarray, instances: list[Instance], voxel: float,
     centres = np.concatenate([key_centres(i.voxels, voxel) for i in instances])
     owner = np.concatenate([np.full(len(i.voxels), k) for k, i in enumerate(instances)])
     seen = np.concatenate([i.counts / max(i.detections, 1) for i in instances])
-    dist, idx = cKDTree(centres).query(centroids, k=NEAREST, distance_upper_bound=1.5 * voxel)
+    asked = np.flatnonzero(_maybe_within(centroids, centres, 1.5 * voxel))  # a fifth of a room's faces
+    dist, idx = cKDTree(centres).query(centroids[asked], k=NEAREST, distance_upper_bound=1.5 * voxel)
     found = np.isfinite(dist)
     votes = np.where(found, seen[np.minimum(idx, len(seen) - 1)], -1.0)
-    rows = np.arange(len(centroids))
+    rows = np.arange(len(asked))
     best = np.argmax(votes, axis=1)  # the first of the most seen: the nearest of them
     best = np.where(votes[rows, best] >= votes[:, 0] + OUTVOTED, best, 0)  # else the nearest voxel's
-    hit = found[rows, best] if excluded is None else found[rows, best] & ~excluded
-    face_instance[hit] = owner[idx[rows, best][hit]]
+    hit = found[rows, best] if excluded is None else found[rows, best] & ~excluded[asked]
+    face_instance[asked[hit]] = owner[idx[rows, best][hit]]
     return face_instance
+
+
+def _maybe_within(points: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:
+    """(m,) bool: the ``points`` (m, 3) that may have one of ``centres`` (n, 3, n > 0) within ``reach`` metres, a
+    superset of those that do: the points in or beside (26-neighbourhood) a cell of a coarse grid that holds a
+    centre. Its cells twice ``reach`` wide, and at most 128 along the centres' extent (bounded memory)."""
+    lo = centres.min(axis=0)
+    cell = max(2 * reach, float((centres.max(axis=0) - lo).max()) / 128)
+    held = np.floor((centres - lo) / cell).astype(np.int64) + 1  # a free cell at each end for the dilation
+    grid = np.zeros(held.max(axis=0) + 2, dtype=bool)
+    grid[tuple(held.T)] = True
+    for axis in range(3):  # the 3 x 3 x 3 dilation, one axis at a time
+        g = np.moveaxis(grid, axis, 0)  # a view: written in place
+        before = g.copy()
+        g[:-1] |= before[1:]
+        g[1:] |= before[:-1]
+    at = np.floor((points - lo) / cell).astype(np.int64) + 1
+    inside = np.all((at >= 0) & (at < grid.shape), axis=1)
+    out = np.zeros(len(points), dtype=bool)
+    out[inside] = grid[tuple(at[inside].T)]
+    return out
 
 
 def make_objects(instances: list[Instance], face_instance: np.ndarray, voxel: float, scan_to_stage: np.ndarray,
