@@ -2,12 +2,13 @@
 proxies, write) of one ``usdanim build`` beside the plain decode + integrate + extract loop over the same
 frames, in one run; and the instance step against a per-pair loop in the report's manner.
 
-    python bench/bench_build.py [SCAN] [--frames 240] [--pairs 40] [--repeat 3]
+    python bench/bench_build.py [SCAN] [--frames 240] [--pairs N] [--repeat 3]
 
 Without SCAN a ``usdanim synth`` scan (seed 5: twelve objects) of ``--frames`` frames is made in a temporary
-folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop, which
-is run on the first ``--pairs`` frames and scaled to the scan's length (it grows with the instances it meets,
-so that scaling flatters it), and, like for like, against ours alone on the same decoded frames. The build and
+folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop
+(``per_pair_loop.py``), run on all the scan's frames (about 30 s for 236) or, with ``--pairs``, on the first N
+and scaled to the scan's length (it grows with the instances it meets, so that scaling flatters it), and, like
+for like, against ours alone on the same decoded frames. The build and
 the bare loop run ``--repeat`` times in turn and their medians are compared (each step's share: its median); on
 a shared machine the speed drifts by 1.5× within minutes.
 """
@@ -56,7 +57,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scan", nargs="?", type=Path)
     parser.add_argument("--frames", type=int, default=240)
-    parser.add_argument("--pairs", type=int, default=40, help="frames the per-pair loop runs on")
+    parser.add_argument("--pairs", type=int, default=0, help="frames the per-pair loop runs on (0: all)")
     parser.add_argument("--repeat", type=int, default=3, help="runs of our build and the bare loop, taken in turn")
     args = parser.parse_args()
     from per_pair_loop import instances_per_pair
@@ -104,8 +105,10 @@ def main() -> None:
         print("instances: the scan has no detections (prediction/), so no instance step to compare")
         return
     scaled = pairs_s / pairs_frames * frames
-    print(f"instances: ours {timings['instances']:.1f} s ({1000 * timings['instances'] / frames:.0f} ms/frame); "
-          f"per-pair loop {pairs_s:.1f} s on {pairs_frames} frames -> {scaled:.1f} s for {frames}: "
+    on = f"{pairs_frames} frames" + (f" -> {scaled:.1f} s scaled to {frames}" if pairs_frames < frames else "")
+    each = ", ".join(f"{r['instances']:.2f}" for r in runs)
+    print(f"instances: ours in the build {timings['instances']:.1f} s ({1000 * timings['instances'] / frames:.0f} "
+          f"ms/frame; runs {each}); per-pair loop {pairs_s:.1f} s on {on}: "
           f"{scaled / timings['instances']:.1f}x faster (goal >= 20)")  # fmt: skip
     print(f"  like for like, both alone on the same {pairs_frames} decoded frames: ours {alone_s:.2f} s, the per-pair "
           f"loop {pairs_s:.1f} s: {pairs_s / alone_s:.1f}x (in the build, ours shares the cores with the decoding "

@@ -1,7 +1,15 @@
 """The instance step as the report's code does it, for ``bench_build.py`` to measure ours against: per frame, a
-full-image mask per detection, NMS by mask IoU over every pair, every instance projected into a full-image mask
-of its own, IoU over every detection × instance pair, greedy assignment, and the detection's depth points
-voxelised into its instance."""
+full-image mask per detection, NMS by mask IoU over every pair, every instance's voxels projected into a
+full-image mask of its own, the report's ``find_assignment`` over every detection × instance pair (the share of
+the instance's projected pixels inside the detection's mask, for instances with at least 200 of their points in
+view; each detection its best instance, the highest share keeping an instance two detections want, above 0.5, the
+function's default threshold), and the detection's depth points voxelised into its instance.
+
+(Mask IoU in place of that share, as this loop had it before, matched almost nothing: an instance's voxel
+centres project to scattered pixels, so their IoU with a filled mask stays small, and nearly every detection
+started an instance of its own, 441 from the first 120 frames' 661 of the 236-frame synth room, each then
+projected in every later frame: 167 s for the 236 frames, against 24-35 s now, with 165 instances.)
+"""
 
 from __future__ import annotations
 
@@ -20,10 +28,31 @@ def _mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.logical_and(a, b).sum() / union) if union else 0.0
 
 
+def _find_assignment(masks: list[np.ndarray], projected: list[tuple[np.ndarray, int]], min_share: float = 0.5,
+                     min_observed: int = 200) -> dict[int, int]:  # fmt: skip
+    """The report's ``find_assignment``, as its text says it (its code's check for two detections wanting one
+    instance sums the wrong axis and never fires): detection -> instance for the matched detections. projected:
+    each instance's mask and how many of its points fell in the image."""
+    share = np.zeros((len(masks), len(projected)))
+    for j, (p, observed) in enumerate(projected):
+        if observed < min_observed or not p.any():
+            continue
+        for i, m in enumerate(masks):
+            share[i, j] = np.logical_and(m, p).sum() / p.sum()
+    match: dict[int, int] = {}
+    if not projected:
+        return match
+    best = share.argmax(axis=1)
+    for i in np.argsort(-share[np.arange(len(masks)), best], kind="stable"):  # the highest share keeps it
+        if share[i, best[i]] > min_share and best[i] not in match.values():
+            match[int(i)] = int(best[i])
+    return match
+
+
 def instances_per_pair(scan_dir: Path, voxel: float, max_frames: int) -> tuple[float, float, int]:
     """(seconds of the per-pair loop, seconds of our ``InstanceMap`` with its finish, frames) over the scan's first
-    ``max_frames`` frames with detections, one after the other on the same decoded frames (decoding not counted, as
-    the build's own instance timing does not count it)."""
+    ``max_frames`` frames with detections (0: all), one after the other on the same decoded frames (decoding not
+    counted, as the build's own instance timing does not count it)."""
     scan = ScanFolder(scan_dir, ReadOptions(detections=True))
     frames = []
     for frame in scan.iter_frames():
@@ -60,13 +89,8 @@ def instances_per_pair(scan_dir: Path, voxel: float, max_frames: int) -> tuple[f
             ok = (pu >= 0) & (pu < w) & (pv >= 0) & (pv < h)
             mask = np.zeros((h, w), dtype=bool)
             mask[pv[ok], pu[ok]] = True
-            projected.append(mask)
-        pairs = sorted(((_mask_iou(m, p), i, j) for i, m in enumerate(kept) for j, p in enumerate(projected)),
-                       reverse=True)  # fmt: skip
-        match: dict[int, int] = {}
-        for iou, i, j in pairs:
-            if iou >= 0.25 and i not in match and j not in match.values():
-                match[i] = j
+            projected.append((mask, int(ok.sum())))
+        match = _find_assignment(kept, projected)
         for i, m in enumerate(kept):
             pixels = m & (frame.depth > 0)
             z = frame.depth[pixels].astype(np.float64)
