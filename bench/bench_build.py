@@ -6,11 +6,11 @@ frames, in one run; and the instance step against a per-pair loop in the report'
 
 Without SCAN a ``usdanim synth`` scan (seed 5: twelve objects) of ``--frames`` frames is made in a temporary
 folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop
-(``per_pair_loop.py``), run on all the scan's frames (about 30 s for 236) or, with ``--pairs``, on the first N
-and scaled to the scan's length (it grows with the instances it meets, so that scaling flatters it), and, like
-for like, against ours alone on the same decoded frames. The build and
-the bare loop run ``--repeat`` times in turn and their medians are compared (each step's share: its median); on
-a shared machine the speed drifts by 1.5× within minutes.
+(``per_pair_loop.py``), run on all the scan's frames (22–35 s for 236) or, with ``--pairs``, on the first N and
+scaled to the scan's length (it grows with the instances it meets, so that scaling flatters it), and, like for
+like, against ours alone on the same decoded frames. The build and the bare loop run ``--repeat`` times in turn
+and their medians are compared (each step's share: its median); on a shared machine the speed drifts by 1.5×
+within minutes.
 """
 
 from __future__ import annotations
