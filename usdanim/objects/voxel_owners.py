@@ -6,7 +6,12 @@ keys spread by splitmix64's finaliser) gives each brick present its row block in
 compiled loop (numba) walks a frame's cells in image order, so that neighbouring cells' voxels fall in the brick
 just looked up (kept, not probed again), and a cell on the walls, in no instance's brick, costs at most a probe for
 each of its three voxels. The bricks take twice the memory of a table of single voxels (22 against 10.5 MB for
-the 122,000 voxels of a 236-frame room).
+the 122,000 voxels of a 236-frame room). A second table holds the bricks beside a present one (its 26 neighbours
+and itself): a cell whose surface voxel's brick is not among them has no voxel held within a brick of it, and its
+other two voxels are not looked up (half a frame's cells, on the walls and floor). Each frame's walk keeps the
+bricks it meets in 1,024 slots by a hash of their key, both answers with each, so that the next row of cells, in
+the bricks of this one, probes neither table again: on a 236-frame room 0.87-0.90 ms a frame where it took 1.45
+(1.11-1.46 against 1.49-1.69 in alternating runs on a busier machine).
 A lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels). Earlier
 ways, on one frame's 57,000 lookups: a sorted array searched, 3x longer at 300,000 voxels and growing with the
 scan; Open3D's ``core.HashMap``, 2-7 ms; a table of single voxels probed in vectorised numpy rounds, 2.5 ms and as
@@ -29,6 +34,9 @@ OWNERS = 4
 BRICK = 64  # voxels in a brick: 4 along each axis of the packed key (``instance.voxel_keys``)
 _LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its bits are the brick's key
 _EMPTY = -1  # keys are non-negative; no owner is -1 too
+# a brick's key plus each of these: the keys of the bricks beside it and its own (indices 4 apart along an axis)
+_NEIGHBOURS = np.array([(a << 42) + (b << 21) + c for a in (-4, 0, 4) for b in (-4, 0, 4) for c in (-4, 0, 4)])
+_MET = 10  # a frame's walk keeps the last 2^_MET bricks it met
 
 
 class VoxelOwners:
@@ -41,6 +49,9 @@ class VoxelOwners:
         self._owners, self._counts = _columns(0)
         self._bricks = 0
         self._n = 0
+        self._near_bits = bits  # the table of the bricks beside a present one (and those), 2^near_bits slots
+        self._near = np.full(1 << bits, _EMPTY, dtype=np.int64)
+        self._near_n = 0
 
     def __len__(self) -> int:
         return self._n
@@ -51,7 +62,9 @@ class VoxelOwners:
         keys = np.ascontiguousarray(keys, np.int64)
         if 2 * (self._bricks + len(keys)) > len(self._keys):
             self._grow(self._bricks + len(keys))
-        rows, self._bricks = _rows_adding(self._keys, self._blocks, self._bits, keys, self._bricks)
+        rows, added, self._bricks = _rows_adding(self._keys, self._blocks, self._bits, keys, self._bricks)
+        if len(added):
+            self._add_near(added)
         if self._bricks * BRICK >= len(self._owners):
             owners, counts_ = _columns(max(self._bricks, 2 * (len(self._owners) - 1) // BRICK))
             owners[: len(self._owners) - 1], counts_[: len(self._owners) - 1] = self._owners[:-1], self._counts[:-1]
@@ -77,8 +90,20 @@ class VoxelOwners:
         does: (place, instance) pairs, places indexing z."""
         z, rays, inverse_length, offsets, pose = (np.ascontiguousarray(a, np.float64)
                                                   for a in (z, rays, inverse_length, offsets, pose))  # fmt: skip
-        return _seen_along(self._keys, self._blocks, self._owners, self._bits, z, rays, inverse_length, offsets, pose,
-                           float(voxel))  # fmt: skip
+        skip = bool(np.abs(offsets).max(initial=0.0) <= voxel)  # each key then within a brick of the first's
+        return _seen_along(self._keys, self._blocks, self._owners, self._bits, self._near, self._near_bits, skip, z,
+                           rays, inverse_length, offsets, pose, float(voxel))  # fmt: skip
+
+    def _add_near(self, bricks: np.ndarray) -> None:
+        """New ``bricks`` (n,) and their 26 neighbours into the table of the bricks beside a present one."""
+        keys = (bricks[:, None] + _NEIGHBOURS[None, :]).ravel()
+        if 2 * (self._near_n + len(keys)) > len(self._near):
+            held = self._near[self._near != _EMPTY]
+            while 2 * (self._near_n + len(keys)) > 1 << self._near_bits:
+                self._near_bits += 1
+            self._near = np.full(1 << self._near_bits, _EMPTY, dtype=np.int64)
+            _insert(self._near, self._near_bits, held)
+        self._near_n += _insert(self._near, self._near_bits, keys)
 
     def _grow(self, n: int) -> None:
         full = self._keys != _EMPTY
@@ -174,23 +199,37 @@ def _first_held(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits:
 
 
 @numba.njit(cache=True, nogil=True)
-def _seen_along(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, z: np.ndarray,
-                rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray, pose: np.ndarray,
-                voxel: float) -> tuple:  # fmt: skip
-    """``VoxelOwners.seen_along``."""
+def _seen_along(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, near: np.ndarray,
+                near_bits: int, skip: bool, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray,
+                offsets: np.ndarray, pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
+    """``VoxelOwners.seen_along``; ``skip``: a cell whose first key's brick is not ``near`` a present one is passed
+    over (its other keys are within a brick of the first)."""
     places = np.empty(len(z) * owners.shape[1], dtype=np.int64)
     held = np.empty_like(places)
     last = np.full(len(offsets), -1, dtype=np.int64)  # the brick each offset's key fell in at the last cell
     block = np.full(len(offsets), -1, dtype=np.int64)
+    met = np.full(1 << _MET, -1, dtype=np.int64)  # bricks met, by a hash of their key: the brick, its first row
+    met_block = np.empty(1 << _MET, dtype=np.int64)  # (-1 absent) and whether it is near a present one
+    met_near = np.empty(1 << _MET, dtype=np.bool_)
+    is_near = False
     m = 0
     for i in range(len(z)):
         if not z[i] > 0:
             continue
         for r in range(len(offsets)):
             key = ray_key(rays[i, 0], rays[i, 1], z[i] + offsets[r] * inverse_length[i], pose, voxel)
-            if key & ~_LOW != last[r]:
-                last[r] = key & ~_LOW
-                block[r] = _block(table, blocks, bits, last[r])
+            brick = key & ~_LOW
+            if brick != last[r]:
+                last[r] = brick
+                h = np.int64((np.uint64(brick) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - _MET))
+                if met[h] != brick:
+                    met[h], met_block[h] = brick, _block(table, blocks, bits, brick)
+                    met_near[h] = near[_probe(near, near_bits, brick)] != _EMPTY
+                block[r] = met_block[h]
+                if r == 0:
+                    is_near = met_near[h]
+            if skip and r == 0 and not is_near:
+                break
             if block[r] < 0:
                 continue
             before = m
@@ -202,8 +241,11 @@ def _seen_along(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits:
 
 @numba.njit(cache=True, nogil=True)
 def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, bricks: int) -> tuple:
-    """(n,) int64 row of each key, its brick added where absent (the table has room); and the bricks now."""
+    """(n,) int64 row of each key, its brick added where absent (the table has room); the bricks added ((a,) int64
+    keys); and the bricks now."""
     rows = np.empty(len(keys), dtype=np.int64)
+    added = np.empty(len(keys), dtype=np.int64)
+    a = 0
     last, block = -1, -1
     for i in range(len(keys)):
         brick = keys[i] & ~_LOW
@@ -213,9 +255,11 @@ def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndar
             if table[slot] == _EMPTY:
                 table[slot], blocks[slot] = brick, bricks * BRICK
                 bricks += 1
+                added[a] = brick
+                a += 1
             block = blocks[slot]
         rows[i] = block + _local(keys[i])
-    return rows, bricks
+    return rows, added[:a].copy(), bricks
 
 
 @numba.njit(cache=True, nogil=True)
@@ -250,3 +294,15 @@ def _place(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, r
         slot = _probe(table, bits, keys[i])  # absent: the empty slot its probe ends at
         table[slot] = keys[i]
         blocks[slot] = rows[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def _insert(table: np.ndarray, bits: int, keys: np.ndarray) -> int:
+    """Put ``keys`` (n,) into a table of keys alone (it has room) where absent; returns how many were."""
+    added = 0
+    for i in range(len(keys)):
+        slot = _probe(table, bits, keys[i])
+        if table[slot] == _EMPTY:
+            table[slot] = keys[i]
+            added += 1
+    return added
