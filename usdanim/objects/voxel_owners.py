@@ -36,7 +36,7 @@ _LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its 
 _EMPTY = -1  # keys are non-negative; no owner is -1 too
 # a brick's key plus each of these: the keys of the bricks beside it and its own (indices 4 apart along an axis)
 _NEIGHBOURS = np.array([(a << 42) + (b << 21) + c for a in (-4, 0, 4) for b in (-4, 0, 4) for c in (-4, 0, 4)])
-_MET = 10  # a frame's walk keeps the last 2^_MET bricks it met
+_MET = 10  # a frame's walk keeps the bricks it meets in 2^_MET slots, by a hash (a newer one takes its slot)
 
 
 class VoxelOwners:
