@@ -29,6 +29,11 @@ TURNS = np.radians(np.arange(0.0, 360.0, 5.0))  # coarse turns tried; the fine t
 DISTINCT = np.radians(20)  # coarse placements whose turns differ by this much are refined each
 CANDIDATES = 4  # distinct coarse placements refined
 ITERATIONS = 20  # of the refinement (point-to-point ICP, a turn about +Y and a shift)
+# rad and m: a refinement step turning and moving less than this ends it. At 1e-5 most refinements crawled on at
+# 0.1 mm a step to their 20th (1,278 steps on the 236-frame room's twins; 846 at this): the proxies 3.62 -> 3.30 s on
+# two threads, every proxy harness IoU the same to 1e-4. Looser, a placement slid back along a chair's back stops
+# short (``test_proxies``: 4.7 mm off at 1e-5, 5.4 at this, 12 at 1e-3)
+TOLERANCE = 3e-4
 REACH = 0.05  # m: pairs farther apart than this are left out of a refinement step
 JOG = 0.05  # m: how far ``unstuck`` moves a refined placement each way to try it again
 JOGS = [np.array(d) for d in ([JOG, 0.0, 0.0], [-JOG, 0.0, 0.0], [0.0, 0.0, JOG], [0.0, 0.0, -JOG])]
@@ -171,7 +176,7 @@ def refine(source: np.ndarray, source_normals: np.ndarray, target: np.ndarray, t
         return turn, ca, cb - ca
 
     turn, shift = _iterate(source, source_normals, target, target_normals, grid, turn, shift, REACH, ITERATIONS,
-                           step, 1e-5)  # fmt: skip
+                           step, TOLERANCE)  # fmt: skip
     return _placement(source, source_normals, grid, turn, shift)
 
 
