@@ -99,8 +99,7 @@ class VoxelOwners:
         keys = (bricks[:, None] + _NEIGHBOURS[None, :]).ravel()
         if 2 * (self._near_n + len(keys)) > len(self._near):
             held = self._near[self._near != _EMPTY]
-            while 2 * (self._near_n + len(keys)) > 1 << self._near_bits:
-                self._near_bits += 1
+            self._near_bits = _half_full(self._near_n + len(keys), self._near_bits)
             self._near = np.full(1 << self._near_bits, _EMPTY, dtype=np.int64)
             _insert(self._near, self._near_bits, held)
         self._near_n += _insert(self._near, self._near_bits, keys)
@@ -108,11 +107,17 @@ class VoxelOwners:
     def _grow(self, n: int) -> None:
         full = self._keys != _EMPTY
         keys, blocks = self._keys[full], self._blocks[full]
-        while 2 * n > 1 << self._bits:
-            self._bits += 1
+        self._bits = _half_full(n, self._bits)
         self._keys = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
         self._blocks = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
         _place(self._keys, self._blocks, self._bits, keys, blocks)
+
+
+def _half_full(n: int, bits: int) -> int:
+    """The fewest bits, ``bits`` or more, of a table of 2^bits slots that ``n`` keys fill at most half."""
+    while 2 * n > 1 << bits:
+        bits += 1
+    return bits
 
 
 def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray]:
