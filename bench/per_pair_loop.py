@@ -33,15 +33,15 @@ def _find_assignment(masks: list[np.ndarray], projected: list[tuple[np.ndarray, 
     """The report's ``find_assignment``, as its text says it (its code's check for two detections wanting one
     instance sums the wrong axis and never fires): detection -> instance for the matched detections. projected:
     each instance's mask and how many of its points fell in the image."""
+    match: dict[int, int] = {}
+    if not projected:
+        return match
     share = np.zeros((len(masks), len(projected)))
     for j, (p, observed) in enumerate(projected):
         if observed < min_observed or not p.any():
             continue
         for i, m in enumerate(masks):
             share[i, j] = np.logical_and(m, p).sum() / p.sum()
-    match: dict[int, int] = {}
-    if not projected:
-        return match
     best = share.argmax(axis=1)
     for i in np.argsort(-share[np.arange(len(masks)), best], kind="stable"):  # the highest share keeps it
         if share[i, best[i]] > min_share and best[i] not in match.values():
