@@ -66,7 +66,7 @@ def test_an_instance_is_seen_over_its_whole_footprint_and_not_behind_what_hides_
     hidden = on_board & (x < 0)  # the board's left half behind a box 30 cm nearer
     depth = np.where(on_board, distance, 0.0).astype(np.float32)
     depth[hidden] = distance - 0.3
-    cells, instances = imap._visible_instances(depth, np.eye(4))
+    cells, instances = imap._visible_instances(depth[:: imap.pixel_step, :: imap.pixel_step], np.eye(4))
     seen = np.zeros(120 * 160, dtype=bool)
     seen[cells[instances == 0]] = True
     seen = seen.reshape(120, 160)
@@ -137,21 +137,22 @@ def test_a_frames_cells_see_the_owners_of_the_first_voxel_held_along_their_ray()
     pose[:3, :3] = [[np.cos(0.4), 0, np.sin(0.4)], [0, 1, 0], [-np.sin(0.4), 0, np.cos(0.4)]]
     pose[:3, 3] = [1.3, 0.8, -2.1]
     owners = VoxelOwners(bits=4)
-    for instance in range(12):  # patches of the surface seen, some a voxel nearer or farther
-        centre = rng.uniform(-0.4, 0.4, 2)
+    offsets = np.array([0.0, -0.02, 0.02])
+    seen = np.flatnonzero(z > 0)
+    along = z[seen][None] + offsets[:, None] * inverse_length[seen][None]
+    for instance in range(24):  # patches of the surface seen, some a voxel nearer or farther; each frame's look-up
+        centre = rng.uniform(-0.4, 0.4, 2)  # after more of them, some seen again, some displacing others
         near = np.linalg.norm(rays - centre, axis=1) < rng.uniform(0.05, 0.25)
         depth = z[near] + rng.choice([-0.02, 0.0, 0.0, 0.02])
         cam = np.column_stack([rays[near] * depth[:, None], depth])
         keys = np.unique(voxel_keys(cam @ pose[:3, :3].T + pose[:3, 3], 0.02))
-        owners.update(keys, rng.integers(1, 6, len(keys)), instance)
-    offsets = np.array([0.0, -0.02, 0.02])
-    seen = np.flatnonzero(z > 0)
-    along = z[seen][None] + offsets[:, None] * inverse_length[seen][None]
-    place, held = owners.first_held(ray_voxel_keys(rays[seen], along, pose, 0.02))
-    cells, instances = owners.seen_along(z, rays, inverse_length, offsets, pose, 0.02)
-    assert cells.tolist() == seen[place].tolist() and instances.tolist() == held.tolist()
-    assert 1_000 < len(set(cells.tolist())) < len(seen) and len(set(instances.tolist())) == 12
+        owners.update(keys, rng.integers(1, 6, len(keys)), instance % 14)
+        place, held = owners.first_held(ray_voxel_keys(rays[seen], along, pose, 0.02))
+        cells, instances = owners.seen_along(z, rays, inverse_length, offsets, pose, 0.02)
+        assert cells.tolist() == seen[place].tolist() and instances.tolist() == held.tolist()
+    assert 1_000 < len(set(cells.tolist())) < len(seen) and len(set(instances.tolist())) == 14
     assert (np.bincount(cells) > 1).any()  # cells where instances overlap
+    assert (np.bincount(cells) == 4).any()  # and where four do, the most a voxel keeps
 
 
 def test_voxel_keys_of_depth_pixels_are_those_of_their_points():

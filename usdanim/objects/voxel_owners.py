@@ -12,6 +12,13 @@ other two voxels are not looked up (half a frame's cells, on the walls and floor
 bricks it meets in 1,024 slots by a hash of their key, both answers with each, so that the next row of cells, in
 the bricks of this one, probes neither table again: on a 236-frame room 0.87-0.90 ms a frame where it took 1.45
 (1.11-1.46 against 1.49-1.69 in alternating runs on a busier machine).
+In the build the TSDF streams tens of MB between two frames, so each frame's walk finds little in the cache, and
+it reads as few places as it can: the table of the bricks beside a present one also gives a present brick's
+number (its key and number in one cache line: one probe answers both), and each brick keeps which of its voxels
+are held (a bit each) and the owners' row its held voxels share where they all have the same (a brick once mixed
+stays so). A voxel's own row (16 B of 11 MB on a 236-frame room) is read only in a mixed brick: 2,100 of a
+frame's 11,300 look-ups there, where every one was; the walk over 236 frames in the build took 0.36-0.45 s where
+it took 0.61-0.70.
 A lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels). Earlier
 ways, on one frame's 57,000 lookups: a sorted array searched, 3x longer at 300,000 voxels and growing with the
 scan; Open3D's ``core.HashMap``, 2-7 ms; a table of single voxels probed in vectorised numpy rounds, 2.5 ms and as
@@ -34,6 +41,7 @@ OWNERS = 4
 BRICK = 64  # voxels in a brick: 4 along each axis of the packed key (``instance.voxel_keys``)
 _LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its bits are the brick's key
 _EMPTY = -1  # keys are non-negative; no owner is -1 too
+_MIXED = -2  # a brick's held voxels have different owners
 # a brick's key plus each of these: the keys of the bricks beside it and its own (indices 4 apart along an axis)
 _NEIGHBOURS = np.array([(a << 42) + (b << 21) + c for a in (-4, 0, 4) for b in (-4, 0, 4) for c in (-4, 0, 4)])
 _MET = 10  # a frame's walk keeps the bricks it meets in 2^_MET slots, by a hash (a newer one takes its slot)
@@ -46,11 +54,11 @@ class VoxelOwners:
         self._bits = bits  # the brick table has 2^bits slots
         self._keys = np.full(1 << bits, _EMPTY, dtype=np.int64)  # brick key per slot
         self._blocks = np.full(1 << bits, _EMPTY, dtype=np.int64)  # its first row in the owners' columns
-        self._owners, self._counts = _columns(0)
+        self._owners, self._counts, self._held, self._shared = _columns(0)
         self._bricks = 0
         self._n = 0
         self._near_bits = bits  # the table of the bricks beside a present one (and those), 2^near_bits slots
-        self._near = np.full(1 << bits, _EMPTY, dtype=np.int64)
+        self._near = np.full((1 << bits, 2), _EMPTY, dtype=np.int64)  # brick key, its number (-1 absent)
         self._near_n = 0
 
     def __len__(self) -> int:
@@ -62,14 +70,18 @@ class VoxelOwners:
         keys = np.ascontiguousarray(keys, np.int64)
         if 2 * (self._bricks + len(keys)) > len(self._keys):
             self._grow(self._bricks + len(keys))
+        first = self._bricks
         rows, added, self._bricks = _rows_adding(self._keys, self._blocks, self._bits, keys, self._bricks)
         if len(added):
-            self._add_near(added)
-        if self._bricks * BRICK >= len(self._owners):
-            owners, counts_ = _columns(max(self._bricks, 2 * (len(self._owners) - 1) // BRICK))
-            owners[: len(self._owners) - 1], counts_[: len(self._owners) - 1] = self._owners[:-1], self._counts[:-1]
-            self._owners, self._counts = owners, counts_
-        self._n += _update(self._owners, self._counts, rows, np.ascontiguousarray(counts, np.int32), owner)
+            self._add_near(added, np.arange(first, self._bricks))
+        if self._bricks > len(self._held):
+            grown = _columns(max(self._bricks, 2 * len(self._held)))
+            kept = len(self._owners) - 1  # the always empty last row stays last
+            grown[0][:kept], grown[1][:kept] = self._owners[:-1], self._counts[:-1]
+            grown[2][: len(self._held)], grown[3][: len(self._held)] = self._held, self._shared
+            self._owners, self._counts, self._held, self._shared = grown
+        self._n += _update(self._owners, self._counts, self._held, self._shared, rows,
+                           np.ascontiguousarray(counts, np.int32), owner)  # fmt: skip
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
         """(n, OWNERS) int32: the instances holding each query key, -1 in the columns of none."""
@@ -91,18 +103,20 @@ class VoxelOwners:
         z, rays, inverse_length, offsets, pose = (np.ascontiguousarray(a, np.float64)
                                                   for a in (z, rays, inverse_length, offsets, pose))  # fmt: skip
         skip = bool(np.abs(offsets).max(initial=0.0) <= voxel)  # each key then within a brick of the first's
-        return _seen_along(self._keys, self._blocks, self._owners, self._bits, self._near, self._near_bits, skip, z,
-                           rays, inverse_length, offsets, pose, float(voxel))  # fmt: skip
+        return _seen_along(self._owners, self._held, self._shared, self._near, self._near_bits, skip, z, rays,
+                           inverse_length, offsets, pose, float(voxel))  # fmt: skip
 
-    def _add_near(self, bricks: np.ndarray) -> None:
-        """New ``bricks`` (n,) and their 26 neighbours into the table of the bricks beside a present one."""
+    def _add_near(self, bricks: np.ndarray, numbers: np.ndarray) -> None:
+        """New ``bricks`` (n,) keys, with their ``numbers`` (n,), and their 26 neighbours into the table of the
+        bricks beside a present one."""
         keys = (bricks[:, None] + _NEIGHBOURS[None, :]).ravel()
         if 2 * (self._near_n + len(keys)) > len(self._near):
-            held = self._near[self._near != _EMPTY]
+            held = self._near[self._near[:, 0] != _EMPTY]
             self._near_bits = _half_full(self._near_n + len(keys), self._near_bits)
-            self._near = np.full(1 << self._near_bits, _EMPTY, dtype=np.int64)
-            _insert(self._near, self._near_bits, held)
-        self._near_n += _insert(self._near, self._near_bits, keys)
+            self._near = np.full((1 << self._near_bits, 2), _EMPTY, dtype=np.int64)
+            _insert(self._near, self._near_bits, held[:, 0], held[:, 1])
+        self._near_n += _insert(self._near, self._near_bits, keys, np.full(len(keys), _EMPTY, dtype=np.int64))
+        _insert(self._near, self._near_bits, bricks, numbers)
 
     def _grow(self, n: int) -> None:
         full = self._keys != _EMPTY
@@ -120,10 +134,13 @@ def _half_full(n: int, bits: int) -> int:
     return bits
 
 
-def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray]:
-    """(owners, counts), (bricks * BRICK + 1, OWNERS) int32 each: one row per voxel and an empty last row."""
+def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Room for ``bricks``: (owners, counts), (bricks * BRICK + 1, OWNERS) int32 each, one row per voxel and an
+    empty last row; per brick, (bricks,) uint64 which of its voxels are held (bit ``_local``), and (bricks, OWNERS)
+    int32 the owners' row that all its held voxels share, ``_MIXED`` in column 0 where they differ."""
     rows = bricks * BRICK + 1
-    return np.full((rows, OWNERS), _EMPTY, dtype=np.int32), np.zeros((rows, OWNERS), np.int32)
+    return (np.full((rows, OWNERS), _EMPTY, dtype=np.int32), np.zeros((rows, OWNERS), np.int32),
+            np.zeros(bricks, dtype=np.uint64), np.full((bricks, OWNERS), _EMPTY, dtype=np.int32))  # fmt: skip
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -142,6 +159,22 @@ def _probe(table: np.ndarray, bits: int, key: int) -> int:
     mask = (1 << bits) - 1
     slot = _home(key, bits)
     while table[slot] != _EMPTY and table[slot] != key:
+        slot = (slot + 1) & mask
+    return slot
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _met_slot(brick: int) -> int:
+    """A brick's slot among the 2^_MET that a pass keeps the bricks it met in (Fibonacci hashing)."""
+    return np.int64((np.uint64(brick) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - _MET))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _probe_pairs(table: np.ndarray, bits: int, key: int) -> int:
+    """``_probe`` of a (2^bits, 2) table of (key, value) rows, each row's key and value in one cache line."""
+    mask = (1 << bits) - 1
+    slot = _home(key, bits)
+    while table[slot, 0] != _EMPTY and table[slot, 0] != key:
         slot = (slot + 1) & mask
     return slot
 
@@ -204,17 +237,17 @@ def _first_held(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits:
 
 
 @numba.njit(cache=True, nogil=True)
-def _seen_along(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, near: np.ndarray,
-                near_bits: int, skip: bool, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray,
-                offsets: np.ndarray, pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
+def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: np.ndarray, near_bits: int,
+                skip: bool, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray,
+                pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
     """``VoxelOwners.seen_along``; ``skip``: a cell whose first key's brick is not ``near`` a present one is passed
     over (its other keys are within a brick of the first)."""
     places = np.empty(len(z) * owners.shape[1], dtype=np.int64)
-    held = np.empty_like(places)
+    found = np.empty_like(places)
     last = np.full(len(offsets), -1, dtype=np.int64)  # the brick each offset's key fell in at the last cell
-    block = np.full(len(offsets), -1, dtype=np.int64)
-    met = np.full(1 << _MET, -1, dtype=np.int64)  # bricks met, by a hash of their key: the brick, its first row
-    met_block = np.empty(1 << _MET, dtype=np.int64)  # (-1 absent) and whether it is near a present one
+    number = np.full(len(offsets), -1, dtype=np.int64)  # and that brick's number, -1 absent
+    met = np.full(1 << _MET, -1, dtype=np.int64)  # bricks met, by a hash of their key: the brick, its number
+    met_number = np.empty(1 << _MET, dtype=np.int64)  # (-1 absent) and whether it is near a present one
     met_near = np.empty(1 << _MET, dtype=np.bool_)
     is_near = False
     m = 0
@@ -226,22 +259,25 @@ def _seen_along(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits:
             brick = key & ~_LOW
             if brick != last[r]:
                 last[r] = brick
-                h = np.int64((np.uint64(brick) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - _MET))
-                if met[h] != brick:
-                    met[h], met_block[h] = brick, _block(table, blocks, bits, brick)
-                    met_near[h] = near[_probe(near, near_bits, brick)] != _EMPTY
-                block[r] = met_block[h]
+                h = _met_slot(brick)
+                if met[h] != brick:  # a present brick is near itself: one probe answers both
+                    slot = _probe_pairs(near, near_bits, brick)
+                    met[h], met_number[h], met_near[h] = brick, near[slot, 1], near[slot, 0] != _EMPTY
+                number[r] = met_number[h]
                 if r == 0:
                     is_near = met_near[h]
             if skip and r == 0 and not is_near:
                 break
-            if block[r] < 0:
+            b = number[r]
+            local = _local(key)
+            if b < 0 or not (held[b] >> np.uint64(local)) & np.uint64(1):
                 continue
-            before = m
-            m = _emit(owners, block[r] + _local(key), i, places, held, m)
-            if m > before:
-                break
-    return places[:m], held[:m]
+            if shared[b, 0] != _MIXED:  # the brick's row, not the voxel's, which is seldom in the cache
+                m = _emit(shared, b, i, places, found, m)
+            else:
+                m = _emit(owners, b * BRICK + local, i, places, found, m)
+            break
+    return places[:m], found[:m]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -268,8 +304,10 @@ def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndar
 
 
 @numba.njit(cache=True, nogil=True)
-def _update(owners: np.ndarray, known: np.ndarray, rows: np.ndarray, counts: np.ndarray, owner: int) -> int:
-    """``VoxelOwners.update`` at each key's row; returns how many keys were new."""
+def _update(owners: np.ndarray, known: np.ndarray, held: np.ndarray, shared: np.ndarray, rows: np.ndarray,
+            counts: np.ndarray, owner: int) -> int:  # fmt: skip
+    """``VoxelOwners.update`` at each key's row, and the ``held`` and ``shared`` of the bricks whose owners
+    changed; returns how many keys were new."""
     new = 0
     for i in range(len(rows)):
         row = rows[i]
@@ -287,9 +325,27 @@ def _update(owners: np.ndarray, known: np.ndarray, rows: np.ndarray, counts: np.
                     column, least = c, score
             if owners[row, column] != _EMPTY and counts[i] <= known[row, column]:
                 continue
-        owners[row, column] = owner
+        if owners[row, column] != owner:
+            owners[row, column] = owner
+            _share(owners, row, held, shared)
         known[row, column] = counts[i]
     return new
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _share(owners: np.ndarray, row: int, held: np.ndarray, shared: np.ndarray) -> None:
+    """After voxel ``row``'s owners changed: its brick's ``held`` bit, and its ``shared`` row, the voxel's own
+    where it is the brick's first, ``_MIXED`` where it now differs (a mixed brick stays so: its voxels' rows are
+    read instead, as they would be where it was never shared)."""
+    brick, bit = row // BRICK, np.uint64(1) << np.uint64(row % BRICK)
+    if held[brick] | bit == bit:  # no other voxel of the brick is held
+        shared[brick] = owners[row]
+    elif shared[brick, 0] != _MIXED:
+        for c in range(owners.shape[1]):
+            if owners[row, c] != shared[brick, c]:
+                shared[brick, 0] = _MIXED
+                break
+    held[brick] |= bit
 
 
 @numba.njit(cache=True, nogil=True)
@@ -302,12 +358,15 @@ def _place(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, r
 
 
 @numba.njit(cache=True, nogil=True)
-def _insert(table: np.ndarray, bits: int, keys: np.ndarray) -> int:
-    """Put ``keys`` (n,) into a table of keys alone (it has room) where absent; returns how many were."""
+def _insert(table: np.ndarray, bits: int, keys: np.ndarray, values: np.ndarray) -> int:
+    """Put ``keys`` (n,) with ``values`` (n,) into a (2^bits, 2) table of (key, value) (it has room) where absent,
+    and their value where they are present and it is not -1; returns how many keys were absent."""
     added = 0
     for i in range(len(keys)):
-        slot = _probe(table, bits, keys[i])
-        if table[slot] == _EMPTY:
-            table[slot] = keys[i]
+        slot = _probe_pairs(table, bits, keys[i])
+        if table[slot, 0] == _EMPTY:
+            table[slot, 0] = keys[i]
             added += 1
+        if values[i] != _EMPTY:
+            table[slot, 1] = values[i]
     return added
