@@ -104,6 +104,7 @@ def instances_per_pair(scan_dir: Path, voxel: float, max_frames: int) -> tuple[f
     start = time.perf_counter()
     ours = InstanceMap(K, (h, w), InstanceOptions(voxel))
     for frame in frames:
-        ours.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color_file)
+        ours.integrate(frame.index, frame.depth_raw, frame.pose, frame.detections, frame.K_color_file,
+                       frame.depth_scale)  # fmt: skip
     ours.finish()
     return per_pair, time.perf_counter() - start, len(frames)

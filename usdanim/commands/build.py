@@ -170,7 +170,8 @@ def _fuse(scan: ScanFolder, options: BuildOptions) -> _Fused:
             t = time.perf_counter()
             if fused.instances is None:
                 fused.instances = InstanceMap(scan.K_depth, frame.depth_raw.shape, InstanceOptions(options.voxel_size))
-            fused.instances.integrate(frame.index, frame.depth, frame.pose, frame.detections, frame.K_color_file)
+            fused.instances.integrate(frame.index, frame.depth_raw, frame.pose, frame.detections, frame.K_color_file,
+                                      frame.depth_scale)  # fmt: skip
             fused.instance_seconds += time.perf_counter() - t
     if not fused.poses:
         raise InputError(scan.root, f"no valid frame ({scan.skipped.summary()})")

@@ -83,8 +83,8 @@ class InstanceMap:
 
     # ---- per frame -------------------------------------------------------------------------------------------
     def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[list[int], np.ndarray]:
-        """The kept detections after filtering and NMS (indices into ``dets.detections``), and (h/p, w/p) per depth
-        pixel of the ``pixel_step`` grid the index into that list of the detection there (-1 none)."""
+        """The kept detections after filtering and NMS (indices into ``dets.detections``), and (h/p, w/p) int16 per
+        depth pixel of the ``pixel_step`` grid the index into that list of the detection there (-1 none)."""
         o = self.options
         mask = dets.mask
         hc, wc = mask.shape
@@ -120,13 +120,13 @@ class InstanceMap:
                 continue
             survivors.append(k)
         place = {k: i for i, k in enumerate(survivors)}
-        lut = np.full(256, -1, dtype=np.int64)  # mask value -> its survivor's place
+        lut = np.full(256, -1, dtype=np.int16)  # mask value -> its survivor's place (at most 255)
         for k in kept:
             lut[dets.detections[k].value] = place[goes_to.get(k, k)]
         return survivors, _looked_up(mask.ravel(), self._depth_to_colour(K_color, hc, wc), lut)
 
     def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> np.ndarray:
-        """(h/p, w/p) int64: the flat colour pixel of each depth pixel of the ``pixel_step`` grid, -1 where it falls
+        """(h/p, w/p) int32: the flat colour pixel of each depth pixel of the ``pixel_step`` grid, -1 where it falls
         outside the colour image (the cameras share the pose; only intrinsics differ). Kept for the next frame with
         the same camera."""
         key = (K_color.tobytes(), hc, wc)
@@ -134,11 +134,12 @@ class InstanceMap:
             uu = np.round(K_color[0, 0] * self._rays[..., 0] + K_color[0, 2]).astype(np.int64)
             vv = np.round(K_color[1, 1] * self._rays[..., 1] + K_color[1, 2]).astype(np.int64)
             inside = (uu >= 0) & (uu < wc) & (vv >= 0) & (vv < hc)
-            self._colour_map = (key, np.where(inside, vv * wc + uu, -1))
+            self._colour_map = (key, np.where(inside, vv * wc + uu, -1).astype(np.int32))
         return self._colour_map[1]
 
     def _visible_instances(self, depth: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The instances seen at the cells of the (h/s, w/s) grid: (cells, instances), (m,) pairs, flat row-major
+        """The instances seen at the cells of the (h/s, w/s) grid, from ``depth`` (h/p, w/p) float32 metres at the
+        ``pixel_step`` grid (0 none) and ``pose``: (cells, instances), (m,) pairs, flat row-major
         cell indices. At each cell with a depth, every instance holding the voxel of the surface the sensor saw
         there; failing that the voxel one in front of it, then one behind (sensor noise; the voxel another view
         put the same surface into). The sensor's depth is the z-buffer, and the cost is a few lookups per cell
@@ -148,25 +149,27 @@ class InstanceMap:
         if not len(self.owners):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         offsets = np.array([0.0, -o.voxel_size, o.voxel_size])  # along the ray, in this order of preference
-        z = depth[::s, ::s].astype(np.float64).ravel()
+        q = s // self.pixel_step
+        z = depth[::q, ::q].astype(np.float64).ravel()
         return self.owners.seen_along(z, *self._grid_rays, offsets, pose, o.voxel_size)
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
-                  K_color: np.ndarray) -> None:  # fmt: skip
-        """One frame: depth (h, w) float32 metres (0 none), pose camera-to-world, detections, colour K."""
+                  K_color: np.ndarray, depth_scale: float = 1.0) -> None:  # fmt: skip
+        """One frame: depth (h, w) in 1/``depth_scale`` metres, 0 none (float32 metres, or the sensor's uint16 and
+        its scale), pose camera-to-world, detections, colour K."""
         o = self.options
         self.frames += 1
         kept, det_ids = self._masks_at_depth(dets, K_color)
         if not kept:
             return
+        p = self.pixel_step  # all that is read of the depth: float32 metres as ``Frame.depth`` has them
+        depth = depth[::p, ::p].astype(np.float32) / np.float32(depth_scale)
         seen = self._visible_instances(depth, pose)
-        s = o.grid_step
-        q = s // self.pixel_step
-        det_grid = np.where(depth[::s, ::s] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
+        q = o.grid_step // p
+        det_grid = np.where(depth[::q, ::q] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
         iou = iou_with_overlaps(det_grid, *seen, len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
-        p = self.pixel_step
-        keys_all, bounds = _detection_keys(det_ids, depth, p, self._rays, len(kept), o.depth_gap,
+        keys_all, bounds = _detection_keys(det_ids, depth, self._rays, len(kept), o.depth_gap,
                                            np.ascontiguousarray(pose, np.float64), o.voxel_size)  # fmt: skip
         for i, k in enumerate(kept):
             keys = keys_all[bounds[i] : bounds[i + 1]]
@@ -210,25 +213,25 @@ class InstanceMap:
 
 
 @numba.njit(cache=True, nogil=True)
-def _detection_keys(ids: np.ndarray, depth: np.ndarray, p: int, rays: np.ndarray, n_det: int, gap: float,
-                    pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
-    """Each detection's voxel keys: of the pixels of the ``p`` grid, ``ids`` (h/p, w/p) its index (-1 none), with a
+def _detection_keys(ids: np.ndarray, depth: np.ndarray, rays: np.ndarray, n_det: int, gap: float, pose: np.ndarray,
+                    voxel: float) -> tuple:  # fmt: skip
+    """Each detection's voxel keys: of the pixels of a grid, ``ids`` (h, w) int16 its index (-1 none), with a
     depth in ``depth`` (h, w) float32 metres (0 none) in its largest run (``_largest_depth_clusters``), brought to
-    the world along ``rays`` (h/p, w/p, 2) by ``pose``: (keys (n,) int64 by detection, in image order within one;
+    the world along ``rays`` (h, w, 2) by ``pose``: (keys (n,) int64 by detection, in image order within one;
     (n_det + 1,) bounds of each detection's)."""
     rows, cols = ids.shape
     n = 0
     for v in range(rows):
         for u in range(cols):
-            n += ids[v, u] >= 0 and depth[v * p, u * p] > 0
+            n += ids[v, u] >= 0 and depth[v, u] > 0
     pixels = np.empty(n, dtype=np.int64)
     det = np.empty(n, dtype=np.int64)
     z = np.empty(n)
     n = 0
     for v in range(rows):
         for u in range(cols):
-            if ids[v, u] >= 0 and depth[v * p, u * p] > 0:
-                pixels[n], det[n], z[n] = v * cols + u, ids[v, u], depth[v * p, u * p]
+            if ids[v, u] >= 0 and depth[v, u] > 0:
+                pixels[n], det[n], z[n] = v * cols + u, ids[v, u], depth[v, u]
                 n += 1
     keep = _largest_runs(det, z, gap)
     keys = np.empty(len(keep), dtype=np.int64)
@@ -309,8 +312,9 @@ def _largest_runs(det: np.ndarray, z: np.ndarray, gap: float) -> np.ndarray:
 
 @numba.njit(cache=True, nogil=True)
 def _looked_up(mask: np.ndarray, pixel: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """(h, w) int64 ``lut[mask[pixel]]`` of a flat uint8 ``mask`` at (h, w) int64 ``pixel`` (-1 where it is -1)."""
-    out = np.empty(pixel.shape, dtype=np.int64)
+    """(h, w) ``lut[mask[pixel]]`` of a flat uint8 ``mask`` at (h, w) int32 ``pixel`` (-1 where it is -1), of
+    ``lut``'s (256,) type: narrow, so that the frame's later passes over it read less."""
+    out = np.empty(pixel.shape, dtype=lut.dtype)
     for v in range(pixel.shape[0]):
         for u in range(pixel.shape[1]):
             out[v, u] = lut[mask[pixel[v, u]]] if pixel[v, u] >= 0 else -1
