@@ -54,7 +54,7 @@ class VoxelOwners:
         self._bits = bits  # the brick table has 2^bits slots
         self._keys = np.full(1 << bits, _EMPTY, dtype=np.int64)  # brick key per slot
         self._blocks = np.full(1 << bits, _EMPTY, dtype=np.int64)  # its first row in the owners' columns
-        self._owners, self._counts, self._held, self._shared = _columns(0)
+        self._rows, self._held, self._shared = _columns(0)
         self._bricks = 0
         self._n = 0
         self._near_bits = bits  # the table of the bricks beside a present one (and those), 2^near_bits slots
@@ -76,23 +76,21 @@ class VoxelOwners:
             self._add_near(added, np.arange(first, self._bricks))
         if self._bricks > len(self._held):
             grown = _columns(max(self._bricks, 2 * len(self._held)))
-            kept = len(self._owners) - 1  # the always empty last row stays last
-            grown[0][:kept], grown[1][:kept] = self._owners[:-1], self._counts[:-1]
-            grown[2][: len(self._held)], grown[3][: len(self._held)] = self._held, self._shared
-            self._owners, self._counts, self._held, self._shared = grown
-        self._n += _update(self._owners, self._counts, self._held, self._shared, rows,
-                           np.ascontiguousarray(counts, np.int32), owner)  # fmt: skip
+            grown[0][: len(self._rows) - 1] = self._rows[:-1]  # the always empty last row stays last
+            grown[1][: len(self._held)], grown[2][: len(self._held)] = self._held, self._shared
+            self._rows, self._held, self._shared = grown
+        self._n += _update(self._rows, self._held, self._shared, rows, np.ascontiguousarray(counts, np.int32), owner)
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
         """(n, OWNERS) int32: the instances holding each query key, -1 in the columns of none."""
         rows = _find(self._keys, self._blocks, self._bits, np.ascontiguousarray(queries, np.int64))
-        return self._owners[rows]  # an absent key's row -1 is the last row, always empty
+        return self._rows[rows, :OWNERS]  # an absent key's row -1 is the last row, always empty
 
     def first_held(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For (r, n) query keys, n places with r keys each in order of preference: the owners of each place's
         first key that has any, as (place, instance) pairs ((m,) int64 each, by place, then column)."""
         queries = np.ascontiguousarray(queries, np.int64)
-        return _first_held(self._keys, self._blocks, self._owners, self._bits, queries)
+        return _first_held(self._keys, self._blocks, self._rows, self._bits, queries)
 
     def seen_along(self, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray,
                    pose: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -103,7 +101,7 @@ class VoxelOwners:
         z, rays, inverse_length, offsets, pose = (np.ascontiguousarray(a, np.float64)
                                                   for a in (z, rays, inverse_length, offsets, pose))  # fmt: skip
         skip = bool(np.abs(offsets).max(initial=0.0) <= voxel)  # each key then within a brick of the first's
-        return _seen_along(self._owners, self._held, self._shared, self._near, self._near_bits, skip, z, rays,
+        return _seen_along(self._rows, self._held, self._shared, self._near, self._near_bits, skip, z, rays,
                            inverse_length, offsets, pose, float(voxel))  # fmt: skip
 
     def _add_near(self, bricks: np.ndarray, numbers: np.ndarray) -> None:
@@ -134,13 +132,14 @@ def _half_full(n: int, bits: int) -> int:
     return bits
 
 
-def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Room for ``bricks``: (owners, counts), (bricks * BRICK + 1, OWNERS) int32 each, one row per voxel and an
-    empty last row; per brick, (bricks,) uint64 which of its voxels are held (bit ``_local``), and (bricks, OWNERS)
-    int32 the owners' row that all its held voxels share, ``_MIXED`` in column 0 where they differ."""
-    rows = bricks * BRICK + 1
-    return (np.full((rows, OWNERS), _EMPTY, dtype=np.int32), np.zeros((rows, OWNERS), np.int32),
-            np.zeros(bricks, dtype=np.uint64), np.full((bricks, OWNERS), _EMPTY, dtype=np.int32))  # fmt: skip
+def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Room for ``bricks``: (bricks * BRICK + 1, 2 * OWNERS) int32, a row per voxel (and an empty last row) of its
+    owners, then how many of each one's detections saw it (one cache line holds both for two voxels); per brick,
+    (bricks,) uint64 which of its voxels are held (bit ``_local``), and (bricks, OWNERS) int32 the owners that all
+    its held voxels share, ``_MIXED`` in column 0 where they differ."""
+    rows = np.zeros((bricks * BRICK + 1, 2 * OWNERS), dtype=np.int32)
+    rows[:, :OWNERS] = _EMPTY
+    return rows, np.zeros(bricks, dtype=np.uint64), np.full((bricks, OWNERS), _EMPTY, dtype=np.int32)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -205,9 +204,9 @@ def _find(table: np.ndarray, blocks: np.ndarray, bits: int, queries: np.ndarray)
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _emit(owners: np.ndarray, row: int, place: int, places: np.ndarray, held: np.ndarray, m: int) -> int:
-    """Append the owners of ``row`` as (place, owner) pairs at ``m``; returns the new ``m``, unchanged where the
-    voxel has none (owners fill their columns in order)."""
-    for c in range(owners.shape[1]):
+    """Append the owners of ``row`` (its first ``OWNERS`` columns) as (place, owner) pairs at ``m``; returns the new
+    ``m``, unchanged where the voxel has none (owners fill their columns in order)."""
+    for c in range(OWNERS):
         if owners[row, c] == _EMPTY:
             break
         places[m], held[m] = place, owners[row, c]
@@ -218,7 +217,7 @@ def _emit(owners: np.ndarray, row: int, place: int, places: np.ndarray, held: np
 @numba.njit(cache=True, nogil=True)
 def _first_held(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
     """``VoxelOwners.first_held``."""
-    places = np.empty(queries.shape[1] * owners.shape[1], dtype=np.int64)
+    places = np.empty(queries.shape[1] * OWNERS, dtype=np.int64)
     held = np.empty_like(places)
     m, last, block = 0, -1, -1
     for i in range(queries.shape[1]):
@@ -242,7 +241,7 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: 
                 pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
     """``VoxelOwners.seen_along``; ``skip``: a cell whose first key's brick is not ``near`` a present one is passed
     over (its other keys are within a brick of the first)."""
-    places = np.empty(len(z) * owners.shape[1], dtype=np.int64)
+    places = np.empty(len(z) * OWNERS, dtype=np.int64)
     found = np.empty_like(places)
     last = np.full(len(offsets), -1, dtype=np.int64)  # the brick each offset's key fell in at the last cell
     number = np.full(len(offsets), -1, dtype=np.int64)  # and that brick's number, -1 absent
@@ -304,45 +303,45 @@ def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndar
 
 
 @numba.njit(cache=True, nogil=True)
-def _update(owners: np.ndarray, known: np.ndarray, held: np.ndarray, shared: np.ndarray, rows: np.ndarray,
-            counts: np.ndarray, owner: int) -> int:  # fmt: skip
-    """``VoxelOwners.update`` at each key's row, and the ``held`` and ``shared`` of the bricks whose owners
-    changed; returns how many keys were new."""
+def _update(table: np.ndarray, held: np.ndarray, shared: np.ndarray, rows: np.ndarray, counts: np.ndarray,
+            owner: int) -> int:  # fmt: skip
+    """``VoxelOwners.update`` at each key's row of ``table`` (owners, then counts: ``_columns``), and the ``held``
+    and ``shared`` of the bricks whose owners changed; returns how many keys were new."""
     new = 0
     for i in range(len(rows)):
         row = rows[i]
-        new += owners[row, 0] == _EMPTY
+        new += table[row, 0] == _EMPTY
         column = -1
-        for c in range(owners.shape[1]):  # its own column
-            if owners[row, c] == owner:
+        for c in range(OWNERS):  # its own column
+            if table[row, c] == owner:
                 column = c
                 break
         if column < 0:  # else the first empty one, else the least seen (the first of those)
             column, least = 0, np.iinfo(np.int64).max
-            for c in range(owners.shape[1]):
-                score = -1 if owners[row, c] == _EMPTY else known[row, c]
+            for c in range(OWNERS):
+                score = -1 if table[row, c] == _EMPTY else table[row, OWNERS + c]
                 if score < least:
                     column, least = c, score
-            if owners[row, column] != _EMPTY and counts[i] <= known[row, column]:
+            if table[row, column] != _EMPTY and counts[i] <= table[row, OWNERS + column]:
                 continue
-        if owners[row, column] != owner:
-            owners[row, column] = owner
-            _share(owners, row, held, shared)
-        known[row, column] = counts[i]
+        if table[row, column] != owner:
+            table[row, column] = owner
+            _share(table, row, held, shared)
+        table[row, OWNERS + column] = counts[i]
     return new
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _share(owners: np.ndarray, row: int, held: np.ndarray, shared: np.ndarray) -> None:
-    """After voxel ``row``'s owners changed: its brick's ``held`` bit, and its ``shared`` row, the voxel's own
-    where it is the brick's first, ``_MIXED`` where it now differs (a mixed brick stays so: its voxels' rows are
-    read instead, as they would be where it was never shared)."""
+def _share(table: np.ndarray, row: int, held: np.ndarray, shared: np.ndarray) -> None:
+    """After voxel ``row``'s owners changed: its brick's ``held`` bit, and its ``shared`` owners, the voxel's own
+    where no other voxel of the brick is held, ``_MIXED`` where they now differ (a mixed brick stays so: its
+    voxels' rows are read instead, as they would be where it was never shared)."""
     brick, bit = row // BRICK, np.uint64(1) << np.uint64(row % BRICK)
     if held[brick] | bit == bit:  # no other voxel of the brick is held
-        shared[brick] = owners[row]
+        shared[brick] = table[row, :OWNERS]
     elif shared[brick, 0] != _MIXED:
-        for c in range(owners.shape[1]):
-            if owners[row, c] != shared[brick, c]:
+        for c in range(OWNERS):
+            if table[row, c] != shared[brick, c]:
                 shared[brick, 0] = _MIXED
                 break
     held[brick] |= bit
