@@ -16,9 +16,9 @@ In the build the TSDF streams tens of MB between two frames, so each frame's wal
 it reads as few places as it can: the table of the bricks beside a present one also gives a present brick's
 number (its key and number in one cache line: one probe answers both), and each brick keeps which of its voxels
 are held (a bit each) and the owners' row its held voxels share where they all have the same (a brick once mixed
-stays so). A voxel's own row (16 B of 11 MB on a 236-frame room) is read only in a mixed brick: 2,100 of a
-frame's 11,300 look-ups there, where every one was; the walk over 236 frames in the build took 0.36-0.45 s where
-it took 0.61-0.70.
+stays so). A voxel's own row (32 B with its counts, of 22 MB on a 236-frame room) is read only in a mixed
+brick: 2,100 of a frame's 11,300 look-ups there, where every one was; the walk over 236 frames in the build took
+0.36-0.45 s where it took 0.61-0.70.
 A lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels). Earlier
 ways, on one frame's 57,000 lookups: a sorted array searched, 3x longer at 300,000 voxels and growing with the
 scan; Open3D's ``core.HashMap``, 2-7 ms; a table of single voxels probed in vectorised numpy rounds, 2.5 ms and as
