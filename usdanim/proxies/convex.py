@@ -19,7 +19,7 @@ import numpy as np
 
 from ..forked import children_allowed, watch_parent
 from ..geometry import TriMesh
-from .facet_fit import manifold_to_mesh
+from .facet_fit import manifold_to_mesh, mesh_to_manifold
 
 CONCAVITIES = (0.05, 0.025)  # CoACD's threshold (the concavity a piece may keep, relative to the object's size),
 # the finer one tried only where the coarser one's union is not within GOOD_IOU of the proxy
@@ -40,17 +40,14 @@ class ConvexPieces:
     crashed: float | None = None
 
 
-def _manifold(mesh: TriMesh) -> m3.Manifold:
-    return m3.Manifold(m3.Mesh(np.ascontiguousarray(mesh.vertices, dtype=np.float32),
-                               np.ascontiguousarray(mesh.faces, dtype=np.uint32)))  # fmt: skip
-
-
 def union_iou(pieces: list[TriMesh], proxy: TriMesh) -> float:
     """Volume IoU of the union of the convex hulls of ``pieces`` against the watertight ``proxy``."""
     if not pieces:
         return 0.0
+    solid = mesh_to_manifold(proxy.vertices, proxy.faces)
+    if solid is None:
+        return 0.0
     union = m3.Manifold.batch_boolean([m3.Manifold.hull_points(p.vertices) for p in pieces], m3.OpType.Add)
-    solid = _manifold(proxy)
     inter = (union ^ solid).volume()
     whole = union.volume() + solid.volume() - inter
     return float(inter / whole) if whole > 0 else 0.0
