@@ -40,6 +40,7 @@ JOGS = [np.array(d) for d in ([JOG, 0.0, 0.0], [-JOG, 0.0, 0.0], [0.0, 0.0, JOG]
 JOG_ROUNDS = 3  # of ``unstuck``, at most
 PLANE_ITERATIONS = 30  # of its second stage, point-to-plane
 PLANE_REACH = 0.03  # m: the same for that stage
+PLANE_TOLERANCE = 1e-6  # rad and m: its ``TOLERANCE`` (it refines only the chosen placement)
 NEAR = 0.02  # m: a registered point this close to the other instance, facing its way, lies on it
 # of the partial instance's points on the registered whole one, at least: a chair seen only between the table's
 # legs and over its top lays not much more than this on the chair seen whole; what keeps a wrong twin out is what
@@ -246,7 +247,7 @@ def onto_planes(source: np.ndarray, source_normals: np.ndarray, target: np.ndarr
         return float(x[0]), centre, move
 
     turn, shift = _iterate(source, source_normals, target, target_normals, grid, placed.turn, placed.shift,
-                           PLANE_REACH, PLANE_ITERATIONS, step, 1e-6)  # fmt: skip
+                           PLANE_REACH, PLANE_ITERATIONS, step, PLANE_TOLERANCE)  # fmt: skip
     return _placement(source, source_normals, grid, turn, shift)
 
 
