@@ -51,9 +51,8 @@ class VoxelOwners:
     """Voxel key → up to ``OWNERS`` (instance, detections of it that saw the voxel)."""
 
     def __init__(self, bits: int = 12) -> None:
-        self._bits = bits  # the brick table has 2^bits slots
-        self._keys = np.full(1 << bits, _EMPTY, dtype=np.int64)  # brick key per slot
-        self._blocks = np.full(1 << bits, _EMPTY, dtype=np.int64)  # its first row in the owners' columns
+        self._bits = bits  # the brick table has 2^bits slots: brick key, its first row in the owners' rows
+        self._table = np.full((1 << bits, 2), _EMPTY, dtype=np.int64)
         self._rows, self._held, self._shared = _columns(0)
         self._bricks = 0
         self._n = 0
@@ -68,10 +67,11 @@ class VoxelOwners:
         """Instance ``owner`` has now seen each of ``keys`` (n,) int64, unique, in ``counts`` (n,) detections: it
         takes its own column, else an empty one, else that of the least seen owner if it has seen the voxel more."""
         keys = np.ascontiguousarray(keys, np.int64)
-        if 2 * (self._bricks + len(keys)) > len(self._keys):
-            self._grow(self._bricks + len(keys))
+        if 2 * (self._bricks + len(keys)) > len(self._table):
+            self._bits = _half_full(self._bricks + len(keys), self._bits)
+            self._table = _rehashed(self._table, self._bits)
         first = self._bricks
-        rows, added, self._bricks = _rows_adding(self._keys, self._blocks, self._bits, keys, self._bricks)
+        rows, added, self._bricks = _rows_adding(self._table, self._bits, keys, self._bricks)
         if len(added):
             self._add_near(added, np.arange(first, self._bricks))
         if self._bricks > len(self._held):
@@ -83,14 +83,14 @@ class VoxelOwners:
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
         """(n, OWNERS) int32: the instances holding each query key, -1 in the columns of none."""
-        rows = _find(self._keys, self._blocks, self._bits, np.ascontiguousarray(queries, np.int64))
+        rows = _find(self._table, self._bits, np.ascontiguousarray(queries, np.int64))
         return self._rows[rows, :OWNERS]  # an absent key's row -1 is the last row, always empty
 
     def first_held(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For (r, n) query keys, n places with r keys each in order of preference: the owners of each place's
         first key that has any, as (place, instance) pairs ((m,) int64 each, by place, then column)."""
         queries = np.ascontiguousarray(queries, np.int64)
-        return _first_held(self._keys, self._blocks, self._rows, self._bits, queries)
+        return _first_held(self._table, self._rows, self._bits, queries)
 
     def seen_along(self, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray,
                    pose: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -109,20 +109,18 @@ class VoxelOwners:
         bricks beside a present one."""
         keys = (bricks[:, None] + _NEIGHBOURS[None, :]).ravel()
         if 2 * (self._near_n + len(keys)) > len(self._near):
-            held = self._near[self._near[:, 0] != _EMPTY]
             self._near_bits = _half_full(self._near_n + len(keys), self._near_bits)
-            self._near = np.full((1 << self._near_bits, 2), _EMPTY, dtype=np.int64)
-            _insert(self._near, self._near_bits, held[:, 0], held[:, 1])
+            self._near = _rehashed(self._near, self._near_bits)
         self._near_n += _insert(self._near, self._near_bits, keys, np.full(len(keys), _EMPTY, dtype=np.int64))
         _insert(self._near, self._near_bits, bricks, numbers)
 
-    def _grow(self, n: int) -> None:
-        full = self._keys != _EMPTY
-        keys, blocks = self._keys[full], self._blocks[full]
-        self._bits = _half_full(n, self._bits)
-        self._keys = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
-        self._blocks = np.full(1 << self._bits, _EMPTY, dtype=np.int64)
-        _place(self._keys, self._blocks, self._bits, keys, blocks)
+
+def _rehashed(table: np.ndarray, bits: int) -> np.ndarray:
+    """A (2^bits, 2) table of (key, value) rows holding the rows ``table`` holds."""
+    held = table[table[:, 0] != _EMPTY]
+    out = np.full((1 << bits, 2), _EMPTY, dtype=np.int64)
+    _insert(out, bits, held[:, 0], held[:, 1])
+    return out
 
 
 def _half_full(n: int, bits: int) -> int:
@@ -154,10 +152,11 @@ def _home(key: int, bits: int) -> int:
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _probe(table: np.ndarray, bits: int, key: int) -> int:
-    """The slot holding ``key``, else the empty slot where its probe ends (where it would go)."""
+    """The slot of a (2^bits, 2) table of (key, value) rows (a row's key and value in one cache line) holding
+    ``key``, else the empty slot where its probe ends (where it would go)."""
     mask = (1 << bits) - 1
     slot = _home(key, bits)
-    while table[slot] != _EMPTY and table[slot] != key:
+    while table[slot, 0] != _EMPTY and table[slot, 0] != key:
         slot = (slot + 1) & mask
     return slot
 
@@ -169,34 +168,23 @@ def _met_slot(brick: int) -> int:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _probe_pairs(table: np.ndarray, bits: int, key: int) -> int:
-    """``_probe`` of a (2^bits, 2) table of (key, value) rows, each row's key and value in one cache line."""
-    mask = (1 << bits) - 1
-    slot = _home(key, bits)
-    while table[slot, 0] != _EMPTY and table[slot, 0] != key:
-        slot = (slot + 1) & mask
-    return slot
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _local(key: int) -> int:
     """A key's row within its brick, 0..63."""
     return ((key >> 38) & 48) | ((key >> 19) & 12) | (key & 3)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _block(table: np.ndarray, blocks: np.ndarray, bits: int, brick: int) -> int:
+def _block(table: np.ndarray, bits: int, brick: int) -> int:
     """The first row of the brick with key ``brick``, -1 where it is absent."""
-    slot = _probe(table, bits, brick)
-    return blocks[slot] if table[slot] != _EMPTY else -1
+    return table[_probe(table, bits, brick), 1]  # an empty slot's value is -1
 
 
 @numba.njit(cache=True, nogil=True)
-def _find(table: np.ndarray, blocks: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
+def _find(table: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
     """(n,) int64 row of each query key, -1 where its brick is absent."""
     out = np.full(len(queries), -1, dtype=np.int64)
     for i in range(len(queries)):
-        block = _block(table, blocks, bits, queries[i] & ~_LOW)
+        block = _block(table, bits, queries[i] & ~_LOW)
         if block >= 0:
             out[i] = block + _local(queries[i])
     return out
@@ -215,7 +203,7 @@ def _emit(owners: np.ndarray, row: int, place: int, places: np.ndarray, held: np
 
 
 @numba.njit(cache=True, nogil=True)
-def _first_held(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
+def _first_held(table: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
     """``VoxelOwners.first_held``."""
     places = np.empty(queries.shape[1] * OWNERS, dtype=np.int64)
     held = np.empty_like(places)
@@ -225,7 +213,7 @@ def _first_held(table: np.ndarray, blocks: np.ndarray, owners: np.ndarray, bits:
             key = queries[r, i]
             if key & ~_LOW != last:
                 last = key & ~_LOW
-                block = _block(table, blocks, bits, last)
+                block = _block(table, bits, last)
             if block < 0:
                 continue
             before = m
@@ -260,7 +248,7 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: 
                 last[r] = brick
                 h = _met_slot(brick)
                 if met[h] != brick:  # a present brick is near itself: one probe answers both
-                    slot = _probe_pairs(near, near_bits, brick)
+                    slot = _probe(near, near_bits, brick)
                     met[h], met_number[h], met_near[h] = brick, near[slot, 1], near[slot, 0] != _EMPTY
                 number[r] = met_number[h]
                 if r == 0:
@@ -280,7 +268,7 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: 
 
 
 @numba.njit(cache=True, nogil=True)
-def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, bricks: int) -> tuple:
+def _rows_adding(table: np.ndarray, bits: int, keys: np.ndarray, bricks: int) -> tuple:
     """(n,) int64 row of each key, its brick added where absent (the table has room); the bricks added ((a,) int64
     keys); and the bricks now."""
     rows = np.empty(len(keys), dtype=np.int64)
@@ -292,12 +280,12 @@ def _rows_adding(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndar
         if brick != last:
             last = brick
             slot = _probe(table, bits, brick)
-            if table[slot] == _EMPTY:
-                table[slot], blocks[slot] = brick, bricks * BRICK
+            if table[slot, 0] == _EMPTY:
+                table[slot, 0], table[slot, 1] = brick, bricks * BRICK
                 bricks += 1
                 added[a] = brick
                 a += 1
-            block = blocks[slot]
+            block = table[slot, 1]
         rows[i] = block + _local(keys[i])
     return rows, added[:a].copy(), bricks
 
@@ -348,21 +336,12 @@ def _share(table: np.ndarray, row: int, held: np.ndarray, shared: np.ndarray) ->
 
 
 @numba.njit(cache=True, nogil=True)
-def _place(table: np.ndarray, blocks: np.ndarray, bits: int, keys: np.ndarray, rows: np.ndarray) -> None:
-    """Put brick ``keys`` (n,), unique and absent, into an empty table with their first rows."""
-    for i in range(len(keys)):
-        slot = _probe(table, bits, keys[i])  # absent: the empty slot its probe ends at
-        table[slot] = keys[i]
-        blocks[slot] = rows[i]
-
-
-@numba.njit(cache=True, nogil=True)
 def _insert(table: np.ndarray, bits: int, keys: np.ndarray, values: np.ndarray) -> int:
     """Put ``keys`` (n,) with ``values`` (n,) into a (2^bits, 2) table of (key, value) (it has room) where absent,
     and their value where they are present and it is not -1; returns how many keys were absent."""
     added = 0
     for i in range(len(keys)):
-        slot = _probe_pairs(table, bits, keys[i])
+        slot = _probe(table, bits, keys[i])
         if table[slot, 0] == _EMPTY:
             table[slot, 0] = keys[i]
             added += 1
