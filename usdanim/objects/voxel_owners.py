@@ -42,6 +42,7 @@ BRICK = 64  # voxels in a brick: 4 along each axis of the packed key (``instance
 _LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its bits are the brick's key
 _EMPTY = -1  # keys are non-negative; no owner is -1 too
 _MIXED = -2  # a brick's held voxels have different owners
+_FAR = -2  # a brick's number in a frame's walk where it is not near a present one
 # a brick's key plus each of these: the keys of the bricks beside it and its own (indices 4 apart along an axis)
 _NEIGHBOURS = np.array([(a << 42) + (b << 21) + c for a in (-4, 0, 4) for b in (-4, 0, 4) for c in (-4, 0, 4)])
 _MET = 10  # a frame's walk keeps the bricks it meets in 2^_MET slots, by a hash (a newer one takes its slot)
@@ -232,11 +233,9 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: 
     places = np.empty(len(z) * OWNERS, dtype=np.int64)
     found = np.empty_like(places)
     last = np.full(len(offsets), -1, dtype=np.int64)  # the brick each offset's key fell in at the last cell
-    number = np.full(len(offsets), -1, dtype=np.int64)  # and that brick's number, -1 absent
+    number = np.full(len(offsets), -1, dtype=np.int64)  # and that brick's number, -1 absent, _FAR not near
     met = np.full(1 << _MET, -1, dtype=np.int64)  # bricks met, by a hash of their key: the brick, its number
-    met_number = np.empty(1 << _MET, dtype=np.int64)  # (-1 absent) and whether it is near a present one
-    met_near = np.empty(1 << _MET, dtype=np.bool_)
-    is_near = False
+    met_number = np.empty(1 << _MET, dtype=np.int64)
     m = 0
     for i in range(len(z)):
         if not z[i] > 0:
@@ -249,11 +248,9 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: 
                 h = _met_slot(brick)
                 if met[h] != brick:  # a present brick is near itself: one probe answers both
                     slot = _probe(near, near_bits, brick)
-                    met[h], met_number[h], met_near[h] = brick, near[slot, 1], near[slot, 0] != _EMPTY
+                    met[h], met_number[h] = brick, near[slot, 1] if near[slot, 0] != _EMPTY else _FAR
                 number[r] = met_number[h]
-                if r == 0:
-                    is_near = met_near[h]
-            if skip and r == 0 and not is_near:
+            if skip and r == 0 and number[0] == _FAR:
                 break
             b = number[r]
             local = _local(key)
