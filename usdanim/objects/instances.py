@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from ..scan.detections import FrameDetections
+from ..scan.reader import depth_metres
 from .association import assign, iou_with_overlaps
 from .instance import Instance, key_centres, ray_key
 from .labels import is_structure, normalize
@@ -162,8 +163,8 @@ class InstanceMap:
         kept, det_ids = self._masks_at_depth(dets, K_color)
         if not kept:
             return
-        p = self.pixel_step  # all that is read of the depth: float32 metres as ``Frame.depth`` has them
-        depth = depth[::p, ::p].astype(np.float32) / np.float32(depth_scale)
+        p = self.pixel_step
+        depth = depth_metres(depth[::p, ::p], depth_scale)  # all that is read of it
         seen = self._visible_instances(depth, pose)
         q = o.grid_step // p
         det_grid = np.where(depth[::q, ::q] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface

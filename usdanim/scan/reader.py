@@ -71,7 +71,13 @@ class Frame:
     @property
     def depth(self) -> np.ndarray:
         """(h, w) float32 metres, 0 = none."""
-        return self.depth_raw.astype(np.float32) / np.float32(self.depth_scale)
+        return depth_metres(self.depth_raw, self.depth_scale)
+
+
+def depth_metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """Float32 metres of a depth image (any shape) in 1/``depth_scale`` metres, 0 = none: ``Frame.depth``, also
+    for the pixels of it that a step reads alone."""
+    return depth.astype(np.float32) / np.float32(depth_scale)
 
 
 @dataclass
