@@ -1,29 +1,26 @@
 """Which instances hold a voxel: the instance map's look-up from voxel key to instances, so that a frame's view of
 the instances comes from its own depth (a few lookups per cell) and not from projecting every voxel they hold.
 
-Voxels are kept in bricks of 4 x 4 x 4: an open-addressing hash table (linear probing, at most half full, brick
-keys spread by splitmix64's finaliser) gives each brick present its row block in numpy arrays of owners, and a
-compiled loop (numba) walks a frame's cells in image order, so that neighbouring cells' voxels fall in the brick
-just looked up (kept, not probed again), and a cell on the walls, in no instance's brick, costs at most a probe for
-each of its three voxels. The bricks take twice the memory of a table of single voxels (22 against 10.5 MB for
-the 122,000 voxels of a 236-frame room). A second table holds the bricks beside a present one (its 26 neighbours
-and itself): a cell whose surface voxel's brick is not among them has no voxel held within a brick of it, and its
-other two voxels are not looked up (half a frame's cells, on the walls and floor). Each frame's walk keeps the
-bricks it meets in 1,024 slots by a hash of their key, both answers with each, so that the next row of cells, in
-the bricks of this one, probes neither table again: on a 236-frame room 0.87-0.90 ms a frame where it took 1.45
-(1.11-1.46 against 1.49-1.69 in alternating runs on a busier machine).
-In the build the TSDF streams tens of MB between two frames, so each frame's walk finds little in the cache, and
-it reads as few places as it can: the table of the bricks beside a present one also gives a present brick's
-number (its key and number in one cache line: one probe answers both), and each brick keeps which of its voxels
-are held (a bit each) and the owners' row its held voxels share where they all have the same (a brick once mixed
-stays so). A voxel's own row (32 B with its counts, of 22 MB on a 236-frame room) is read only in a mixed
-brick: 2,100 of a frame's 11,300 look-ups there, where every one was; the walk over 236 frames in the build took
-0.36-0.45 s where it took 0.61-0.70.
+Voxels are kept in bricks of 4 x 4 x 4, and bricks in tiles of 8 x 8 x 8 (64 cm at 2 cm voxels). An
+open-addressing hash table (linear probing, at most half full, tile keys spread by splitmix64's finaliser) gives
+each tile present its number; a tile is a dense (512,) int32 block of its bricks' numbers, or ``_NEAR`` for a brick
+beside a present one (of its 26 neighbours) and ``_FAR`` for the rest. A brick's number is its block of rows in
+numpy arrays of owners. A compiled loop (numba) walks a frame's cells in image order, so that neighbouring cells'
+voxels fall in the tile just looked up (kept, not probed again), and a brick's answer is one read in a 2 KB block
+that the cells beside it read too. A cell whose surface voxel's brick is ``_FAR`` has no voxel held within a brick
+of it, and its other two voxels are not looked up (half a frame's cells, on the walls and floor).
+Each brick also keeps which of its voxels are held (a bit each) and the owners' row its held voxels share where
+they all have the same (a brick once mixed stays so), so that a voxel's own row (32 B with its counts) is read only
+in a mixed brick: 2,100 of a frame's 11,300 look-ups on a 236-frame room.
+In the build the TSDF streams tens of MB between two frames, so each frame's walk finds little in the cache and
+should read as few places as it can. Before the tiles, a table of bricks beside a present one (a hash probe per
+brick a frame met, 3,800 a frame, each seldom in the cache) took the walk over the 231 frames of a living room
+0.20-0.21 s alone and 0.33-0.41 s in the build, where the tiles take 0.13-0.14 and 0.19-0.28.
 A lookup is O(1) whatever the scan holds (a 3,000-frame scan holds hundreds of thousands of voxels). Earlier
 ways, on one frame's 57,000 lookups: a sorted array searched, 3x longer at 300,000 voxels and growing with the
 scan; Open3D's ``core.HashMap``, 2-7 ms; a table of single voxels probed in vectorised numpy rounds, 2.5 ms and as
 much again to pick each cell's owners; that table compiled, 1.7-2.1 ms (its keys spread by the hash, so each
-lookup missed the cache); these bricks, 1.1-1.6 ms with the keys' computation.
+lookup missed the cache); a hash table of bricks, 1.1-1.6 ms with the keys' computation.
 
 Each voxel keeps up to ``OWNERS`` instances, those whose detections saw it most often. One owner is not enough:
 a table's masks bleed onto the vase on it in a few frames; with the vase's voxels the table's alone, each later
@@ -39,27 +36,28 @@ from .instance import ray_key
 
 OWNERS = 4
 BRICK = 64  # voxels in a brick: 4 along each axis of the packed key (``instance.voxel_keys``)
+TILE = 512  # bricks in a tile: 8 along each axis
 _LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its bits are the brick's key
+_TILE_LOW = (31 << 42) | (31 << 21) | 31  # a key's place in its tile; the rest of its bits are the tile's key
 _EMPTY = -1  # keys are non-negative; no owner is -1 too
 _MIXED = -2  # a brick's held voxels have different owners
-_FAR = -2  # a brick's number in a frame's walk where it is not near a present one
+_NEAR = -1  # a tile's entry for a brick beside a present one (or -2, _FAR), where it is not itself present
+_FAR = -2
 # a brick's key plus each of these: the keys of the bricks beside it and its own (indices 4 apart along an axis)
 _NEIGHBOURS = np.array([(a << 42) + (b << 21) + c for a in (-4, 0, 4) for b in (-4, 0, 4) for c in (-4, 0, 4)])
-_MET = 10  # a frame's walk keeps the bricks it meets in 2^_MET slots, by a hash (a newer one takes its slot)
 
 
 class VoxelOwners:
     """Voxel key → up to ``OWNERS`` (instance, detections of it that saw the voxel)."""
 
-    def __init__(self, bits: int = 12) -> None:
-        self._bits = bits  # the brick table has 2^bits slots: brick key, its first row in the owners' rows
+    def __init__(self, bits: int = 8) -> None:
+        self._bits = bits  # the table of tiles has 2^bits slots: tile key, its number
         self._table = np.full((1 << bits, 2), _EMPTY, dtype=np.int64)
+        self._tiles = np.full((0, TILE), _FAR, dtype=np.int32)  # per tile, each brick's number, _NEAR or _FAR
+        self._n_tiles = 0
         self._rows, self._held, self._shared = _columns(0)
         self._bricks = 0
         self._n = 0
-        self._near_bits = bits  # the table of the bricks beside a present one (and those), 2^near_bits slots
-        self._near = np.full((1 << bits, 2), _EMPTY, dtype=np.int64)  # brick key, its number (-1 absent)
-        self._near_n = 0
 
     def __len__(self) -> int:
         return self._n
@@ -68,13 +66,12 @@ class VoxelOwners:
         """Instance ``owner`` has now seen each of ``keys`` (n,) int64, unique, in ``counts`` (n,) detections: it
         takes its own column, else an empty one, else that of the least seen owner if it has seen the voxel more."""
         keys = np.ascontiguousarray(keys, np.int64)
-        if 2 * (self._bricks + len(keys)) > len(self._table):
-            self._bits = _half_full(self._bricks + len(keys), self._bits)
-            self._table = _rehashed(self._table, self._bits)
-        first = self._bricks
-        rows, added, self._bricks = _rows_adding(self._table, self._bits, keys, self._bricks)
+        self._claim(keys)
+        rows, added, self._bricks = _rows_adding(self._table, self._bits, self._tiles, keys, self._bricks)
         if len(added):
-            self._add_near(added, np.arange(first, self._bricks))
+            near = (added[:, None] + _NEIGHBOURS[None, :]).ravel()
+            self._claim(near)
+            _mark_near(self._table, self._bits, self._tiles, near)
         if self._bricks > len(self._held):
             grown = _columns(max(self._bricks, 2 * len(self._held)))
             grown[0][: len(self._rows) - 1] = self._rows[:-1]  # the always empty last row stays last
@@ -84,14 +81,14 @@ class VoxelOwners:
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
         """(n, OWNERS) int32: the instances holding each query key, -1 in the columns of none."""
-        rows = _find(self._table, self._bits, np.ascontiguousarray(queries, np.int64))
+        rows = _find(self._table, self._bits, self._tiles, np.ascontiguousarray(queries, np.int64))
         return self._rows[rows, :OWNERS]  # an absent key's row -1 is the last row, always empty
 
     def first_held(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For (r, n) query keys, n places with r keys each in order of preference: the owners of each place's
         first key that has any, as (place, instance) pairs ((m,) int64 each, by place, then column)."""
         queries = np.ascontiguousarray(queries, np.int64)
-        return _first_held(self._table, self._rows, self._bits, queries)
+        return _first_held(self._table, self._bits, self._tiles, self._rows, queries)
 
     def seen_along(self, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray,
                    pose: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
@@ -102,18 +99,22 @@ class VoxelOwners:
         z, rays, inverse_length, offsets, pose = (np.ascontiguousarray(a, np.float64)
                                                   for a in (z, rays, inverse_length, offsets, pose))  # fmt: skip
         skip = bool(np.abs(offsets).max(initial=0.0) <= voxel)  # each key then within a brick of the first's
-        return _seen_along(self._rows, self._held, self._shared, self._near, self._near_bits, skip, z, rays,
-                           inverse_length, offsets, pose, float(voxel))  # fmt: skip
+        return _seen_along(self._rows, self._held, self._shared, self._table, self._bits, self._tiles, skip, z,
+                           rays, inverse_length, offsets, pose, float(voxel))  # fmt: skip
 
-    def _add_near(self, bricks: np.ndarray, numbers: np.ndarray) -> None:
-        """New ``bricks`` (n,) keys, with their ``numbers`` (n,), and their 26 neighbours into the table of the
-        bricks beside a present one."""
-        keys = (bricks[:, None] + _NEIGHBOURS[None, :]).ravel()
-        if 2 * (self._near_n + len(keys)) > len(self._near):
-            self._near_bits = _half_full(self._near_n + len(keys), self._near_bits)
-            self._near = _rehashed(self._near, self._near_bits)
-        self._near_n += _insert(self._near, self._near_bits, keys, np.full(len(keys), _EMPTY, dtype=np.int64))
-        _insert(self._near, self._near_bits, bricks, numbers)
+    def _claim(self, keys: np.ndarray) -> None:
+        """A tile, all _FAR, for each of ``keys`` (n,) whose tile is absent."""
+        done = 0
+        while True:
+            done, self._n_tiles = _claimed(self._table, self._bits, keys, done, self._n_tiles)
+            if done == len(keys):
+                break
+            self._bits += 1
+            self._table = _rehashed(self._table, self._bits)
+        if self._n_tiles > len(self._tiles):
+            grown = np.full((max(self._n_tiles, 2 * len(self._tiles)), TILE), _FAR, dtype=np.int32)
+            grown[: len(self._tiles)] = self._tiles
+            self._tiles = grown
 
 
 def _rehashed(table: np.ndarray, bits: int) -> np.ndarray:
@@ -122,13 +123,6 @@ def _rehashed(table: np.ndarray, bits: int) -> np.ndarray:
     out = np.full((1 << bits, 2), _EMPTY, dtype=np.int64)
     _insert(out, bits, held[:, 0], held[:, 1])
     return out
-
-
-def _half_full(n: int, bits: int) -> int:
-    """The fewest bits, ``bits`` or more, of a table of 2^bits slots that ``n`` keys fill at most half."""
-    while 2 * n > 1 << bits:
-        bits += 1
-    return bits
 
 
 def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -163,31 +157,51 @@ def _probe(table: np.ndarray, bits: int, key: int) -> int:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _met_slot(brick: int) -> int:
-    """A brick's slot among the 2^_MET that a pass keeps the bricks it met in (Fibonacci hashing)."""
-    return np.int64((np.uint64(brick) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - _MET))
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _local(key: int) -> int:
     """A key's row within its brick, 0..63."""
     return ((key >> 38) & 48) | ((key >> 19) & 12) | (key & 3)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _block(table: np.ndarray, bits: int, brick: int) -> int:
-    """The first row of the brick with key ``brick``, -1 where it is absent."""
-    return table[_probe(table, bits, brick), 1]  # an empty slot's value is -1
+def _in_tile(key: int) -> int:
+    """A key's brick's place within its tile, 0..511."""
+    return ((key >> 38) & 448) | ((key >> 20) & 56) | ((key >> 2) & 7)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tile(table: np.ndarray, bits: int, key: int) -> int:
+    """The number of the tile holding a key's brick, -1 where it is absent."""
+    return table[_probe(table, bits, key & ~_TILE_LOW), 1]  # an empty slot's value is -1
 
 
 @numba.njit(cache=True, nogil=True)
-def _find(table: np.ndarray, bits: int, queries: np.ndarray) -> np.ndarray:
+def _claimed(table: np.ndarray, bits: int, keys: np.ndarray, start: int, tiles: int) -> tuple:
+    """Number the absent tiles of ``keys[start:]`` (n,) from ``tiles`` on, into ``table`` while it stays at most
+    half full: (the keys done, the tiles now)."""
+    last = -1
+    for i in range(start, len(keys)):
+        tile = keys[i] & ~_TILE_LOW
+        if tile == last:
+            continue
+        last = tile
+        slot = _probe(table, bits, tile)
+        if table[slot, 0] == _EMPTY:
+            if 2 * (tiles + 1) > len(table):
+                return i, tiles
+            table[slot, 0], table[slot, 1] = tile, tiles
+            tiles += 1
+    return len(keys), tiles
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(table: np.ndarray, bits: int, tiles: np.ndarray, queries: np.ndarray) -> np.ndarray:
     """(n,) int64 row of each query key, -1 where its brick is absent."""
     out = np.full(len(queries), -1, dtype=np.int64)
     for i in range(len(queries)):
-        block = _block(table, bits, queries[i] & ~_LOW)
-        if block >= 0:
-            out[i] = block + _local(queries[i])
+        t = _tile(table, bits, queries[i])
+        b = tiles[t, _in_tile(queries[i])] if t >= 0 else _FAR
+        if b >= 0:
+            out[i] = b * BRICK + _local(queries[i])
     return out
 
 
@@ -204,55 +218,47 @@ def _emit(owners: np.ndarray, row: int, place: int, places: np.ndarray, held: np
 
 
 @numba.njit(cache=True, nogil=True)
-def _first_held(table: np.ndarray, owners: np.ndarray, bits: int, queries: np.ndarray) -> tuple:
+def _first_held(table: np.ndarray, bits: int, tiles: np.ndarray, owners: np.ndarray, queries: np.ndarray) -> tuple:
     """``VoxelOwners.first_held``."""
     places = np.empty(queries.shape[1] * OWNERS, dtype=np.int64)
     held = np.empty_like(places)
-    m, last, block = 0, -1, -1
+    m = 0
     for i in range(queries.shape[1]):
         for r in range(queries.shape[0]):
             key = queries[r, i]
-            if key & ~_LOW != last:
-                last = key & ~_LOW
-                block = _block(table, bits, last)
-            if block < 0:
+            t = _tile(table, bits, key)
+            b = tiles[t, _in_tile(key)] if t >= 0 else _FAR
+            if b < 0:
                 continue
             before = m
-            m = _emit(owners, block + _local(key), i, places, held, m)
+            m = _emit(owners, b * BRICK + _local(key), i, places, held, m)
             if m > before:
                 break
     return places[:m], held[:m]
 
 
 @numba.njit(cache=True, nogil=True)
-def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: np.ndarray, near_bits: int,
-                skip: bool, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray, offsets: np.ndarray,
-                pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
-    """``VoxelOwners.seen_along``; ``skip``: a cell whose first key's brick is not ``near`` a present one is passed
+def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, table: np.ndarray, bits: int,
+                tiles: np.ndarray, skip: bool, z: np.ndarray, rays: np.ndarray, inverse_length: np.ndarray,
+                offsets: np.ndarray, pose: np.ndarray, voxel: float) -> tuple:  # fmt: skip
+    """``VoxelOwners.seen_along``; ``skip``: a cell whose first key's brick is not near a present one is passed
     over (its other keys are within a brick of the first)."""
     places = np.empty(len(z) * OWNERS, dtype=np.int64)
     found = np.empty_like(places)
-    last = np.full(len(offsets), -1, dtype=np.int64)  # the brick each offset's key fell in at the last cell
-    number = np.full(len(offsets), -1, dtype=np.int64)  # and that brick's number, -1 absent, _FAR not near
-    met = np.full(1 << _MET, -1, dtype=np.int64)  # bricks met, by a hash of their key: the brick, its number
-    met_number = np.empty(1 << _MET, dtype=np.int64)
+    last = np.full(len(offsets), -1, dtype=np.int64)  # the tile each offset's key fell in at the last cell
+    tile = np.full(len(offsets), -1, dtype=np.int64)  # and its number, -1 absent
     m = 0
     for i in range(len(z)):
         if not z[i] > 0:
             continue
         for r in range(len(offsets)):
             key = ray_key(rays[i, 0], rays[i, 1], z[i] + offsets[r] * inverse_length[i], pose, voxel)
-            brick = key & ~_LOW
-            if brick != last[r]:
-                last[r] = brick
-                h = _met_slot(brick)
-                if met[h] != brick:  # a present brick is near itself: one probe answers both
-                    slot = _probe(near, near_bits, brick)
-                    met[h], met_number[h] = brick, near[slot, 1] if near[slot, 0] != _EMPTY else _FAR
-                number[r] = met_number[h]
-            if skip and r == 0 and number[0] == _FAR:
+            if key & ~_TILE_LOW != last[r]:
+                last[r] = key & ~_TILE_LOW
+                tile[r] = table[_probe(table, bits, last[r]), 1]
+            b = tiles[tile[r], _in_tile(key)] if tile[r] >= 0 else _FAR
+            if skip and r == 0 and b == _FAR:
                 break
-            b = number[r]
             local = _local(key)
             if b < 0 or not (held[b] >> np.uint64(local)) & np.uint64(1):
                 continue
@@ -265,26 +271,38 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, near: 
 
 
 @numba.njit(cache=True, nogil=True)
-def _rows_adding(table: np.ndarray, bits: int, keys: np.ndarray, bricks: int) -> tuple:
-    """(n,) int64 row of each key, its brick added where absent (the table has room); the bricks added ((a,) int64
-    keys); and the bricks now."""
+def _rows_adding(table: np.ndarray, bits: int, tiles: np.ndarray, keys: np.ndarray, bricks: int) -> tuple:
+    """(n,) int64 row of each key, its brick numbered where absent (its tile is present); the bricks added ((a,)
+    int64 keys); and the bricks now."""
     rows = np.empty(len(keys), dtype=np.int64)
     added = np.empty(len(keys), dtype=np.int64)
     a = 0
-    last, block = -1, -1
+    last, t = -1, -1
     for i in range(len(keys)):
-        brick = keys[i] & ~_LOW
-        if brick != last:
-            last = brick
-            slot = _probe(table, bits, brick)
-            if table[slot, 0] == _EMPTY:
-                table[slot, 0], table[slot, 1] = brick, bricks * BRICK
-                bricks += 1
-                added[a] = brick
-                a += 1
-            block = table[slot, 1]
-        rows[i] = block + _local(keys[i])
+        key = keys[i]
+        if key & ~_TILE_LOW != last:
+            last = key & ~_TILE_LOW
+            t = table[_probe(table, bits, last), 1]
+        place = _in_tile(key)
+        if tiles[t, place] < 0:
+            tiles[t, place] = bricks
+            bricks += 1
+            added[a] = key & ~_LOW
+            a += 1
+        rows[i] = tiles[t, place] * BRICK + _local(key)
     return rows, added[:a].copy(), bricks
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark_near(table: np.ndarray, bits: int, tiles: np.ndarray, keys: np.ndarray) -> None:
+    """Each of ``keys``' bricks that is _FAR (in a present tile) is now _NEAR."""
+    last, t = -1, -1
+    for key in keys:
+        if key & ~_TILE_LOW != last:
+            last = key & ~_TILE_LOW
+            t = table[_probe(table, bits, last), 1]
+        if tiles[t, _in_tile(key)] == _FAR:
+            tiles[t, _in_tile(key)] = _NEAR
 
 
 @numba.njit(cache=True, nogil=True)
