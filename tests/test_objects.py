@@ -66,7 +66,7 @@ def test_an_instance_is_seen_over_its_whole_footprint_and_not_behind_what_hides_
     hidden = on_board & (x < 0)  # the board's left half behind a box 30 cm nearer
     depth = np.where(on_board, distance, 0.0).astype(np.float32)
     depth[hidden] = distance - 0.3
-    cells, instances = imap._visible_instances(depth[:: imap.pixel_step, :: imap.pixel_step], np.eye(4))
+    cells, instances = imap._visible_instances(depth[::4, ::4].astype(np.float64).ravel(), np.eye(4))
     seen = np.zeros(120 * 160, dtype=bool)
     seen[cells[instances == 0]] = True
     seen = seen.reshape(120, 160)
@@ -193,6 +193,25 @@ def test_an_instance_counts_each_voxel_once_per_detection_that_saw_it():
     assert inst.voxels.tolist() == sorted(counter)
     assert inst.counts.tolist() == [counter[k] for k in sorted(counter)]
     assert max(counter.values()) > 10
+
+
+def test_the_sensors_depth_and_its_metres_give_the_same_instances(synth_scan):
+    """The build hands the instance map the sensor's uint16 depth and its scale (the step converts only the pixels
+    it reads); a caller with float metres (``Frame.depth``) gets the same instances, voxel for voxel and count for
+    count."""
+    from usdanim.objects.instances import InstanceMap
+    from usdanim.scan.reader import ReadOptions, ScanFolder
+
+    scan = ScanFolder(synth_scan, ReadOptions(detections=True))
+    frames = [f for f in scan.iter_frames() if f.detections is not None]
+    raw, metres = (InstanceMap(scan.K_depth, frames[0].depth_raw.shape) for _ in range(2))
+    for f in frames:
+        raw.integrate(f.index, f.depth_raw, f.pose, f.detections, f.K_color_file, f.depth_scale)
+        metres.integrate(f.index, f.depth, f.pose, f.detections, f.K_color_file)
+    assert frames[0].depth_raw.dtype == np.uint16 and len(raw.instances) >= 10
+    assert raw.stats == metres.stats
+    for a, b in zip(raw.instances, metres.instances, strict=True):
+        assert np.array_equal(a.voxels, b.voxels) and np.array_equal(a.counts, b.counts) and a.frames == b.frames
 
 
 def _detections(*parts):

@@ -40,9 +40,10 @@ def warm() -> None:
     owners.owners(keys)
     rays = np.zeros((2, 3, 2))
     owners.seen_along(np.ones(6), rays.reshape(-1, 2), np.ones(6), np.zeros(3), np.eye(4), 0.02)
-    ids = np.zeros((2, 3), dtype=np.int16)
-    instances._detection_keys(ids, np.ones((2, 3), dtype=np.float32), rays, 1, 0.15, np.eye(4), 0.02)
-    instances._looked_up(np.zeros(4, dtype=np.uint8), np.zeros((2, 3), dtype=np.int32), np.zeros(256, np.int16))
+    colour, lut = np.zeros((2, 3), dtype=np.int32), np.zeros(256, np.int16)
+    for depth in (np.ones((4, 6), dtype=np.uint16), np.ones((4, 6), dtype=np.float32)):  # the sensor's, metres
+        instances._frame_cells(np.zeros(4, dtype=np.uint8), colour, lut, depth, np.float32(1000.0), 2, 2, rays, 1,
+                               0.15, np.eye(4), 0.02)  # fmt: skip
     instances._value_counts(np.zeros((4, 4), dtype=np.uint8))
     in_range(np.zeros((2, 2), dtype=np.uint16), 100.0, 5000.0)
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)

@@ -18,7 +18,6 @@ import numba
 import numpy as np
 
 from ..scan.detections import FrameDetections
-from ..scan.reader import depth_metres
 from .association import assign, iou_with_overlaps
 from .instance import Instance, key_centres, ray_key
 from .labels import is_structure, normalize
@@ -83,9 +82,9 @@ class InstanceMap:
         self._grid_rays = grid, 1.0 / np.linalg.norm(np.column_stack([grid, np.ones(len(grid))]), axis=1)  # 1/length
 
     # ---- per frame -------------------------------------------------------------------------------------------
-    def _masks_at_depth(self, dets: FrameDetections, K_color: np.ndarray) -> tuple[list[int], np.ndarray]:
-        """The kept detections after filtering and NMS (indices into ``dets.detections``), and (h/p, w/p) int16 per
-        depth pixel of the ``pixel_step`` grid the index into that list of the detection there (-1 none)."""
+    def _kept_detections(self, dets: FrameDetections) -> tuple[list[int], np.ndarray]:
+        """The kept detections after filtering and NMS (indices into ``dets.detections``), and (256,) int16 per
+        mask value the index into that list of the detection whose pixels it marks (-1 none)."""
         o = self.options
         mask = dets.mask
         hc, wc = mask.shape
@@ -124,7 +123,7 @@ class InstanceMap:
         lut = np.full(256, -1, dtype=np.int16)  # mask value -> its survivor's place (at most 255)
         for k in kept:
             lut[dets.detections[k].value] = place[goes_to.get(k, k)]
-        return survivors, _looked_up(mask.ravel(), self._depth_to_colour(K_color, hc, wc), lut)
+        return survivors, lut
 
     def _depth_to_colour(self, K_color: np.ndarray, hc: int, wc: int) -> np.ndarray:
         """(h/p, w/p) int32: the flat colour pixel of each depth pixel of the ``pixel_step`` grid, -1 where it falls
@@ -138,20 +137,17 @@ class InstanceMap:
             self._colour_map = (key, np.where(inside, vv * wc + uu, -1).astype(np.int32))
         return self._colour_map[1]
 
-    def _visible_instances(self, depth: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The instances seen at the cells of the (h/s, w/s) grid, from ``depth`` (h/p, w/p) float32 metres at the
-        ``pixel_step`` grid (0 none) and ``pose``: (cells, instances), (m,) pairs, flat row-major
+    def _visible_instances(self, z: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The instances seen at the cells of the (h/s, w/s) grid (s = ``grid_step``), from their depths ``z``
+        (h/s * w/s,) float64 metres, row-major (0 none) and ``pose``: (cells, instances), (m,) pairs, flat
         cell indices. At each cell with a depth, every instance holding the voxel of the surface the sensor saw
         there; failing that the voxel one in front of it, then one behind (sensor noise; the voxel another view
         put the same surface into). The sensor's depth is the z-buffer, and the cost is a few lookups per cell
         whatever the instances hold."""
         o = self.options
-        s = o.grid_step
         if not len(self.owners):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         offsets = np.array([0.0, -o.voxel_size, o.voxel_size])  # along the ray, in this order of preference
-        q = s // self.pixel_step
-        z = depth[::q, ::q].astype(np.float64).ravel()
         return self.owners.seen_along(z, *self._grid_rays, offsets, pose, o.voxel_size)
 
     def integrate(self, frame_index: int, depth: np.ndarray, pose: np.ndarray, dets: FrameDetections,
@@ -160,18 +156,17 @@ class InstanceMap:
         its scale), pose camera-to-world, detections, colour K."""
         o = self.options
         self.frames += 1
-        kept, det_ids = self._masks_at_depth(dets, K_color)
+        kept, lut = self._kept_detections(dets)
         if not kept:
             return
-        p = self.pixel_step
-        depth = depth_metres(depth[::p, ::p], depth_scale)  # all that is read of it
-        seen = self._visible_instances(depth, pose)
-        q = o.grid_step // p
-        det_grid = np.where(depth[::q, ::q] > 0, det_ids[::q, ::q], -1)  # compared where the sensor saw a surface
-        iou = iou_with_overlaps(det_grid, *seen, len(kept), len(self.instances))
+        hc, wc = dets.mask.shape
+        keys_all, bounds, det_grid, z = _frame_cells(
+            dets.mask.ravel(), self._depth_to_colour(K_color, hc, wc), lut, depth, np.float32(depth_scale),
+            self.pixel_step, o.grid_step // self.pixel_step, self._rays, len(kept), o.depth_gap,
+            np.ascontiguousarray(pose, np.float64), o.voxel_size)  # fmt: skip
+        iou = iou_with_overlaps(det_grid, *self._visible_instances(z, pose), len(kept), len(self.instances))
         matches = assign(iou, o.match_iou)
-        keys_all, bounds = _detection_keys(det_ids, depth, self._rays, len(kept), o.depth_gap,
-                                           np.ascontiguousarray(pose, np.float64), o.voxel_size)  # fmt: skip
+        p = self.pixel_step
         for i, k in enumerate(kept):
             keys = keys_all[bounds[i] : bounds[i + 1]]
             if len(keys) * p * p < o.min_depth_pixels:
@@ -214,35 +209,46 @@ class InstanceMap:
 
 
 @numba.njit(cache=True, nogil=True)
-def _detection_keys(ids: np.ndarray, depth: np.ndarray, rays: np.ndarray, n_det: int, gap: float, pose: np.ndarray,
-                    voxel: float) -> tuple:  # fmt: skip
-    """Each detection's voxel keys: of the pixels of a grid, ``ids`` (h, w) int16 its index (-1 none), with a
-    depth in ``depth`` (h, w) float32 metres (0 none) in its largest run (``_largest_depth_clusters``), brought to
-    the world along ``rays`` (h, w, 2) by ``pose``: (keys (n,) int64 by detection, in image order within one;
-    (n_det + 1,) bounds of each detection's)."""
-    rows, cols = ids.shape
+def _frame_cells(mask: np.ndarray, colour: np.ndarray, lut: np.ndarray, depth: np.ndarray, scale: np.float32,
+                 p: int, q: int, rays: np.ndarray, n_det: int, gap: float, pose: np.ndarray,
+                 voxel: float) -> tuple:  # fmt: skip
+    """One pass over a frame's ``pixel_step`` grid (every ``p``-th depth pixel): the detection at each cell,
+    ``lut[mask[colour]]`` of the flat uint8 ``mask`` at colour pixels ``colour`` (h/p, w/p) int32 (-1 outside,
+    none), and its depth, ``depth`` (h, w) in 1/``scale`` metres (0 none) as ``reader.depth_metres`` converts it.
+    Returns each detection's voxel keys, from the cells with a depth in its largest run
+    (``_largest_depth_clusters``) brought to the world along ``rays`` (h/p, w/p, 2) by ``pose``: (keys (n,) int64
+    by detection, in image order within one; (n_det + 1,) bounds of each detection's), and on the association
+    grid (every ``q``-th cell of it) the detection where there is a depth ((h/pq, w/pq) int16, -1 none) and the
+    depths ((h/pq * w/pq,) float64 metres, row-major, 0 none)."""
+    rows, cols = colour.shape
+    det_grid = np.full(((rows + q - 1) // q, (cols + q - 1) // q), -1, dtype=np.int16)
+    z_grid = np.zeros(det_grid.size)
+    at_v = np.empty(rows * cols, dtype=np.int32)
+    at_u = np.empty(rows * cols, dtype=np.int32)
+    det = np.empty(rows * cols, dtype=np.int64)
+    z = np.empty(rows * cols)
     n = 0
     for v in range(rows):
         for u in range(cols):
-            n += ids[v, u] >= 0 and depth[v, u] > 0
-    pixels = np.empty(n, dtype=np.int64)
-    det = np.empty(n, dtype=np.int64)
-    z = np.empty(n)
-    n = 0
-    for v in range(rows):
-        for u in range(cols):
-            if ids[v, u] >= 0 and depth[v, u] > 0:
-                pixels[n], det[n], z[n] = v * cols + u, ids[v, u], depth[v, u]
+            d = np.float32(depth[v * p, u * p]) / scale
+            k = lut[mask[colour[v, u]]] if colour[v, u] >= 0 else -1
+            if v % q == 0 and u % q == 0:
+                z_grid[(v // q) * det_grid.shape[1] + u // q] = d
+                if d > 0:
+                    det_grid[v // q, u // q] = k
+            if k >= 0 and d > 0:
+                at_v[n], at_u[n], det[n], z[n] = v, u, k, d
                 n += 1
-    keep = _largest_runs(det, z, gap)
+    keep = _largest_runs(det[:n], z[:n], gap)
     keys = np.empty(len(keep), dtype=np.int64)
     bounds = np.zeros(n_det + 1, dtype=np.int64)
-    for j in range(len(keep)):
+    for j in range(len(keep)):  # by detection: each one's bound, the end of its last key
         i = keep[j]
-        v, u = pixels[i] // cols, pixels[i] % cols
-        keys[j] = ray_key(rays[v, u, 0], rays[v, u, 1], z[i], pose, voxel)
-        bounds[det[i] + 1] += 1
-    return keys, np.cumsum(bounds)
+        keys[j] = ray_key(rays[0, at_u[i], 0], rays[at_v[i], 0, 1], z[i], pose, voxel)  # a row's y, a column's x
+        bounds[det[i] + 1] = j + 1
+    for d in range(n_det):  # a detection without keys ends where the one before it does
+        bounds[d + 1] = max(bounds[d + 1], bounds[d])
+    return keys, bounds, det_grid, z_grid
 
 
 def _largest_depth_clusters(pixels: np.ndarray, det: np.ndarray, z: np.ndarray, gap: float) -> tuple:
@@ -309,17 +315,6 @@ def _largest_runs(det: np.ndarray, z: np.ndarray, gap: float) -> np.ndarray:
                 keep[m] = i
                 m += 1
     return keep[:m].copy()
-
-
-@numba.njit(cache=True, nogil=True)
-def _looked_up(mask: np.ndarray, pixel: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """(h, w) ``lut[mask[pixel]]`` of a flat uint8 ``mask`` at (h, w) int32 ``pixel`` (-1 where it is -1), of
-    ``lut``'s (256,) type: narrow, so that the frame's later passes over it read less."""
-    out = np.empty(pixel.shape, dtype=lut.dtype)
-    for v in range(pixel.shape[0]):
-        for u in range(pixel.shape[1]):
-            out[v, u] = lut[mask[pixel[v, u]]] if pixel[v, u] >= 0 else -1
-    return out
 
 
 def _box_iou(a, b) -> float:

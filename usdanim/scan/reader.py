@@ -75,8 +75,8 @@ class Frame:
 
 
 def depth_metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
-    """Float32 metres of a depth image (any shape) in 1/``depth_scale`` metres, 0 = none: ``Frame.depth``, also
-    for the pixels of it that a step reads alone."""
+    """Float32 metres of a depth image (any shape) in 1/``depth_scale`` metres, 0 = none: ``Frame.depth``
+    (``instances._frame_cells`` converts each pixel it reads alone as this does)."""
     return depth.astype(np.float32) / np.float32(depth_scale)
 
 
