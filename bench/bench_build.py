@@ -6,8 +6,8 @@ frames, in one run; and the instance step against a per-pair loop in the report'
 
 Without SCAN a ``usdanim synth`` scan (seed 5: twelve objects) of ``--frames`` frames is made in a temporary
 folder first. Goals: the whole build within 2× the bare loop; the instance step ≥ 20× the per-pair loop
-(``per_pair_loop.py``), run on all the scan's frames (22–35 s for 236) or, with ``--pairs``, on the first N and
-scaled to the scan's length (it grows with the instances it meets, so that scaling flatters it), and, like for
+(``per_pair_loop.py``), run on all the scan's frames with detections (22–35 s for 236) or, with ``--pairs``, on
+the first N and scaled to all of them (it grows with the instances it meets, so that scaling flatters it), and, like for
 like, against ours alone on the same decoded frames. The build and the bare loop run ``--repeat`` times in turn
 and their medians are compared (each step's share: its median); on a shared machine the speed drifts by 1.5×
 within minutes.
@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=0, help="frames the per-pair loop runs on (0: all)")
     parser.add_argument("--repeat", type=int, default=3, help="runs of our build and the bare loop, taken in turn")
     args = parser.parse_args()
-    from per_pair_loop import instances_per_pair
+    from per_pair_loop import frames_with_detections, instances_per_pair
 
     options = BuildOptions()
     open3d()  # imported (0.7-0.8 s) before either is timed: the first build would otherwise pay it for both
@@ -87,6 +87,7 @@ def main() -> None:
         with_detections = model.objects is not None  # a scan without prediction/ has no instance step
         if with_detections:
             pairs_s, alone_s, pairs_frames = instances_per_pair(scan, options.voxel_size, args.pairs)
+            detected = frames_with_detections(scan)  # the frames our step integrates: those with a detections file
     total, bare = float(np.median(builds)), float(np.median(bares))
     timings = {step: float(np.median([r[step] for r in runs])) for step in runs[0]}
     print(f"machine: {describe()}")
@@ -104,11 +105,11 @@ def main() -> None:
     if not with_detections:
         print("instances: the scan has no detections (prediction/), so no instance step to compare")
         return
-    scaled = pairs_s / pairs_frames * frames
-    on = f"{pairs_frames} frames" + (f" -> {scaled:.1f} s scaled to {frames}" if pairs_frames < frames else "")
+    scaled = pairs_s / pairs_frames * detected
+    on = f"{pairs_frames} frames" + (f" -> {scaled:.1f} s scaled to {detected}" if pairs_frames < detected else "")
     each = ", ".join(f"{r['instances']:.2f}" for r in runs)
-    print(f"instances: ours in the build {timings['instances']:.1f} s ({1000 * timings['instances'] / frames:.0f} "
-          f"ms/frame; runs {each}); per-pair loop {pairs_s:.1f} s on {on}: "
+    print(f"instances: ours in the build {timings['instances']:.1f} s ({1000 * timings['instances'] / detected:.1f} "
+          f"ms/frame with detections, {detected} of {frames}; runs {each}); per-pair loop {pairs_s:.1f} s on {on}: "
           f"{scaled / timings['instances']:.1f}x faster (goal >= 20)")  # fmt: skip
     print(f"  like for like, both alone on the same {pairs_frames} decoded frames: ours {alone_s:.2f} s, the per-pair "
           f"loop {pairs_s:.1f} s: {pairs_s / alone_s:.1f}x (in the build, ours shares the cores with the decoding "

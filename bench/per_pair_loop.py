@@ -20,7 +20,15 @@ import numpy as np
 
 from usdanim.objects.instance import voxel_keys
 from usdanim.objects.instances import InstanceMap, InstanceOptions
+from usdanim.scan.detections import prediction_files
 from usdanim.scan.reader import ReadOptions, ScanFolder
+
+
+def frames_with_detections(scan_dir: Path) -> int:
+    """How many of the scan's valid frames have a detections file: the frames the build's instance step
+    integrates, and so those a per-pair time on fewer is scaled to."""
+    scan = ScanFolder(scan_dir, ReadOptions(detections=True))
+    return sum(prediction_files(scan.root, depth.stem)[0].exists() for _, depth, _, _ in scan.frames)
 
 
 def _mask_iou(a: np.ndarray, b: np.ndarray) -> float:
