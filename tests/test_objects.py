@@ -42,6 +42,8 @@ def test_iou_matrix_matches_the_per_pair_loop_and_assignment_is_one_to_one():
     # detections 0 and 1 both want instance 0: the higher IoU keeps it, the other starts a new instance
     assert assign(iou, 0.25).tolist() == [0, -1, -1, -1]
     assert assign(np.array([[0.3, 0.5]]), 0.25).tolist() == [1]
+    assert assign(np.array([[0.5], [0.5]]), 0.25).tolist() == [0, -1]  # a tie: the first detection keeps it
+    assert assign(np.zeros((2, 0)), 0.25).tolist() == [-1, -1]  # no instance yet
 
 
 @pytest.mark.parametrize("distance", [0.8, 1.5, 4.0])

@@ -13,6 +13,7 @@ def warm() -> None:
     """Compile (or load from the cache) every compiled loop, with the argument types a build uses."""
     from .geometry import TriMesh, smoothed_face_normals
     from .objects import instances, voxel_owners
+    from .objects.association import assign, iou_with_overlaps
     from .objects.instance import Instance, ray_voxel_keys
     from .proxies.boards import to_far_side
     from .proxies.facing_pairs import FacingGrid
@@ -45,6 +46,8 @@ def warm() -> None:
         instances._frame_cells(np.zeros(4, dtype=np.uint8), colour, lut, depth, np.float32(1000.0), 2, 2, rays, 1,
                                0.15, np.eye(4), 0.02)  # fmt: skip
     instances._value_counts(np.zeros((4, 4), dtype=np.uint8))
+    for ids in (np.zeros((2, 3), dtype=np.int16), np.zeros((2, 3), dtype=np.int64)):  # the build's, iou_matrix's
+        assign(iou_with_overlaps(ids, np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 1, 1), 0.25)
     in_range(np.zeros((2, 2), dtype=np.uint16), 100.0, 5000.0)
     square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
     clean_mesh(square, np.array([[0, 1, 2], [0, 2, 3]]), square, 1)
