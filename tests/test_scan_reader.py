@@ -276,6 +276,8 @@ def test_process_and_thread_decoding_give_the_same_frames(synth_scan, decoders):
         if a.detections is not None:
             assert np.array_equal(a.detections.mask, b.detections.mask)
             assert a.detections.detections == b.detections.detections
+            # each value's pixels, counted in the decoding process, are those of the mask the step gets
+            assert np.array_equal(b.detections.areas, np.bincount(b.detections.mask.ravel(), minlength=256))
 
 
 def _frames_in_a_daemon(scan_dir, out):

@@ -23,6 +23,7 @@ def warm() -> None:
     from .reconstruction.mesh_cleanup import clean_mesh
     from .reconstruction.planes import PlaneOptions, _octree_leaves
     from .scan.decode import in_range
+    from .scan.detections import value_counts
 
     depths = np.full((2, 8, 16), 1500, dtype=np.uint16)
     depths[:, :, :4] = 0
@@ -45,7 +46,7 @@ def warm() -> None:
     for depth in (np.ones((4, 6), dtype=np.uint16), np.ones((4, 6), dtype=np.float32)):  # the sensor's, metres
         instances._frame_cells(np.zeros(4, dtype=np.uint8), colour, lut, depth, np.float32(1000.0), 2, 2, rays, 1,
                                0.15, np.eye(4), 0.02)  # fmt: skip
-    instances._value_counts(np.zeros((4, 4), dtype=np.uint8))
+    value_counts(np.zeros((4, 4), dtype=np.uint8))
     for ids in (np.zeros((2, 3), dtype=np.int16), np.zeros((2, 3), dtype=np.int64)):  # the build's, iou_matrix's
         assign(iou_with_overlaps(ids, np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 1, 1), 0.25)
     in_range(np.zeros((2, 2), dtype=np.uint16), 100.0, 5000.0)

@@ -86,9 +86,8 @@ class InstanceMap:
         """The kept detections after filtering and NMS (indices into ``dets.detections``), and (256,) int16 per
         mask value the index into that list of the detection whose pixels it marks (-1 none)."""
         o = self.options
-        mask = dets.mask
-        hc, wc = mask.shape
-        areas = _value_counts(mask)
+        hc, wc = dets.mask.shape
+        areas = dets.areas  # of each mask value, at colour resolution
         kept: list[int] = []
         for k, d in enumerate(dets.detections):
             self.stats.detections += 1
@@ -323,25 +322,3 @@ def _box_iou(a, b) -> float:
     inter = iw * ih
     union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
     return inter / union if union > 0 else 0.0
-
-
-@numba.njit(cache=True, nogil=True)
-def _value_counts(image: np.ndarray) -> np.ndarray:
-    """(256,) int64: how many pixels of a uint8 image (h, w) hold each value (``np.bincount`` without its copy of
-    the image into 64-bit integers). Eight pixels at a time where all eight hold one value, as most of a mask's
-    do: a 1296 x 968 mask, 0.15 ms (one at a time, 0.6 ms: each count waits for the last one of its value)."""
-    out = np.zeros(256, dtype=np.int64)
-    flat = image.ravel()
-    whole = len(flat) // 8 * 8
-    words = flat[:whole].view(np.uint64)
-    spread = np.uint64(0x0101010101010101)
-    for w in words:
-        v = w & np.uint64(0xFF)
-        if w == v * spread:
-            out[v] += 8
-        else:
-            for k in range(8):
-                out[(w >> np.uint64(8 * k)) & np.uint64(0xFF)] += 1
-    for v in flat[whole:]:
-        out[v] += 1
-    return out

@@ -56,16 +56,18 @@ def read_slot(buf, offset: int, shapes: Shapes, file_size, dets) -> tuple:
     the slot where ``decode_into`` put it there."""
     depth, color, mask = _slot_views(buf, offset, shapes)
     if isinstance(dets, _MaskInSlot):
-        dets = FrameDetections(mask.copy(), dets.detections)  # type: ignore[union-attr]
+        dets = FrameDetections(mask.copy(), dets.detections, dets.areas)  # type: ignore[union-attr]
     return depth.copy(), color.copy(), file_size, dets
 
 
 @dataclass(frozen=True)
 class _MaskInSlot:
     """A frame's detections sent without their mask, which is in the frame's ring slot: pickling a 1296 × 968 mask
-    took the decoder 1 ms a frame, before the pipe carried its 1.25 MB to the integrating process."""
+    took the decoder 1 ms a frame, before the pipe carried its 1.25 MB to the integrating process. ``areas``: as
+    ``FrameDetections`` counted them."""
 
     detections: tuple
+    areas: np.ndarray
 
 
 def decode_into(name: str, offset: int, shapes: Shapes, *job):
@@ -85,7 +87,7 @@ def decode_into(name: str, offset: int, shapes: Shapes, *job):
     c[...] = color
     if m is not None and isinstance(dets, FrameDetections) and dets.mask.shape == m.shape:
         m[...] = dets.mask
-        dets = _MaskInSlot(dets.detections)
+        dets = _MaskInSlot(dets.detections, dets.areas)
     return ("slot", file_size, dets)
 
 

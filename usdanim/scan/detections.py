@@ -10,6 +10,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from ..errors import InputError
@@ -27,10 +28,18 @@ class Detection:
 
 @dataclass(frozen=True)
 class FrameDetections:
-    """mask: (hc, wc) uint8, colour resolution. detections: in file order."""
+    """mask: (hc, wc) uint8, colour resolution. detections: in file order. areas: (256,) int64, how many of the
+    mask's pixels hold each value; counted from the mask where not given (the decoding process counts them while
+    the mask it has just decoded is in its cache: the instance step, reading the mask afresh, took 0.2-0.3 ms a
+    frame in the build for them)."""
 
     mask: np.ndarray
     detections: tuple[Detection, ...]
+    areas: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.areas is None:
+            object.__setattr__(self, "areas", value_counts(self.mask))
 
 
 def prediction_files(root: Path, stem: str) -> tuple[Path, Path]:
@@ -71,3 +80,25 @@ def read_detections(label_path: Path, mask_path: Path) -> FrameDetections:
     if mask.ndim != 2 or mask.dtype != np.uint8:
         raise InputError(mask_path, f"mask must be a single-channel 8-bit PNG, got {mask.dtype} {mask.shape}")
     return FrameDetections(mask, tuple(detections))
+
+
+@numba.njit(cache=True, nogil=True)
+def value_counts(image: np.ndarray) -> np.ndarray:
+    """(256,) int64: how many pixels of a uint8 image (h, w) hold each value (``np.bincount`` without its copy of
+    the image into 64-bit integers). Eight pixels at a time where all eight hold one value, as most of a mask's
+    do: a 1296 x 968 mask, 0.15 ms (one at a time, 0.6 ms: each count waits for the last one of its value)."""
+    out = np.zeros(256, dtype=np.int64)
+    flat = image.ravel()
+    whole = len(flat) // 8 * 8
+    words = flat[:whole].view(np.uint64)
+    spread = np.uint64(0x0101010101010101)
+    for w in words:
+        v = w & np.uint64(0xFF)
+        if w == v * spread:
+            out[v] += 8
+        else:
+            for k in range(8):
+                out[(w >> np.uint64(8 * k)) & np.uint64(0xFF)] += 1
+    for v in flat[whole:]:
+        out[v] += 1
+    return out
