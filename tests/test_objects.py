@@ -160,7 +160,7 @@ def test_a_frames_cells_see_the_owners_of_the_first_voxel_held_along_their_ray()
 def test_voxel_keys_of_depth_pixels_are_those_of_their_points():
     """``ray_voxel_keys`` (compiled, from a camera's rays and depths) gives the ``voxel_keys`` of the same points
     brought to the world, key for key, also for points on voxel boundaries and behind the origin."""
-    from usdanim.objects.instance import key_ijk, ray_voxel_keys, voxel_keys
+    from usdanim.objects.instance import key_bounds, key_ijk, ray_voxel_keys, voxel_keys
 
     rng = np.random.default_rng(7)
     rays = rng.uniform(-0.6, 0.6, (5_000, 2))
@@ -175,6 +175,9 @@ def test_voxel_keys_of_depth_pixels_are_those_of_their_points():
         want = voxel_keys(cam @ pose[:3, :3].T + pose[:3, 3], 0.02)
         assert np.array_equal(row, want)
     assert (key_ijk(got.ravel()) < 0).any()  # negative voxel indices too
+    ijk = key_ijk(got.ravel())  # and the bounds of keys are those of their indices, negative ones too
+    assert np.array_equal(key_bounds(got.ravel()), [ijk.min(axis=0), ijk.max(axis=0)])
+    assert np.array_equal(key_bounds(got[0, 7:8]), [key_ijk(got[0, 7:8])[0]] * 2)
 
 
 def test_an_instance_counts_each_voxel_once_per_detection_that_saw_it():

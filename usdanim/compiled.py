@@ -14,7 +14,7 @@ def warm() -> None:
     from .geometry import TriMesh, smoothed_face_normals
     from .objects import instances, voxel_owners
     from .objects.association import assign, iou_with_overlaps
-    from .objects.instance import Instance, ray_voxel_keys
+    from .objects.instance import Instance, key_bounds, ray_voxel_keys
     from .proxies.boards import to_far_side
     from .proxies.facing_pairs import FacingGrid
     from .proxies.free_space import FreeSpace
@@ -40,6 +40,7 @@ def warm() -> None:
         owners.update(unique, counts, 0)
     owners.first_held(np.stack([keys, keys + 1]))
     owners.owners(keys)
+    key_bounds(keys)
     rays = np.zeros((2, 3, 2))
     owners.seen_along(np.ones(6), rays.reshape(-1, 2), np.ones(6), np.zeros(3), np.eye(4), 0.02)
     colour, lut = np.zeros((2, 3), dtype=np.int32), np.zeros(256, np.int16)
