@@ -27,7 +27,7 @@ _ATTACHED: dict[str, shared_memory.SharedMemory] = {}
 def start_decoder() -> None:
     """A decoding process's start: it yields the CPU to the integrating process's threads when both want it, and
     ends when that process is gone (``forked.watch_parent``). At nice 10, not 5: a decoder that takes a core from
-    one of Open3D's threads holds up its whole parallel integration, and the instance step's with it, while the
+    one of Open3D's threads holds up its whole parallel integration, and the instance step with it, while the
     ring's frames let the decoders wait (alternating builds on two cores: fusion and instances of a 236-frame
     bedroom 6.8 -> 6.0 s, a living room's 7.2 -> 6.8, medians of 6 and 8; the fusion bench's step 25-28 -> 22
     ms a frame)."""
