@@ -159,7 +159,7 @@ class InstanceMap:
         if not kept:
             return
         hc, wc = dets.mask.shape
-        keys_all, bounds, det_grid, z = _frame_cells(
+        keys_all, bounds, pixels, det_grid, z = _frame_cells(
             dets.mask.ravel(), self._depth_to_colour(K_color, hc, wc), lut, depth, np.float32(depth_scale),
             self.pixel_step, o.grid_step // self.pixel_step, self._rays, len(kept), o.depth_gap,
             np.ascontiguousarray(pose, np.float64), o.voxel_size)  # fmt: skip
@@ -168,7 +168,7 @@ class InstanceMap:
         p = self.pixel_step
         for i, k in enumerate(kept):
             keys = keys_all[bounds[i] : bounds[i + 1]]
-            if len(keys) * p * p < o.min_depth_pixels:
+            if pixels[i] * p * p < o.min_depth_pixels:
                 continue
             if matches[i] >= 0:
                 inst = self.instances[matches[i]]
@@ -216,7 +216,9 @@ def _frame_cells(mask: np.ndarray, colour: np.ndarray, lut: np.ndarray, depth: n
     none), and its depth, ``depth`` (h, w) in 1/``scale`` metres (0 none) as ``reader.depth_metres`` converts it.
     Returns each detection's voxel keys, from the cells with a depth in its largest run
     (``_largest_depth_clusters``) brought to the world along ``rays`` (h/p, w/p, 2) by ``pose``: (keys (n,) int64
-    by detection, in image order within one; (n_det + 1,) bounds of each detection's), and on the association
+    by detection, in image order within one, a key its cell's neighbour in the row gave just before left out (a
+    third of them: a 2 cm voxel at 2 m is three cells wide); (n_det + 1,) bounds of each detection's; (n_det,)
+    its cells), and on the association
     grid (every ``q``-th cell of it) the detection where there is a depth ((h/pq, w/pq) int16, -1 none) and the
     depths ((h/pq * w/pq,) float64 metres, row-major, 0 none)."""
     rows, cols = colour.shape
@@ -241,13 +243,21 @@ def _frame_cells(mask: np.ndarray, colour: np.ndarray, lut: np.ndarray, depth: n
     keep = _largest_runs(det[:n], z[:n], gap)
     keys = np.empty(len(keep), dtype=np.int64)
     bounds = np.zeros(n_det + 1, dtype=np.int64)
+    pixels = np.zeros(n_det, dtype=np.int64)
+    m, current, start = 0, -1, 0
     for j in range(len(keep)):  # by detection: each one's bound, the end of its last key
         i = keep[j]
-        keys[j] = ray_key(rays[0, at_u[i], 0], rays[at_v[i], 0, 1], z[i], pose, voxel)  # a row's y, a column's x
-        bounds[det[i] + 1] = j + 1
+        if det[i] != current:
+            current, start = det[i], m
+        key = ray_key(rays[0, at_u[i], 0], rays[at_v[i], 0, 1], z[i], pose, voxel)  # a row's y, a column's x
+        pixels[current] += 1
+        if m == start or key != keys[m - 1]:  # the same voxel as the cell before it in the row: kept once
+            keys[m] = key
+            m += 1
+        bounds[current + 1] = m
     for d in range(n_det):  # a detection without keys ends where the one before it does
         bounds[d + 1] = max(bounds[d + 1], bounds[d])
-    return keys, bounds, det_grid, z_grid
+    return keys[:m], bounds, pixels, det_grid, z_grid
 
 
 def _largest_depth_clusters(pixels: np.ndarray, det: np.ndarray, z: np.ndarray, gap: float) -> tuple:
