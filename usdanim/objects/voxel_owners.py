@@ -174,6 +174,12 @@ def _tile(table: np.ndarray, bits: int, key: int) -> int:
     return table[_probe(table, bits, key & ~_TILE_LOW), 1]  # an empty slot's value is -1
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _number(tiles: np.ndarray, t: int, key: int) -> int:
+    """The number of a key's brick, ``_NEAR`` or ``_FAR``, from its tile's number ``t`` (-1 absent: ``_FAR``)."""
+    return tiles[t, _in_tile(key)] if t >= 0 else _FAR
+
+
 @numba.njit(cache=True, nogil=True)
 def _claimed(table: np.ndarray, bits: int, keys: np.ndarray, start: int, tiles: int) -> tuple:
     """Number the absent tiles of ``keys[start:]`` (n,) from ``tiles`` on, into ``table`` while it stays at most
@@ -198,8 +204,7 @@ def _find(table: np.ndarray, bits: int, tiles: np.ndarray, queries: np.ndarray) 
     """(n,) int64 row of each query key, -1 where its brick is absent."""
     out = np.full(len(queries), -1, dtype=np.int64)
     for i in range(len(queries)):
-        t = _tile(table, bits, queries[i])
-        b = tiles[t, _in_tile(queries[i])] if t >= 0 else _FAR
+        b = _number(tiles, _tile(table, bits, queries[i]), queries[i])
         if b >= 0:
             out[i] = b * BRICK + _local(queries[i])
     return out
@@ -226,8 +231,7 @@ def _first_held(table: np.ndarray, bits: int, tiles: np.ndarray, owners: np.ndar
     for i in range(queries.shape[1]):
         for r in range(queries.shape[0]):
             key = queries[r, i]
-            t = _tile(table, bits, key)
-            b = tiles[t, _in_tile(key)] if t >= 0 else _FAR
+            b = _number(tiles, _tile(table, bits, key), key)
             if b < 0:
                 continue
             before = m
@@ -254,9 +258,8 @@ def _seen_along(owners: np.ndarray, held: np.ndarray, shared: np.ndarray, table:
         for r in range(len(offsets)):
             key = ray_key(rays[i, 0], rays[i, 1], z[i] + offsets[r] * inverse_length[i], pose, voxel)
             if key & ~_TILE_LOW != last[r]:
-                last[r] = key & ~_TILE_LOW
-                tile[r] = table[_probe(table, bits, last[r]), 1]
-            b = tiles[tile[r], _in_tile(key)] if tile[r] >= 0 else _FAR
+                last[r], tile[r] = key & ~_TILE_LOW, _tile(table, bits, key)
+            b = _number(tiles, tile[r], key)
             if skip and r == 0 and b == _FAR:
                 break
             local = _local(key)
@@ -281,8 +284,7 @@ def _rows_adding(table: np.ndarray, bits: int, tiles: np.ndarray, keys: np.ndarr
     for i in range(len(keys)):
         key = keys[i]
         if key & ~_TILE_LOW != last:
-            last = key & ~_TILE_LOW
-            t = table[_probe(table, bits, last), 1]
+            last, t = key & ~_TILE_LOW, _tile(table, bits, key)
         place = _in_tile(key)
         if tiles[t, place] < 0:
             tiles[t, place] = bricks
@@ -299,9 +301,8 @@ def _mark_near(table: np.ndarray, bits: int, tiles: np.ndarray, keys: np.ndarray
     last, t = -1, -1
     for key in keys:
         if key & ~_TILE_LOW != last:
-            last = key & ~_TILE_LOW
-            t = table[_probe(table, bits, last), 1]
-        if tiles[t, _in_tile(key)] == _FAR:
+            last, t = key & ~_TILE_LOW, _tile(table, bits, key)
+        if _number(tiles, t, key) == _FAR:
             tiles[t, _in_tile(key)] = _NEAR
 
 
@@ -351,15 +352,9 @@ def _share(table: np.ndarray, row: int, held: np.ndarray, shared: np.ndarray) ->
 
 
 @numba.njit(cache=True, nogil=True)
-def _insert(table: np.ndarray, bits: int, keys: np.ndarray, values: np.ndarray) -> int:
-    """Put ``keys`` (n,) with ``values`` (n,) into a (2^bits, 2) table of (key, value) (it has room) where absent,
-    and their value where they are present and it is not -1; returns how many keys were absent."""
-    added = 0
+def _insert(table: np.ndarray, bits: int, keys: np.ndarray, values: np.ndarray) -> None:
+    """Put ``keys`` (n,), unique and absent, with ``values`` (n,) into a (2^bits, 2) table of (key, value) rows
+    (it has room)."""
     for i in range(len(keys)):
-        slot = _probe(table, bits, keys[i])
-        if table[slot, 0] == _EMPTY:
-            table[slot, 0] = keys[i]
-            added += 1
-        if values[i] != _EMPTY:
-            table[slot, 1] = values[i]
-    return added
+        slot = _probe(table, bits, keys[i])  # absent: the empty slot its probe ends at
+        table[slot, 0], table[slot, 1] = keys[i], values[i]
