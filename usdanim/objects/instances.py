@@ -213,14 +213,13 @@ def _frame_cells(mask: np.ndarray, colour: np.ndarray, lut: np.ndarray, depth: n
                  voxel: float) -> tuple:  # fmt: skip
     """One pass over a frame's ``pixel_step`` grid (every ``p``-th depth pixel): the detection at each cell,
     ``lut[mask[colour]]`` of the flat uint8 ``mask`` at colour pixels ``colour`` (h/p, w/p) int32 (-1 outside,
-    none), and its depth, ``depth`` (h, w) in 1/``scale`` metres (0 none) as ``reader.depth_metres`` converts it.
+    none), and its depth, ``depth`` (h, w) in 1/``scale`` metres (0 none) as ``Frame.depth`` converts it.
     Returns each detection's voxel keys, from the cells with a depth in its largest run
-    (``_largest_depth_clusters``) brought to the world along ``rays`` (h/p, w/p, 2) by ``pose``: (keys (n,) int64
-    by detection, in image order within one, a key its cell's neighbour in the row gave just before left out (a
-    third of them: a 2 cm voxel at 2 m is three cells wide); (n_det + 1,) bounds of each detection's; (n_det,)
-    its cells), and on the association
-    grid (every ``q``-th cell of it) the detection where there is a depth ((h/pq, w/pq) int16, -1 none) and the
-    depths ((h/pq * w/pq,) float64 metres, row-major, 0 none)."""
+    (``_largest_depth_clusters``) brought to the world along ``rays`` (h/p, w/p, 2) by ``pose``: keys (n,) int64
+    by detection, in image order within one, a key the cell before it in the row gave just before left out (a
+    third of them: a 2 cm voxel at 2 m is three cells wide); (n_det + 1,) bounds of each detection's keys; (n_det,)
+    its cells; and on the association grid (every ``q``-th cell) the detection where there is a depth
+    ((h/pq, w/pq) int16, -1 none) and the depths ((h/pq * w/pq,) float64 metres, row-major, 0 none)."""
     rows, cols = colour.shape
     det_grid = np.full(((rows + q - 1) // q, (cols + q - 1) // q), -1, dtype=np.int16)
     z_grid = np.zeros(det_grid.size)

@@ -70,14 +70,9 @@ class Frame:
 
     @property
     def depth(self) -> np.ndarray:
-        """(h, w) float32 metres, 0 = none."""
-        return depth_metres(self.depth_raw, self.depth_scale)
-
-
-def depth_metres(depth: np.ndarray, depth_scale: float) -> np.ndarray:
-    """Float32 metres of a depth image (any shape) in 1/``depth_scale`` metres, 0 = none: ``Frame.depth``
-    (``instances._frame_cells`` converts each pixel it reads alone as this does)."""
-    return depth.astype(np.float32) / np.float32(depth_scale)
+        """(h, w) float32 metres, 0 = none (``instances._frame_cells`` converts each pixel it reads alone as this
+        does)."""
+        return self.depth_raw.astype(np.float32) / np.float32(self.depth_scale)
 
 
 @dataclass
