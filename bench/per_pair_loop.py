@@ -28,7 +28,7 @@ def frames_with_detections(scan_dir: Path) -> int:
     """How many of the scan's valid frames have a detections file: the frames the build's instance step
     integrates, and so those a per-pair time on fewer is scaled to."""
     scan = ScanFolder(scan_dir, ReadOptions(detections=True))
-    return sum(prediction_files(scan.root, depth.stem)[0].exists() for _, depth, _, _ in scan.frames)
+    return sum(prediction_files(scan.root, color.stem)[0].exists() for _, _, color, _ in scan.frames)  # as _job
 
 
 def _mask_iou(a: np.ndarray, b: np.ndarray) -> float:
