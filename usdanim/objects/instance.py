@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from ..jit import leaf
+
 _STATE = ("voxels", "counts", "detections")
 
 
@@ -114,7 +116,7 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     return (ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def ray_key(ray_x: float, ray_y: float, z: float, pose: np.ndarray, voxel: float) -> int:
     """The ``voxel_keys`` key of the point at depth ``z`` (metres, the camera's z) along the camera's ray
     (``ray_x``, ``ray_y``; x/z and y/z), brought to the world by ``pose`` (4, 4, camera to world)."""

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..jit import leaf
 from .instance import ray_key
 
 OWNERS = 4
@@ -135,7 +136,7 @@ def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows, np.zeros(bricks, dtype=np.uint64), np.full((bricks, OWNERS), _EMPTY, dtype=np.int32)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _home(key: int, bits: int) -> int:
     """The slot a key's probe starts at: the top ``bits`` of splitmix64's finaliser of it."""
     x = np.uint64(key)
@@ -145,7 +146,7 @@ def _home(key: int, bits: int) -> int:
     return np.int64(x >> np.uint64(64 - bits))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _probe(table: np.ndarray, bits: int, key: int) -> int:
     """The slot of a (2^bits, 2) table of (key, value) rows (a row's key and value in one cache line) holding
     ``key``, else the empty slot where its probe ends (where it would go)."""
@@ -156,25 +157,25 @@ def _probe(table: np.ndarray, bits: int, key: int) -> int:
     return slot
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _local(key: int) -> int:
     """A key's row within its brick, 0..63."""
     return ((key >> 38) & 48) | ((key >> 19) & 12) | (key & 3)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _in_tile(key: int) -> int:
     """A key's brick's place within its tile, 0..511."""
     return ((key >> 38) & 448) | ((key >> 20) & 56) | ((key >> 2) & 7)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _tile(table: np.ndarray, bits: int, key: int) -> int:
     """The number of the tile holding a key's brick, -1 where it is absent."""
     return table[_probe(table, bits, key & ~_TILE_LOW), 1]  # an empty slot's value is -1
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _number(tiles: np.ndarray, t: int, key: int) -> int:
     """The number of a key's brick, ``_NEAR`` or ``_FAR``, from its tile's number ``t`` (-1 absent: ``_FAR``)."""
     return tiles[t, _in_tile(key)] if t >= 0 else _FAR
@@ -210,7 +211,7 @@ def _find(table: np.ndarray, bits: int, tiles: np.ndarray, queries: np.ndarray) 
     return out
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _emit(owners: np.ndarray, row: int, place: int, places: np.ndarray, held: np.ndarray, m: int) -> int:
     """Append the owners of ``row`` (its first ``OWNERS`` columns) as (place, owner) pairs at ``m``; returns the new
     ``m``, unchanged where the voxel has none (owners fill their columns in order)."""
@@ -335,14 +336,15 @@ def _update(table: np.ndarray, held: np.ndarray, shared: np.ndarray, rows: np.nd
     return new
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _share(table: np.ndarray, row: int, held: np.ndarray, shared: np.ndarray) -> None:
     """After voxel ``row``'s owners changed: its brick's ``held`` bit, and its ``shared`` owners, the voxel's own
     where no other voxel of the brick is held, ``_MIXED`` where they now differ (a mixed brick stays so: its
     voxels' rows are read instead, as they would be where it was never shared)."""
     brick, bit = row // BRICK, np.uint64(1) << np.uint64(row % BRICK)
     if held[brick] | bit == bit:  # no other voxel of the brick is held
-        shared[brick] = table[row, :OWNERS]
+        for c in range(OWNERS):
+            shared[brick, c] = table[row, c]
     elif shared[brick, 0] != _MIXED:
         for c in range(OWNERS):
             if table[row, c] != shared[brick, c]:
