@@ -8,7 +8,8 @@ only reads and writes the arrays it is given, allocating none, needs no counts: 
 as fast as the same code written out in the loop. The frames' walk over the instance map's tiles
 (``voxel_owners._seen_along``) took 0.116-0.121 s over a living room's 236 frames with its helpers inlined by numba,
 0.084-0.088 s with them compiled so (0.16-0.17 against 0.12-0.13 s with the caches swept before each frame, as the
-TSDF sweeps them in the build); the same output.
+TSDF sweeps them in the build); the same output. ``frame_tests.seen_free`` over a bedroom's proxies: 0.065 against
+0.059 s. ``facing_pairs``' helpers keep ``inline="always"``: their loop was no faster so (0.290 against 0.297 s).
 """
 
 from __future__ import annotations

@@ -11,10 +11,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..jit import leaf
+
 NEAREST = 0.1  # m: a point nearer the camera than this is not in view
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _pixel(px: float, py: float, pz: float, m: np.ndarray, K: np.ndarray, h: int, w: int) -> tuple:
     """One point in one frame's camera: (x, y, z, column u, row v, in view: z > NEAREST and inside the image)."""
     x = m[0, 0] * px + m[0, 1] * py + m[0, 2] * pz + m[0, 3]
@@ -27,7 +29,7 @@ def _pixel(px: float, py: float, pz: float, m: np.ndarray, K: np.ndarray, h: int
     return x, y, z, u, v, 0 <= u < w and 0 <= v < h
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@leaf
 def _on_silhouette(silhouettes: np.ndarray, k: int, u: int, v: int) -> bool:
     return (silhouettes[k, v, u >> 3] >> (7 - (u & 7))) & 1 == 1
 
