@@ -42,6 +42,7 @@ _LOW = (3 << 42) | (3 << 21) | 3  # a key's place in its brick; the rest of its 
 _TILE_LOW = (31 << 42) | (31 << 21) | 31  # a key's place in its tile; the rest of its bits are the tile's key
 _EMPTY = -1  # keys are non-negative; no owner is -1 too
 _MIXED = -2  # a brick's held voxels have different owners
+_EMPTY_ROW = np.array([_EMPTY] * OWNERS + [0] * OWNERS, dtype=np.int32)  # a voxel no instance holds
 _NEAR = -1  # a tile's entry for a brick beside a present one (or -2, _FAR), where it is not itself present
 _FAR = -2
 # a brick's key plus each of these: the keys of the bricks beside it and its own (indices 4 apart along an axis)
@@ -68,6 +69,7 @@ class VoxelOwners:
         takes its own column, else an empty one, else that of the least seen owner if it has seen the voxel more."""
         keys = np.ascontiguousarray(keys, np.int64)
         self._claim(keys)
+        before = self._bricks
         rows, added, self._bricks = _rows_adding(self._table, self._bits, self._tiles, keys, self._bricks)
         if len(added):
             near = (added[:, None] + _NEIGHBOURS[None, :]).ravel()
@@ -75,9 +77,10 @@ class VoxelOwners:
             _mark_near(self._table, self._bits, self._tiles, near)
         if self._bricks > len(self._held):
             grown = _columns(max(self._bricks, 2 * len(self._held)))
-            grown[0][: len(self._rows) - 1] = self._rows[:-1]  # the always empty last row stays last
+            grown[0][: before * BRICK] = self._rows[: before * BRICK]
             grown[1][: len(self._held)], grown[2][: len(self._held)] = self._held, self._shared
             self._rows, self._held, self._shared = grown
+        self._rows[before * BRICK : self._bricks * BRICK] = _EMPTY_ROW  # the new bricks' voxels
         self._n += _update(self._rows, self._held, self._shared, rows, np.ascontiguousarray(counts, np.int32), owner)
 
     def owners(self, queries: np.ndarray) -> np.ndarray:
@@ -130,9 +133,12 @@ def _columns(bricks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Room for ``bricks``: (bricks * BRICK + 1, 2 * OWNERS) int32, a row per voxel (and an empty last row) of its
     owners, then how many of each one's detections saw it (one cache line holds both for two voxels); per brick,
     (bricks,) uint64 which of its voxels are held (bit ``_local``), and (bricks, OWNERS) int32 the owners that all
-    its held voxels share, ``_MIXED`` in column 0 where they differ."""
-    rows = np.zeros((bricks * BRICK + 1, 2 * OWNERS), dtype=np.int32)
-    rows[:, :OWNERS] = _EMPTY
+    its held voxels share, ``_MIXED`` in column 0 where they differ. A brick's rows are set (``_EMPTY_ROW``) when
+    it is numbered, so that growing writes only the rows in use: setting every row of the room, and copying the
+    old room whole, took 35-60 ms in the build where the rows grew to 10,400 bricks (21 MB) for a living room's
+    6,900."""
+    rows = np.empty((bricks * BRICK + 1, 2 * OWNERS), dtype=np.int32)
+    rows[-1] = _EMPTY_ROW
     return rows, np.zeros(bricks, dtype=np.uint64), np.full((bricks, OWNERS), _EMPTY, dtype=np.int32)
 
 
