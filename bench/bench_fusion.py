@@ -1,6 +1,6 @@
 """Fusion benchmark: our whole fusion step (files → mesh) against the bare VoxelBlockGrid loop on frames in memory.
 
-    python bench/bench_fusion.py [SCAN] [--voxel-size 0.02] [--threads N] [--repeat 3]
+    python bench/bench_fusion.py [SCAN] [--voxel-size 0.02] [--threads N] [--repeat 3] [--device CUDA:0]
 
 Without SCAN a 300-frame `usdanim synth` scan (seed 3) is made in a temporary folder first. Prints ms per frame
 of both, their ratio (goal ≤ 1.3), the floor that the machine's cores set (the bare loop's CPU time plus decoding's,
@@ -8,7 +8,9 @@ spread over all cores; goal: ours within 1.15× it) and the peak resident memory
 run ``--repeat`` times in turn and their medians are compared: on a shared machine the speed drifts by 1.5× within
 minutes. ``--threads N`` caps Open3D's
 worker threads in both runs: with fewer integration threads than cores, the decoding process has a core of its own,
-as it has on any machine with more cores than Open3D keeps busy.
+as it has on any machine with more cores than Open3D keeps busy. ``--device CUDA:0`` also runs our step with the TSDF
+on that device, in turn with the CPU runs, and prints its ms per frame against the CPU path's (issue 27's GPU
+figure); without the device it stops at once with ``usdanim build``'s one line saying why.
 """
 
 from __future__ import annotations
@@ -23,8 +25,9 @@ from pathlib import Path
 import numpy as np
 from _machine import describe, rss_mib
 
+from usdanim.errors import UsdanimError
 from usdanim.open3d_lib import open3d
-from usdanim.reconstruction.fusion import FusionOptions, TsdfFusion
+from usdanim.reconstruction.fusion import FusionOptions, TsdfFusion, open3d_device
 from usdanim.scan.decode import decode_frame
 from usdanim.scan.images import read_image
 from usdanim.scan.reader import ReadOptions, ScanFolder
@@ -126,11 +129,18 @@ def main() -> None:
     parser.add_argument("--voxel-size", type=float, default=0.02)
     parser.add_argument("--threads", type=int, default=0, help="Open3D worker threads (default: all cores)")
     parser.add_argument("--repeat", type=int, default=3, help="runs of ours and the bare loop, taken in turn")
+    parser.add_argument("--device", help="also our step with the TSDF on this device (CUDA:0), against the CPU path")
     args = parser.parse_args()
     o3d = open3d()  # imported (0.7-0.8 s) before either is timed: our first run would otherwise pay it for both
     if args.threads:
         o3d.utility.set_max_threads(args.threads)
     options = FusionOptions(voxel_size=args.voxel_size)
+    on_device = None if args.device is None else FusionOptions(voxel_size=args.voxel_size, device=args.device)
+    if on_device is not None:
+        try:
+            open3d_device(args.device)
+        except UsdanimError as exc:
+            raise SystemExit(f"bench_fusion: {exc}") from None
     with tempfile.TemporaryDirectory() as tmp:
         scan = args.scan
         if scan is None:
@@ -142,11 +152,14 @@ def main() -> None:
         K = ScanFolder(scan).K_depth
         with PeakRss() as rss:  # before the bare loop's frames are held in memory
             t_ours, faces_ours, n = ours(scan, options)
-        runs_ours, runs_base, cpu_base, cpu_decode = [t_ours], [], [], []
+        runs_ours, runs_base, cpu_base, cpu_decode, runs_device = [t_ours], [], [], [], []
         stored = baseline_frames(scan, options, stored_colour=True)
         for k in range(max(1, args.repeat)):  # in turn: a shared machine's speed drifts within minutes
             if k:
                 runs_ours.append(ours(scan, options)[0])
+            if on_device is not None:
+                t_device, faces_device, _ = ours(scan, on_device)
+                runs_device.append(t_device)
             t_base, faces_base, cpu = baseline(stored, K, options)
             runs_base.append(t_base)
             cpu_base.append(cpu)
@@ -187,6 +200,13 @@ def main() -> None:
         f"ours {t_ours / n / floor:.2f}x that floor (goal <= 1.15)"
     )
     print(f"peak resident memory during our fusion: {rss.peak:.0f} MiB ({rss.peak - rss.base:.0f} MiB above start)")
+    if runs_device:
+        t_device = float(np.median(runs_device))
+        print(
+            f"ours with the TSDF on {args.device}: {1000 * t_device / n:.1f} ms/frame, {faces_device} faces (runs: "
+            f"{', '.join(f'{1000 * t / n:.1f}' for t in runs_device)}); the CPU path {1000 * t_ours / n:.1f} ms/frame: "
+            f"{t_ours / t_device:.2f}x"
+        )
 
 
 if __name__ == "__main__":
