@@ -240,20 +240,19 @@ def _frame_cells(mask: np.ndarray, colour: np.ndarray, lut: np.ndarray, depth: n
                 at_v[n], at_u[n], det[n], z[n] = v, u, k, d
                 n += 1
     keep = _largest_runs(det[:n], z[:n], gap)
-    keys = np.empty(len(keep), dtype=np.int64)
     bounds = np.zeros(n_det + 1, dtype=np.int64)
     pixels = np.zeros(n_det, dtype=np.int64)
-    every = np.empty(len(keep), dtype=np.int64)  # in a loop of its own, without the choices below: 6-9 % faster
+    keys = np.empty(len(keep), dtype=np.int64)  # in a loop of its own, without the choices below: 6-9 % faster
     for j in range(len(keep)):
         i = keep[j]
-        every[j] = ray_key(rays[0, at_u[i], 0], rays[at_v[i], 0, 1], z[i], pose, voxel)  # a row's y, a column's x
+        keys[j] = ray_key(rays[0, at_u[i], 0], rays[at_v[i], 0, 1], z[i], pose, voxel)  # a row's y, a column's x
     m, current, start = 0, -1, 0
-    for j in range(len(keep)):  # by detection: each one's bound, the end of its last key
+    for j in range(len(keep)):  # by detection, the kept keys moved down in place: each one's bound, its last's end
         if det[keep[j]] != current:
             current, start = det[keep[j]], m
         pixels[current] += 1
-        if m == start or every[j] != keys[m - 1]:  # the same voxel as the cell before it in the row: kept once
-            keys[m] = every[j]
+        if m == start or keys[j] != keys[m - 1]:  # the same voxel as the cell before it in the row: kept once
+            keys[m] = keys[j]
             m += 1
         bounds[current + 1] = m
     for d in range(n_det):  # a detection without keys ends where the one before it does
